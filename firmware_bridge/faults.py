@@ -1,0 +1,173 @@
+"""Fault SPEC parsing and byte-level fault injection for the simulated controller and the HIL harness.
+
+SPEC is comma-separated key=value items, e.g. 'flip=0.01,drop=0.01,disconnect=2+1,reset=5'.
+Window keys (T+D: at T seconds for D seconds) and reset may repeat.
+"""
+
+import difflib
+import random
+from collections import deque
+from dataclasses import dataclass, field
+
+from firmware_bridge.errors import FaultSpecError
+
+
+@dataclass(frozen=True, slots=True)
+class Window:
+    start_s: float
+    duration_s: float
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.duration_s
+
+    def contains(self, t_s: float) -> bool:
+        return self.start_s <= t_s < self.end_s
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    flip: float = 0.0  # probability per byte of one flipped bit, both directions
+    drop: float = 0.0  # probability per byte of losing it, both directions
+    garbage: float = 0.0  # probability per frame of a burst of random bytes after it
+    latency_ms: float = 0.0  # added one-way delay, both directions
+    disconnect: tuple[Window, ...] = ()  # the serial device vanishes, as on a USB unplug
+    reset: tuple[float, ...] = ()  # the controller reboots: state, counters and uptime restart
+    stall: tuple[Window, ...] = ()  # the controller stops reading its port
+    host_stall: tuple[Window, ...] = ()  # the host stops sending, as if hung
+
+    @property
+    def corrupts_bytes(self) -> bool:
+        return self.flip > 0 or self.drop > 0 or self.garbage > 0
+
+    def describe(self) -> str:
+        return format_fault_spec(self)
+
+
+_PROBABILITIES = ("flip", "drop", "garbage")
+_WINDOWS = ("disconnect", "stall", "host_stall")
+_KEYS = (*_PROBABILITIES, "latency", "reset", *_WINDOWS)
+
+
+def parse_fault_spec(spec: str) -> FaultSpec:
+    """Raises FaultSpecError with one line naming the bad item."""
+    scalars: dict[str, float] = {}
+    resets: list[float] = []
+    windows: dict[str, list[Window]] = {key: [] for key in _WINDOWS}
+    for item in (part.strip() for part in spec.split(",")):
+        if not item:
+            continue
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep:
+            raise FaultSpecError(f"fault item {item!r} is not key=value")
+        if key not in _KEYS:
+            near = difflib.get_close_matches(key, _KEYS, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else f"; valid keys: {', '.join(_KEYS)}"
+            raise FaultSpecError(f"unknown fault key {key!r}{hint}")
+        if key in _WINDOWS:
+            windows[key].append(_parse_window(key, value))
+        elif key == "reset":
+            resets.append(_parse_number(key, value, minimum=0.0))
+        elif key in scalars:
+            raise FaultSpecError(f"fault key {key!r} given twice")
+        elif key == "latency":
+            scalars[key] = _parse_number(key, value, minimum=0.0)
+        else:
+            probability = _parse_number(key, value, minimum=0.0)
+            if probability > 1.0:
+                raise FaultSpecError(f"{key}={value}: a probability must be in 0..1")
+            scalars[key] = probability
+    return FaultSpec(
+        flip=scalars.get("flip", 0.0),
+        drop=scalars.get("drop", 0.0),
+        garbage=scalars.get("garbage", 0.0),
+        latency_ms=scalars.get("latency", 0.0),
+        disconnect=tuple(windows["disconnect"]),
+        reset=tuple(resets),
+        stall=tuple(windows["stall"]),
+        host_stall=tuple(windows["host_stall"]),
+    )
+
+
+def format_fault_spec(faults: FaultSpec) -> str:
+    """The inverse of parse_fault_spec, so the simulator can be handed the same faults."""
+    items = [f"{key}={getattr(faults, key)}" for key in _PROBABILITIES if getattr(faults, key)]
+    if faults.latency_ms:
+        items.append(f"latency={faults.latency_ms}")
+    items += [f"reset={t}" for t in faults.reset]
+    for key in _WINDOWS:
+        items += [f"{key}={w.start_s}+{w.duration_s}" for w in getattr(faults, key)]
+    return ",".join(items)
+
+
+def _parse_number(key: str, value: str, minimum: float) -> float:
+    try:
+        number = float(value)
+    except ValueError:
+        raise FaultSpecError(f"{key}={value}: not a number") from None
+    if not number >= minimum or number != number or number == float("inf"):
+        raise FaultSpecError(f"{key}={value}: must be a finite number >= {minimum:g}")
+    return number
+
+
+def _parse_window(key: str, value: str) -> Window:
+    start, plus, duration = value.partition("+")
+    if not plus:
+        raise FaultSpecError(f"{key}={value}: expected T+D (start and duration in seconds)")
+    window = Window(_parse_number(key, start, 0.0), _parse_number(key, duration, 0.0))
+    if window.duration_s <= 0:
+        raise FaultSpecError(f"{key}={value}: the duration must be positive")
+    return window
+
+
+@dataclass
+class ByteCorruptor:
+    """One direction of a noisy line: drops bytes, flips bits, and inserts garbage after frames."""
+
+    flip: float
+    drop: float
+    garbage: float
+    rng: random.Random
+    counts: dict[str, int] = field(default_factory=lambda: {"flipped": 0, "dropped": 0, "garbage_bursts": 0})
+
+    def apply(self, data: bytes) -> bytes:
+        if not data or not (self.flip or self.drop or self.garbage):
+            return data
+        rng = self.rng
+        out = bytearray()
+        for byte in data:
+            if self.drop and rng.random() < self.drop:
+                self.counts["dropped"] += 1
+                continue
+            if self.flip and rng.random() < self.flip:
+                byte ^= 1 << rng.randrange(8)
+                self.counts["flipped"] += 1
+            out.append(byte)
+            if byte == 0 and self.garbage and rng.random() < self.garbage:
+                out += rng.randbytes(rng.randint(1, 32))
+                self.counts["garbage_bursts"] += 1
+        return bytes(out)
+
+
+class DelayLine:
+    """Holds bytes for a fixed delay, preserving order."""
+
+    def __init__(self, delay_ns: int) -> None:
+        self.delay_ns = delay_ns
+        self._queue: deque[tuple[int, bytes]] = deque()
+
+    def push(self, now_ns: int, data: bytes) -> None:
+        if data:
+            self._queue.append((now_ns + self.delay_ns, data))
+
+    def pop_ready(self, now_ns: int) -> bytes:
+        if self.delay_ns == 0 and not self._queue:
+            return b""
+        ready = bytearray()
+        while self._queue and self._queue[0][0] <= now_ns:
+            ready += self._queue.popleft()[1]
+        return bytes(ready)
+
+    def clear(self) -> None:
+        self._queue.clear()

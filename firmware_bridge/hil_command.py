@@ -1,0 +1,46 @@
+"""`navrun hil`: stream DRIVE to the simulated controller over a pty under faults, and check safety."""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from firmware_bridge.faults import parse_fault_spec
+from firmware_bridge.hil import run_hil
+
+HELP = "hardware-in-the-loop run against the simulated controller; exits 1 if a safety check fails"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--profile", required=True, help="platform profile (spherical, scooter, or a .toml)")
+    parser.add_argument("--fault", default="", metavar="SPEC", help="e.g. 'flip=0.01,reset=5,host_stall=7+1'")
+    parser.add_argument("--duration", type=float, default=10.0, help="seconds to run (default 10)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
+    parser.add_argument("--report", type=Path, help="write the JSON report here")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def run(args: argparse.Namespace) -> int:
+    faults = parse_fault_spec(args.fault)
+    if args.duration <= 0:
+        raise ValueError(f"--duration must be positive, got {args.duration}")
+
+    def progress(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    report = run_hil(args.profile, faults, args.duration, args.seed, None if args.quiet else progress)
+    if args.report:
+        args.report.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    print(
+        f"hil {report['profile']}: sent {report['commands_sent']}, applied {report['commands_applied']}, "
+        f"forged {report['forged_commands']}, crc errors {report['crc_errors']}, "
+        f"reconnects {report['reconnects']}, failsafe trips {report['failsafe_trips']}, "
+        f"max stop latency {report['max_stop_latency_ms']:.1f} ms "
+        f"(limit {report['stop_latency_limit_ms']:.0f})"
+    )
+    failed = [name for name, ok in report["checks"].items() if not ok]
+    if failed:
+        print(f"hil: FAILED checks: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    print("hil: all checks passed")
+    return 0

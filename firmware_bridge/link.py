@@ -1,0 +1,383 @@
+"""MotorLink: the host end of the serial link to the motor controller (docs/protocol.md).
+
+Built for a control loop: send() is bounded by the write timeout, poll() never blocks, a port that
+stops draining has its stale commands flushed rather than queued, and a vanished device is reopened
+with backoff from inside send()/poll(), so the process never needs a restart.
+"""
+
+import contextlib
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from types import TracebackType
+from typing import Any
+
+import serial
+
+from firmware_bridge.errors import LinkClosed, LinkError
+from firmware_bridge.port_io import PortIO
+from firmware_bridge.protocol import (
+    MAX_TTL_MS,
+    Arm,
+    ControllerState,
+    DecodeStats,
+    Disarm,
+    Drive,
+    Estop,
+    EstopReason,
+    Event,
+    Message,
+    Packet,
+    StreamDecoder,
+    Telemetry,
+    encode_frame,
+)
+from profiles.schema import Profile
+
+MS = 1_000_000
+_NOT_DRIVING = (ControllerState.DISARMED, ControllerState.FAILSAFE)
+
+
+@dataclass(frozen=True, slots=True)
+class DriveCommand:
+    """Steering in degrees (REP 103: positive turns left), speed in m/s, lifetime at the controller in ms."""
+
+    steer_deg: float
+    speed_mps: float
+    ttl_ms: int
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    url: str
+    baud: int = 115200
+    telemetry_timeout_ms: int = 300
+    write_timeout_ms: float = 2.0
+    ack_timeout_ms: int = 100
+    reconnect_min_ms: int = 50
+    reconnect_max_ms: int = 1000
+    arm_retry_ms: int = 100  # resend ARM if telemetry shows no progress after this long
+    max_steer_deg: float = 180.0
+    max_speed_mps: float = 10.0
+
+    @classmethod
+    def from_profile(cls, profile: Profile, url: str | None = None) -> "LinkConfig":
+        link = profile.link
+        return cls(
+            url=url or link.url,
+            baud=link.baud,
+            telemetry_timeout_ms=link.telemetry_timeout_ms,
+            write_timeout_ms=link.write_timeout_ms,
+            ack_timeout_ms=link.ack_timeout_ms,
+            reconnect_min_ms=link.reconnect_min_ms,
+            reconnect_max_ms=link.reconnect_max_ms,
+            max_steer_deg=profile.actuation.max_steer_deg,
+            max_speed_mps=profile.actuation.max_speed_mps,
+        )
+
+
+@dataclass(slots=True)
+class LinkStats:
+    commands_sent: int = 0
+    commands_clipped: int = 0
+    frames_sent: int = 0
+    bytes_written: int = 0
+    write_timeouts: int = 0
+    stale_flushes: int = 0
+    telemetry_received: int = 0
+    events_received: int = 0
+    telemetry_seq_gaps: int = 0
+    open_failures: int = 0
+    disconnects: int = 0
+    reconnects: int = 0
+    controller_resets: int = 0
+    arm_requests: int = 0
+    estops_sent: int = 0
+    # Accumulated from the controller's wrapping u16 counters in telemetry.
+    controller_crc_errors: int = 0
+    controller_seq_gaps: int = 0
+    controller_rejected: int = 0
+
+
+class MotorLink:
+    def __init__(
+        self,
+        config: LinkConfig,
+        clock: Callable[[], int] = time.monotonic_ns,
+        opener: Callable[..., Any] = serial.serial_for_url,
+    ) -> None:
+        self.config = config
+        self.stats = LinkStats()
+        self.events: deque[tuple[int, Event]] = deque(maxlen=64)
+        self._clock = clock
+        self._opener = opener
+        self._port: PortIO | None = None
+        self._closed = False
+        self._ever_connected = False
+        self._last_open_error = ""
+        self._backoff_ns = config.reconnect_min_ms * MS
+        self._next_attempt_ns = 0
+        self._decoder = StreamDecoder()
+        self._seq = 0
+        self._sent_ns = [0] * 256
+        self._acked_seq: int | None = None
+        self._flush_hold_until_ns = 0
+        self._rx_seq: int | None = None
+        self._uptime_ms: int | None = None
+        self._counters: tuple[int, int, int] | None = None
+        self._telemetry: Telemetry | None = None
+        self._telemetry_ns: int | None = None
+        self._handshake = False
+        self._arm_sent_ns = 0
+
+    # -- lifetime ------------------------------------------------------------------------------------
+    def open(self) -> "MotorLink":
+        """The first connection must succeed; later losses are retried from send() and poll()."""
+        if not self._try_open(self._clock()):
+            raise LinkError(f"cannot open serial port {self.config.url!r}: {self._last_open_error}")
+        return self
+
+    def close(self) -> None:
+        self._closed = True
+        self._release_port()
+
+    def __enter__(self) -> "MotorLink":
+        return self.open()
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    # -- state ---------------------------------------------------------------------------------------
+    @property
+    def connected(self) -> bool:
+        return self._port is not None
+
+    @property
+    def healthy(self) -> bool:
+        """Connected, and telemetry arrived within telemetry_timeout_ms."""
+        return (
+            self._port is not None
+            and self._telemetry_ns is not None
+            and self._clock() - self._telemetry_ns <= self.config.telemetry_timeout_ms * MS
+        )
+
+    @property
+    def telemetry(self) -> Telemetry | None:
+        return self._telemetry
+
+    @property
+    def controller_state(self) -> ControllerState | None:
+        return None if self._telemetry is None else ControllerState(self._telemetry.state)
+
+    @property
+    def last_sent_seq(self) -> int:
+        """Sequence number of the newest frame handed to the port."""
+        return (self._seq - 1) & 0xFF
+
+    @property
+    def arming(self) -> bool:
+        return self._handshake
+
+    @property
+    def needs_arm(self) -> bool:
+        """The controller answers but will not drive until someone calls arm()."""
+        return self.healthy and not self._handshake and self.controller_state in _NOT_DRIVING
+
+    @property
+    def decode_stats(self) -> DecodeStats:
+        return self._decoder.stats
+
+    def counters(self) -> dict[str, int]:
+        return {**asdict(self.stats), **{f"rx_{k}": v for k, v in asdict(self._decoder.stats).items()}}
+
+    # -- commands ------------------------------------------------------------------------------------
+    def send(self, command: DriveCommand) -> DriveCommand | None:
+        """Clip, quantise and send one DRIVE. Returns what went on the wire, or None if nothing did."""
+        c = self.config
+        steer = min(c.max_steer_deg, max(-c.max_steer_deg, command.steer_deg))
+        speed = min(c.max_speed_mps, max(-c.max_speed_mps, command.speed_mps))
+        ttl = min(MAX_TTL_MS, max(1, command.ttl_ms))
+        if (steer, speed, ttl) != (command.steer_deg, command.speed_mps, command.ttl_ms):
+            self.stats.commands_clipped += 1
+        drive = Drive(round(steer * 100), round(speed * 1000), ttl)
+        if not self._write(drive):
+            return None
+        self.stats.commands_sent += 1
+        return DriveCommand(drive.steer_cdeg / 100, drive.speed_mm_s / 1000, drive.ttl_ms)
+
+    def arm(self) -> None:
+        """Start the arm handshake: ARM now, resent until telemetry shows ARMED.
+
+        The caller must keep streaming DRIVE: the controller drives only after 0.5 s of valid stream.
+        """
+        self._handshake = True
+        self._send_arm(self._clock())
+
+    def safe_stop(self, reason: EstopReason = EstopReason.SUPERVISOR) -> bool:
+        """ESTOP: the controller zeroes its outputs and latches FAILSAFE until the next arm()."""
+        self._handshake = False
+        sent = self._write(Estop(reason))
+        self.stats.estops_sent += sent
+        return sent
+
+    def disarm(self) -> bool:
+        self._handshake = False
+        return self._write(Disarm())
+
+    def _send_arm(self, now_ns: int) -> None:
+        self._arm_sent_ns = now_ns
+        self.stats.arm_requests += 1
+        self._write(Arm())
+
+    # -- receiving -----------------------------------------------------------------------------------
+    def poll(self) -> Telemetry | None:
+        """Read what has arrived without blocking; returns the newest telemetry in it, if any."""
+        now = self._clock()
+        if not self._ensure_port(now):
+            return None
+        try:
+            data = self._port.read_available()
+        except (serial.SerialException, OSError):
+            self._lose_port(now)
+            return None
+        latest = None
+        for packet in self._decoder.feed(data):
+            telemetry = self._on_packet(packet, now)
+            latest = telemetry or latest
+        if (
+            self._handshake
+            and self.controller_state in (None, *_NOT_DRIVING)
+            and now - self._arm_sent_ns >= self.config.arm_retry_ms * MS
+        ):
+            self._send_arm(now)
+        return latest
+
+    def _on_packet(self, packet: Packet, now_ns: int) -> Telemetry | None:
+        if self._rx_seq is not None:
+            ahead = (packet.seq - self._rx_seq) & 0xFF
+            if 1 < ahead < 128:
+                self.stats.telemetry_seq_gaps += ahead - 1
+        self._rx_seq = packet.seq
+        message = packet.message
+        if isinstance(message, Event):
+            self.stats.events_received += 1
+            self.events.append((now_ns, message))
+            self._note_uptime(message.uptime_ms)
+            return None
+        if not isinstance(message, Telemetry):
+            return None
+        self._note_uptime(message.uptime_ms)
+        self.stats.telemetry_received += 1
+        self._accumulate_counters(message)
+        was = self.controller_state
+        self._telemetry = message
+        self._telemetry_ns = now_ns
+        self._acked_seq = message.last_seq
+        state = ControllerState(message.state)
+        if state is ControllerState.ARMED:
+            self._handshake = False
+        elif was is ControllerState.ARMED and state in _NOT_DRIVING:
+            # The controller tripped; re-arming is the caller's decision, not the link's.
+            self._handshake = False
+        return message
+
+    def _note_uptime(self, uptime_ms: int) -> None:
+        # A drop in uptime is a reboot; a drop of more than half the u32 range is its wrap-around.
+        if self._uptime_ms is not None and 0 < self._uptime_ms - uptime_ms < 2**31:
+            self.stats.controller_resets += 1
+            self._counters = None
+            self._acked_seq = None
+            self._handshake = False
+            self._telemetry = None
+        self._uptime_ms = uptime_ms
+
+    def _accumulate_counters(self, t: Telemetry) -> None:
+        now = (t.crc_errors, t.seq_gaps, t.rejected)
+        before = self._counters or (0, 0, 0)
+        self.stats.controller_crc_errors += (now[0] - before[0]) & 0xFFFF
+        self.stats.controller_seq_gaps += (now[1] - before[1]) & 0xFFFF
+        self.stats.controller_rejected += (now[2] - before[2]) & 0xFFFF
+        self._counters = now
+
+    # -- the port ------------------------------------------------------------------------------------
+    def _write(self, message: Message) -> bool:
+        now = self._clock()
+        if not self._ensure_port(now):
+            return False
+        self._flush_if_stale(now)
+        # The leading 0x00 ends any partial frame that an aborted write left on the wire.
+        frame = b"\x00" + encode_frame(message, self._seq)
+        self._sent_ns[self._seq] = now
+        self._seq = (self._seq + 1) & 0xFF
+        try:
+            self._port.write(frame)
+        except serial.SerialTimeoutException:
+            self.stats.write_timeouts += 1
+            self._flush_output()
+            return False
+        except (serial.SerialException, OSError):
+            self._lose_port(now)
+            return False
+        self.stats.frames_sent += 1
+        self.stats.bytes_written += len(frame)
+        return True
+
+    def _flush_if_stale(self, now_ns: int) -> None:
+        """Commands the controller has not acknowledged within ack_timeout are dropped, not queued."""
+        if self._acked_seq is None or now_ns < self._flush_hold_until_ns:
+            return
+        oldest = (self._acked_seq + 1) & 0xFF
+        in_flight = (self._seq - oldest) & 0xFF
+        if 0 < in_flight < 128 and now_ns - self._sent_ns[oldest] > self.config.ack_timeout_ms * MS:
+            self._flush_output()
+            self._flush_hold_until_ns = now_ns + self.config.ack_timeout_ms * MS
+
+    def _flush_output(self) -> None:
+        self.stats.stale_flushes += 1
+        try:
+            self._port.discard_output()
+        except (serial.SerialException, OSError):
+            self._lose_port(self._clock())
+
+    def _ensure_port(self, now_ns: int) -> bool:
+        if self._port is not None:
+            return True
+        if self._closed:
+            raise LinkClosed(f"link to {self.config.url!r} used after close()")
+        return now_ns >= self._next_attempt_ns and self._try_open(now_ns)
+
+    def _try_open(self, now_ns: int) -> bool:
+        c = self.config
+        try:
+            port = self._opener(c.url, baudrate=c.baud, timeout=0, write_timeout=c.write_timeout_ms / 1000)
+            port.reset_input_buffer()  # telemetry from before this connection is stale
+        except (serial.SerialException, OSError, ValueError) as exc:
+            self.stats.open_failures += 1
+            self._last_open_error = str(exc)
+            self._next_attempt_ns = now_ns + self._backoff_ns
+            self._backoff_ns = min(self._backoff_ns * 2, c.reconnect_max_ms * MS)
+            return False
+        self._port = PortIO(port, c.write_timeout_ms / 1000)
+        self._backoff_ns = c.reconnect_min_ms * MS
+        self._decoder.reset()
+        self._acked_seq = None
+        self._rx_seq = None
+        if self._ever_connected:
+            self.stats.reconnects += 1
+        self._ever_connected = True
+        return True
+
+    def _lose_port(self, now_ns: int) -> None:
+        self.stats.disconnects += 1
+        self._release_port()
+        self._handshake = False
+        self._next_attempt_ns = now_ns + self._backoff_ns
+
+    def _release_port(self) -> None:
+        if self._port is not None:
+            with contextlib.suppress(serial.SerialException, OSError):
+                self._port.close()
+        self._port = None

@@ -1,0 +1,61 @@
+"""Non-blocking reads and bounded writes on an open pyserial port.
+
+On POSIX ports both go to the raw file descriptor, which halves their cost: pyserial's write() waits
+in select() after every write, even a complete one, and its read() selects before reading. A read
+asks FIONREAD first: with VMIN=0 a tty read returns nothing both when the port is empty and when the
+device is gone, but FIONREAD on a hung-up tty (USB unplug, pty closed) fails with EIO.
+Other URL handlers (loop://, socket://) go through pyserial.
+"""
+
+import contextlib
+import fcntl
+import os
+import select
+import struct
+import termios
+import time
+from typing import Any
+
+import serial
+
+_FIONREAD_ARG = struct.pack("I", 0)
+
+
+class PortIO:
+    def __init__(self, port: Any, write_timeout_s: float) -> None:
+        self.port = port
+        self.write_timeout_s = write_timeout_s
+        fd = getattr(port, "fd", None)
+        self._fd: int | None = fd if isinstance(fd, int) else None
+
+    def read_available(self) -> bytes:
+        """What has arrived, without waiting. Raises SerialException or OSError if the device is gone."""
+        if self._fd is None:
+            return self.port.read(4096)
+        waiting = struct.unpack("I", fcntl.ioctl(self._fd, termios.FIONREAD, _FIONREAD_ARG))[0]
+        return os.read(self._fd, waiting) if waiting else b""
+
+    def write(self, frame: bytes) -> None:
+        """Write all of frame within write_timeout_s, or raise SerialTimeoutException."""
+        if self._fd is None:
+            self.port.write(frame)
+            return
+        view = memoryview(frame)
+        deadline: float | None = None
+        while view:
+            with contextlib.suppress(BlockingIOError):
+                view = view[os.write(self._fd, view) :]
+            if not view:
+                return
+            deadline = deadline or time.monotonic() + self.write_timeout_s
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([], [self._fd], [], left)[1]:
+                raise serial.SerialTimeoutException(
+                    f"write timeout after {self.write_timeout_s * 1e3:.1f} ms"
+                )
+
+    def discard_output(self) -> None:
+        self.port.reset_output_buffer()
+
+    def close(self) -> None:
+        self.port.close()

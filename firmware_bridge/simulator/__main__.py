@@ -1,0 +1,20 @@
+"""`python -m firmware_bridge.simulator` is `navrun sim-controller`, for spawning without the CLI."""
+
+import argparse
+import sys
+
+from firmware_bridge.simulator import command
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(prog="navrun sim-controller", description=command.HELP)
+    command.add_arguments(parser)
+    try:
+        return command.run(parser.parse_args())
+    except ValueError as exc:  # profile and fault SPEC errors: one line, no traceback
+        print(f"navrun sim-controller: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

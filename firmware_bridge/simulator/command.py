@@ -1,0 +1,58 @@
+"""`navrun sim-controller`: the emulated motor controller on a pty, for hardware-in-the-loop runs."""
+
+import argparse
+import contextlib
+import signal
+import sys
+import tempfile
+from pathlib import Path
+from types import FrameType
+
+from firmware_bridge.faults import parse_fault_spec
+from firmware_bridge.simulator.controller import SimulatedController
+from profiles import load_profile
+
+HELP = "emulate the motor controller on a pty (prints 'PTY <path>' first)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--profile", required=True, help="platform profile whose plant to emulate")
+    parser.add_argument("--fault", default="", metavar="SPEC", help="e.g. 'flip=0.01,disconnect=2+1,reset=5'")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
+    parser.add_argument("--link", type=Path, help="where to put the pty symlink (default: a temp dir)")
+    parser.add_argument("--history", type=Path, help="write the timestamped history as JSON on exit")
+    parser.add_argument(
+        "--duration", type=float, help="exit after this many seconds (default: until SIGTERM)"
+    )
+    parser.add_argument("--epoch-ns", type=int, help="CLOCK_MONOTONIC time that fault times count from")
+
+
+def run(args: argparse.Namespace) -> int:
+    profile = load_profile(args.profile)
+    faults = parse_fault_spec(args.fault)
+    with contextlib.ExitStack() as stack:
+        if args.link is None:
+            args.link = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="navrun-sim-"))) / "tty"
+        sim = SimulatedController(profile, args.link, faults, seed=args.seed, epoch_ns=args.epoch_ns)
+        _serve(sim, args.duration, args.history)
+    return 0
+
+
+def _serve(sim: SimulatedController, duration_s: float | None, history: Path | None) -> None:
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        sim.stop()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    sim.start()
+    try:
+        print(f"PTY {sim.link_path}", flush=True)
+        sim.run(duration_s)
+    finally:
+        sim.close()
+        if history:
+            sim.history.save(history)
+    print(
+        f"sim-controller: stopped after {len(sim.history.of_kind('apply'))} applied commands", file=sys.stderr
+    )

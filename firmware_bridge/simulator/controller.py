@@ -1,0 +1,110 @@
+"""Runs the emulated firmware on a pty at 1 kHz, with the faults of a FaultSpec applied on the wire."""
+
+import random
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from firmware_bridge.faults import ByteCorruptor, DelayLine, FaultSpec
+from firmware_bridge.simulator.firmware import MS, ControllerFirmware
+from firmware_bridge.simulator.history import SimHistory
+from firmware_bridge.simulator.plants import plant_for
+from firmware_bridge.simulator.pty_port import PtyPort
+from profiles.schema import Profile
+
+TICK_NS = 1 * MS
+BOOT_DELAY_NS = 50 * MS  # after a reset the firmware ignores its port while it boots
+
+
+class SimulatedController:
+    def __init__(
+        self,
+        profile: Profile,
+        link_path: Path,
+        faults: FaultSpec | None = None,
+        seed: int = 0,
+        epoch_ns: int | None = None,
+        clock: Callable[[], int] = time.monotonic_ns,
+    ) -> None:
+        self.faults = faults or FaultSpec()
+        self.clock = clock
+        self.epoch_ns = clock() if epoch_ns is None else epoch_ns
+        self.history = SimHistory()
+        self.plant = plant_for(profile.plant)
+        self.port = PtyPort(link_path)
+        rng = random.Random(seed)
+        f = self.faults
+        self.rx_noise = ByteCorruptor(f.flip, f.drop, f.garbage, random.Random(rng.getrandbits(64)))
+        self.tx_noise = ByteCorruptor(f.flip, f.drop, f.garbage, random.Random(rng.getrandbits(64)))
+        self.rx_delay = DelayLine(round(f.latency_ms * MS))
+        self.tx_delay = DelayLine(round(f.latency_ms * MS))
+        self.firmware = ControllerFirmware(self.plant, self.history, self.clock())
+        self._booting_until_ns = 0
+        self._pending_resets = sorted(f.reset)
+        self._stopping = False
+        self._was_stalled = False
+
+    @property
+    def link_path(self) -> Path:
+        return self.port.link_path
+
+    def start(self) -> None:
+        self.port.open()
+
+    def stop(self) -> None:
+        self._stopping = True
+
+    def close(self) -> None:
+        self.port.close()
+
+    def run(self, duration_s: float | None = None) -> None:
+        """Tick until stop() or duration_s after the epoch; absolute deadlines, so no drift.
+
+        Like firmware polling a UART DMA buffer, input is read on the tick rather than woken by:
+        waking this process on every host write would bill the host for the wake-up.
+        """
+        next_tick = self.clock()
+        end_ns = None if duration_s is None else self.epoch_ns + round(duration_s * 1e9)
+        while not self._stopping and (end_ns is None or next_tick < end_ns):
+            self.step(self.clock())
+            next_tick += TICK_NS
+            now = self.clock()
+            if next_tick < now:
+                next_tick = now  # overran: start again from now instead of bursting
+            time.sleep((next_tick - now) / 1e9)
+
+    def step(self, now_ns: int) -> None:
+        t_s = (now_ns - self.epoch_ns) / 1e9
+        self._apply_schedule(now_ns, t_s)
+        if self.port.is_open and not self._stalled(now_ns):
+            self.rx_delay.push(now_ns, self.rx_noise.apply(self.port.read_available()))
+        incoming = self.rx_delay.pop_ready(now_ns)
+        if now_ns >= self._booting_until_ns:
+            self.firmware.feed(incoming, now_ns)
+            self.tx_delay.push(now_ns, self.tx_noise.apply(self.firmware.tick(now_ns)))
+        self.port.write(self.tx_delay.pop_ready(now_ns))
+
+    def _stalled(self, now_ns: int) -> bool:
+        t_s = (now_ns - self.epoch_ns) / 1e9
+        return any(window.contains(t_s) for window in self.faults.stall)
+
+    def _apply_schedule(self, now_ns: int, t_s: float) -> None:
+        unplugged = any(window.contains(t_s) for window in self.faults.disconnect)
+        if unplugged and self.port.is_open:
+            self.port.close()
+            self.rx_delay.clear()
+            self.tx_delay.clear()
+            self.history.record("fault", now_ns, fault="disconnect")
+        elif not unplugged and not self.port.is_open:
+            self.port.open()
+            self.history.record("fault", now_ns, fault="reconnect")
+        if self._pending_resets and t_s >= self._pending_resets[0]:
+            self._pending_resets.pop(0)
+            self.firmware.power_off(now_ns)
+            self.history.record("fault", now_ns, fault="reset")
+            self._booting_until_ns = now_ns + BOOT_DELAY_NS
+            self.firmware = ControllerFirmware(self.plant, self.history, now_ns + BOOT_DELAY_NS)
+        stalled = self._stalled(now_ns)
+        if stalled != self._was_stalled:
+            self.history.record("fault", now_ns, fault="stall" if stalled else "stall_end")
+            self._was_stalled = stalled

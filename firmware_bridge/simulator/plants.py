@@ -1,0 +1,128 @@
+"""Plant models the simulated controller drives. Steering follows ROS REP 103: positive turns left."""
+
+import math
+from typing import Protocol
+
+from profiles.schema import StepperHandlebarPlant, UnicyclePlant
+
+
+def _approach(value: float, target: float, max_step: float) -> float:
+    return target if abs(target - value) <= max_step else value + math.copysign(max_step, target - value)
+
+
+class Plant(Protocol):
+    def step(self, steer_target_deg: float, speed_target_mps: float, dt_s: float) -> None: ...
+
+    @property
+    def steer_deg(self) -> float: ...
+
+    @property
+    def speed_mps(self) -> float: ...
+
+    @property
+    def encoder_counts(self) -> tuple[int, int]: ...
+
+
+class _Wheels:
+    """Differential encoder counts from forward speed and yaw rate."""
+
+    def __init__(self, circumference_m: float, counts_per_rev: int, track_m: float) -> None:
+        self._counts_per_m = counts_per_rev / circumference_m
+        self._half_track = track_m / 2
+        self.left = 0.0
+        self.right = 0.0
+
+    def advance(self, speed_mps: float, yaw_rate_dps: float, dt_s: float) -> None:
+        differential = math.radians(yaw_rate_dps) * self._half_track
+        self.left += (speed_mps - differential) * dt_s * self._counts_per_m
+        self.right += (speed_mps + differential) * dt_s * self._counts_per_m
+
+    @property
+    def counts(self) -> tuple[int, int]:
+        return int(self.left), int(self.right)
+
+
+def _track_speed(speed: float, target: float, accel: float, brake: float, dt_s: float) -> float:
+    slowing = abs(target) < abs(speed) or target * speed < 0
+    return _approach(speed, target, (brake if slowing else accel) * dt_s)
+
+
+class StepperHandlebar:
+    """A stepper through a ball screw sets the handlebar angle; yaw has the paper's measured shape."""
+
+    def __init__(self, config: StepperHandlebarPlant) -> None:
+        self.config = config
+        self._steps = 0.0
+        self._speed = 0.0
+        self.yaw_deg = 0.0
+        self._wheels = _Wheels(config.wheel_circumference_m, config.counts_per_rev, config.track_m)
+
+    def yaw_rate_dps(self, handlebar_deg: float, speed_mps: float) -> float:
+        c = self.config
+        past_deadband = max(0.0, min(abs(handlebar_deg), c.linear_limit_deg) - c.deadband_deg)
+        beyond_linear = max(0.0, abs(handlebar_deg) - c.linear_limit_deg)
+        magnitude = c.yaw_gain_dps_per_deg * (past_deadband + c.saturated_gain_ratio * beyond_linear)
+        return math.copysign(magnitude, handlebar_deg) * speed_mps / c.nominal_speed_mps
+
+    def step(self, steer_target_deg: float, speed_target_mps: float, dt_s: float) -> None:
+        c = self.config
+        target_deg = max(-c.travel_deg, min(c.travel_deg, steer_target_deg))
+        # The driver emits whole steps, so the handlebar lands on the step grid.
+        target_steps = round(target_deg * c.steps_per_deg)
+        self._steps = _approach(self._steps, target_steps, c.max_step_rate_hz * dt_s)
+        self._speed = _track_speed(self._speed, speed_target_mps, c.max_accel_mps2, c.brake_decel_mps2, dt_s)
+        yaw_rate = self.yaw_rate_dps(self.steer_deg, self._speed)
+        self.yaw_deg += yaw_rate * dt_s
+        self._wheels.advance(self._speed, yaw_rate, dt_s)
+
+    @property
+    def steer_deg(self) -> float:
+        return self._steps / self.config.steps_per_deg
+
+    @property
+    def speed_mps(self) -> float:
+        return self._speed
+
+    @property
+    def encoder_counts(self) -> tuple[int, int]:
+        return self._wheels.counts
+
+
+class Unicycle:
+    """Turns a commanded heading offset into a yaw rate, limited in rate and acceleration."""
+
+    def __init__(self, config: UnicyclePlant) -> None:
+        self.config = config
+        self._yaw_rate = 0.0
+        self._speed = 0.0
+        self.yaw_deg = 0.0
+        self._wheels = _Wheels(config.wheel_circumference_m, config.counts_per_rev, config.track_m)
+
+    def step(self, steer_target_deg: float, speed_target_mps: float, dt_s: float) -> None:
+        c = self.config
+        rate_target = max(
+            -c.max_yaw_rate_dps, min(c.max_yaw_rate_dps, c.heading_gain_per_s * steer_target_deg)
+        )
+        self._yaw_rate = _approach(self._yaw_rate, rate_target, c.max_yaw_accel_dps2 * dt_s)
+        self._speed = _track_speed(self._speed, speed_target_mps, c.max_accel_mps2, c.brake_decel_mps2, dt_s)
+        self.yaw_deg += self._yaw_rate * dt_s
+        self._wheels.advance(self._speed, self._yaw_rate, dt_s)
+
+    @property
+    def steer_deg(self) -> float:
+        """The heading offset the current yaw rate realises."""
+        return self._yaw_rate / self.config.heading_gain_per_s
+
+    @property
+    def speed_mps(self) -> float:
+        return self._speed
+
+    @property
+    def encoder_counts(self) -> tuple[int, int]:
+        return self._wheels.counts
+
+
+def plant_for(config: StepperHandlebarPlant | UnicyclePlant) -> Plant:
+    if isinstance(config, StepperHandlebarPlant):
+        return StepperHandlebar(config)
+    return Unicycle(config)

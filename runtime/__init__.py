@@ -1,0 +1,1 @@
+"""The on-robot process. It never imports torch or export."""
