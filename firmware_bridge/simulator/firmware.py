@@ -2,7 +2,7 @@
 
 Safety rules it implements:
 - DRIVE is acted on only while ARMED; each expires ttl_ms after it arrives, and 200 ms after the last
-  valid DRIVE at the latest. Expiry zeroes the outputs and latches FAILSAFE.
+  valid DRIVE at the latest. Expiry, in ARMING or ARMED, zeroes the outputs and latches FAILSAFE.
 - Leaving DISARMED or FAILSAFE takes ARM and then at least 0.5 s of valid DRIVE stream.
 """
 
@@ -93,6 +93,7 @@ class ControllerFirmware:
         if self.state in (ControllerState.DISARMED, ControllerState.FAILSAFE):
             self._stream_start_ns = None
             self._last_valid_ns = now_ns
+            self._expires_ns = now_ns + WATCHDOG_NS
             self._set_state(ControllerState.ARMING, StopReason.NONE, now_ns)
 
     def _drive(self, drive: Drive, seq: int, now_ns: int) -> None:
@@ -132,12 +133,10 @@ class ControllerFirmware:
     # -- time ----------------------------------------------------------------------------------------
     def tick(self, now_ns: int) -> bytes:
         """Advance to now_ns; returns the bytes to transmit (events and telemetry that fell due)."""
-        if self.state is ControllerState.ARMED and now_ns >= self._expires_ns:
+        if self.state in (ControllerState.ARMING, ControllerState.ARMED) and now_ns >= self._expires_ns:
             capped = self._expires_ns - self._last_valid_ns >= WATCHDOG_NS
             reason = StopReason.WATCHDOG if capped else StopReason.TTL_EXPIRED
             self._stop(reason, now_ns, ControllerState.FAILSAFE)
-        elif self.state is ControllerState.ARMING and now_ns - self._last_valid_ns >= WATCHDOG_NS:
-            self._stop(StopReason.WATCHDOG, now_ns, ControllerState.FAILSAFE)
         dt_s = max(0, now_ns - self._last_tick_ns) / 1e9
         self._last_tick_ns = now_ns
         self.plant.step(*self._target, dt_s)

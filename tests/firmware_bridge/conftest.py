@@ -1,0 +1,49 @@
+import pytest
+
+from firmware_bridge.simulator.firmware import ControllerFirmware
+from firmware_bridge.simulator.history import SimHistory
+from firmware_bridge.simulator.plants import plant_for
+from profiles import load_profile
+
+MS = 1_000_000
+
+
+class FirmwareHarness:
+    """Drives the pure firmware with an explicit clock and a host-side sequence counter."""
+
+    def __init__(self, profile_name: str = "scooter") -> None:
+        self.profile = load_profile(profile_name)
+        self.history = SimHistory()
+        self.now = 1_000 * MS
+        self.fw = ControllerFirmware(plant_for(self.profile.plant), self.history, self.now)
+        self.seq = 0
+        self.out = bytearray()
+
+    def send(self, message, seq: int | None = None) -> None:
+        from firmware_bridge.protocol import encode_frame
+
+        if seq is None:
+            seq, self.seq = self.seq, (self.seq + 1) & 0xFF
+        self.fw.feed(encode_frame(message, seq), self.now)
+
+    def advance(self, ms: float, step_ms: float = 1.0) -> None:
+        end = self.now + round(ms * MS)
+        while self.now < end:
+            self.now = min(end, self.now + round(step_ms * MS))
+            self.out += self.fw.tick(self.now)
+
+    def stream(self, drive, ms: float, period_ms: float) -> None:
+        """Send `drive` every period_ms for ms, ticking the firmware at 1 kHz in between."""
+        elapsed = 0.0
+        while elapsed < ms:
+            self.send(drive)
+            self.advance(period_ms)
+            elapsed += period_ms
+
+    def applies(self):
+        return self.history.of_kind("apply")
+
+
+@pytest.fixture
+def harness() -> FirmwareHarness:
+    return FirmwareHarness()

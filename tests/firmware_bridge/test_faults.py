@@ -1,0 +1,104 @@
+import random
+
+import pytest
+
+from firmware_bridge.errors import FaultSpecError
+from firmware_bridge.faults import ByteCorruptor, DelayLine, FaultSpec, Window, format_fault_spec, parse_fault_spec
+
+ISSUE_SPEC = "flip=0.01,drop=0.01,garbage=0.01,disconnect=2+1,reset=5,host_stall=7+1"
+
+
+def test_parses_every_key():
+    spec = parse_fault_spec(ISSUE_SPEC + ",latency=5,stall=3+0.5")
+    assert spec == FaultSpec(
+        flip=0.01,
+        drop=0.01,
+        garbage=0.01,
+        latency_ms=5.0,
+        disconnect=(Window(2.0, 1.0),),
+        reset=(5.0,),
+        stall=(Window(3.0, 0.5),),
+        host_stall=(Window(7.0, 1.0),),
+    )
+
+
+def test_windows_and_resets_may_repeat():
+    spec = parse_fault_spec("disconnect=1+1,disconnect=4+0.5,reset=2,reset=6")
+    assert [w.start_s for w in spec.disconnect] == [1.0, 4.0]
+    assert spec.reset == (2.0, 6.0)
+
+
+def test_empty_spec_is_no_faults():
+    assert parse_fault_spec("") == FaultSpec()
+    assert not FaultSpec().corrupts_bytes
+
+
+def test_format_round_trips():
+    spec = parse_fault_spec(ISSUE_SPEC + ",latency=2.5,stall=1+2")
+    assert parse_fault_spec(format_fault_spec(spec)) == spec
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ("flp=0.1", "did you mean 'flip'"),
+        ("flip", "not key=value"),
+        ("flip=2", "probability must be in 0..1"),
+        ("drop=-0.1", ">= 0"),
+        ("drop=nan", "finite"),
+        ("flip=abc", "not a number"),
+        ("disconnect=2", r"expected T\+D"),
+        ("stall=1+0", "duration must be positive"),
+        ("flip=0.1,flip=0.2", "given twice"),
+        ("bogus=1", "valid keys"),
+    ],
+)
+def test_bad_specs_give_one_clear_line(spec, message):
+    with pytest.raises(FaultSpecError, match=message) as info:
+        parse_fault_spec(spec)
+    assert "\n" not in str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+def test_window_contains_is_half_open():
+    w = Window(2.0, 1.0)
+    assert not w.contains(1.999) and w.contains(2.0) and w.contains(2.999) and not w.contains(3.0)
+
+
+def test_corruptor_rates_are_close_to_the_spec():
+    noise = ByteCorruptor(flip=0.05, drop=0.05, garbage=0.0, rng=random.Random(1))
+    data = bytes(range(1, 256)) * 200
+    out = noise.apply(data)
+    n = len(data)
+    assert 0.04 * n < noise.counts["dropped"] < 0.06 * n
+    assert 0.04 * n < noise.counts["flipped"] < 0.06 * n
+    assert len(out) == n - noise.counts["dropped"]
+
+
+def test_garbage_follows_delimiters():
+    noise = ByteCorruptor(flip=0.0, drop=0.0, garbage=1.0, rng=random.Random(2))
+    out = noise.apply(b"\x01\x00\x02\x00")
+    assert noise.counts["garbage_bursts"] == 2
+    assert out.startswith(b"\x01\x00") and len(out) > 4
+
+
+def test_corruptor_is_deterministic_per_seed():
+    def run(seed):
+        return ByteCorruptor(0.1, 0.1, 0.1, random.Random(seed)).apply(bytes(range(256)) * 4)
+
+    assert run(7) == run(7) != run(8)
+
+
+def test_delay_line_holds_bytes_in_order():
+    line = DelayLine(delay_ns=10)
+    line.push(0, b"ab")
+    line.push(5, b"cd")
+    assert line.pop_ready(9) == b""
+    assert line.pop_ready(10) == b"ab"
+    assert line.pop_ready(20) == b"cd"
+
+
+def test_zero_delay_passes_straight_through():
+    line = DelayLine(delay_ns=0)
+    line.push(3, b"x")
+    assert line.pop_ready(3) == b"x"

@@ -1,0 +1,62 @@
+import pytest
+
+from firmware_bridge.simulator.plants import StepperHandlebar, Unicycle, plant_for
+from profiles import load_profile
+
+
+@pytest.fixture
+def scooter() -> StepperHandlebar:
+    plant = plant_for(load_profile("scooter").plant)
+    assert isinstance(plant, StepperHandlebar)
+    return plant
+
+
+def test_scooter_yaw_has_the_measured_shape(scooter):
+    v = scooter.config.nominal_speed_mps
+    rate = {angle: scooter.yaw_rate_dps(angle, v) for angle in (0.5, 1.0, 2.0, 3.0, 4.0, 5.0)}
+    assert rate[0.5] == rate[1.0] == 0.0  # no turning within +-1 degree
+    assert rate[3.0] - rate[2.0] == pytest.approx(rate[4.0] - rate[3.0])  # proportional up to 4
+    assert 0 < rate[5.0] - rate[4.0] < rate[4.0] - rate[3.0]  # flattening beyond
+    assert scooter.yaw_rate_dps(-3.0, v) == -rate[3.0]  # symmetric; positive turns left
+
+
+def test_scooter_yaw_scales_with_speed(scooter):
+    assert scooter.yaw_rate_dps(3.0, 0.0) == 0.0
+    assert scooter.yaw_rate_dps(3.0, 3.0) == pytest.approx(2 * scooter.yaw_rate_dps(3.0, 1.5))
+
+
+def test_stepper_is_rate_limited_and_stays_within_travel(scooter):
+    c = scooter.config
+    scooter.step(5.0, 0.0, 0.1)
+    assert scooter.steer_deg == pytest.approx(c.max_step_rate_hz * 0.1 / c.steps_per_deg)
+    for _ in range(100):
+        scooter.step(30.0, 0.0, 0.01)
+    assert scooter.steer_deg == c.travel_deg
+
+
+def test_stepper_lands_on_whole_steps(scooter):
+    for _ in range(100):
+        scooter.step(1.23456, 0.0, 0.01)
+    assert scooter.steer_deg * scooter.config.steps_per_deg == pytest.approx(round(1.23456 * 400))
+
+
+def test_speed_ramps_at_accel_and_brakes_at_decel(scooter):
+    c = scooter.config
+    scooter.step(0.0, 1.5, 0.5)
+    assert scooter.speed_mps == pytest.approx(c.max_accel_mps2 * 0.5)
+    scooter.step(0.0, 0.0, 0.1)
+    assert scooter.speed_mps == pytest.approx(c.max_accel_mps2 * 0.5 - c.brake_decel_mps2 * 0.1)
+
+
+def test_unicycle_turns_toward_the_heading_within_limits():
+    plant = plant_for(load_profile("spherical").plant)
+    assert isinstance(plant, Unicycle)
+    c = plant.config
+    plant.step(90.0, 0.5, 0.1)
+    assert plant._yaw_rate == pytest.approx(c.max_yaw_accel_dps2 * 0.1)  # acceleration-limited
+    for _ in range(200):
+        plant.step(90.0, 0.5, 0.01)
+    assert plant._yaw_rate == c.max_yaw_rate_dps  # rate-limited
+    assert plant.yaw_deg > 0  # positive heading offset turns left (counter-clockwise)
+    left, right = plant.encoder_counts
+    assert right > left
