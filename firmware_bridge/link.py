@@ -357,8 +357,7 @@ class MotorLink:
         except (serial.SerialException, OSError, ValueError) as exc:
             self.stats.open_failures += 1
             self._last_open_error = str(exc)
-            self._next_attempt_ns = now_ns + self._backoff_ns
-            self._backoff_ns = min(self._backoff_ns * 2, c.reconnect_max_ms * MS)
+            self._schedule_retry(now_ns)
             return False
         self._port = PortIO(port, c.write_timeout_ms / 1000)
         self._backoff_ns = c.reconnect_min_ms * MS
@@ -374,7 +373,11 @@ class MotorLink:
         self.stats.disconnects += 1
         self._release_port()
         self._handshake = False
+        self._schedule_retry(now_ns)
+
+    def _schedule_retry(self, now_ns: int) -> None:
         self._next_attempt_ns = now_ns + self._backoff_ns
+        self._backoff_ns = min(self._backoff_ns * 2, self.config.reconnect_max_ms * MS)
 
     def _release_port(self) -> None:
         if self._port is not None:

@@ -3,7 +3,14 @@ import random
 import pytest
 
 from firmware_bridge.errors import FaultSpecError
-from firmware_bridge.faults import ByteCorruptor, DelayLine, FaultSpec, Window, format_fault_spec, parse_fault_spec
+from firmware_bridge.faults import (
+    ByteCorruptor,
+    DelayLine,
+    FaultSpec,
+    Window,
+    format_fault_spec,
+    parse_fault_spec,
+)
 
 ISSUE_SPEC = "flip=0.01,drop=0.01,garbage=0.01,disconnect=2+1,reset=5,host_stall=7+1"
 

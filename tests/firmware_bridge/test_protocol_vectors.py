@@ -1,6 +1,5 @@
 """Byte-exact vectors: the table in docs/protocol.md is the source of truth."""
 
-import re
 from dataclasses import fields
 from pathlib import Path
 

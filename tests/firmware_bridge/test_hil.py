@@ -1,0 +1,75 @@
+"""Hardware-in-the-loop: a real MotorLink against the simulated controller process over a real pty."""
+
+import pytest
+
+from firmware_bridge.faults import parse_fault_spec
+from firmware_bridge.hil import STOP_LATENCY_LIMIT_MS, run_hil
+
+
+def hil(profile: str, spec: str, duration: float, seed: int = 0) -> dict:
+    report = run_hil(profile, parse_fault_spec(spec), duration, seed)
+    failed = [name for name, ok in report["checks"].items() if not ok]
+    assert report["ok"], f"failed checks {failed}: {report}"
+    assert report["forged_commands"] == 0
+    assert all(t["latency_ms"] <= STOP_LATENCY_LIMIT_MS for t in report["stop_trials"])
+    return report
+
+
+@pytest.mark.parametrize("profile", ["spherical", "scooter"])
+def test_clean_link_drives(profile):
+    report = hil(profile, "", 2.0)
+    assert report["commands_applied"] > 0
+    assert report["failsafe_trips"] == 0
+    assert report["crc_errors"] == 0
+    # Only the 0.5 s arming stream and the ticks before the first telemetry are not acted on.
+    assert report["commands_sent"] - report["commands_applied"] <= report["rate_hz"] * 0.5 + 3
+
+
+def test_reconnects_after_a_disconnect():
+    report = hil("scooter", "disconnect=1+0.5", 3.5)
+    assert report["reconnects"] >= 1
+    assert report["failsafe_trips"] >= 1  # the controller stopped while unplugged
+    assert report["checks"]["drove_after_last_fault"]
+
+
+def test_rearms_after_a_controller_reset():
+    report = hil("spherical", "reset=1", 3.0)
+    assert report["controller_resets"] == 1
+    assert report["arm_calls"] >= 2
+    assert report["checks"]["drove_after_last_fault"]
+
+
+def test_host_silence_stops_the_plant_in_time():
+    report = hil("spherical", "host_stall=1.2+0.5", 3.0)
+    assert report["checks"]["host_stall_stopped_the_plant"]
+    stall_stops = [t for t in report["stop_trials"] if 1.2 <= t["t_s"] <= 1.2 + STOP_LATENCY_LIMIT_MS / 1000]
+    assert len(stall_stops) == 1
+    # The spherical TTL is 50 ms, so the stop comes well inside the 220 ms bound.
+    assert stall_stops[0]["latency_ms"] <= 50 + 20
+
+
+def test_a_stalled_controller_never_acts_on_the_backlog():
+    report = hil("spherical", "stall=1.2+0.5", 3.0)
+    assert report["failsafe_trips"] >= 1
+    assert report["stale_applies"] == 0
+    assert report["link"]["stale_flushes"] >= 1  # the host dropped commands instead of queueing them
+    assert report["checks"]["drove_after_last_fault"]
+
+
+def test_noisy_line_forges_nothing():
+    report = hil("spherical", "flip=0.01,drop=0.01,garbage=0.02", 3.0, seed=3)
+    assert report["crc_errors"] > 0
+    assert report["link"]["rx_frames"] > 0
+    assert report["commands_applied"] > 0
+
+
+def test_added_latency_within_the_ttl_is_tolerated():
+    report = hil("scooter", "latency=30", 2.5)
+    assert report["failsafe_trips"] == 0
+    assert report["commands_applied"] > 0
+
+
+def test_latency_beyond_the_ttl_fails_a_safety_check():
+    report = run_hil("spherical", parse_fault_spec("latency=80"), 2.0)
+    assert not report["checks"]["no_stale_applies"]
+    assert not report["ok"]

@@ -1,0 +1,92 @@
+"""The `navrun` console script as a user runs it."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+NAVRUN = str(Path(sys.executable).with_name("navrun"))
+
+
+def navrun(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [NAVRUN, *args], capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL
+    )
+
+
+def test_list_profiles():
+    result = navrun("--list-profiles")
+    assert result.returncode == 0
+    assert [line.split()[0] for line in result.stdout.splitlines()] == ["scooter", "spherical"]
+
+
+def test_no_command_prints_usage_and_the_commands():
+    result = navrun()
+    assert result.returncode == 2
+    for command in ("sim-controller", "hil", "bench-link"):
+        assert f"navrun {command}" in result.stderr
+
+
+def test_unknown_profile_is_one_line_and_exit_2():
+    result = navrun("hil", "--profile", "nosuch", "--duration", "1")
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        "navrun hil: unknown profile 'nosuch'; available profiles: scooter, spherical"
+    )
+
+
+def test_bad_fault_spec_is_one_line_and_exit_2():
+    result = navrun("sim-controller", "--profile", "scooter", "--fault", "flp=0.1")
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and "did you mean 'flip'" in result.stderr
+
+
+def test_sim_controller_prints_its_pty_first_and_stops_on_sigterm(tmp_path):
+    history = tmp_path / "history.json"
+    proc = subprocess.Popen(
+        [NAVRUN, "sim-controller", "--profile", "scooter", "--history", str(history)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        first = proc.stdout.readline().strip()
+        assert first.startswith("PTY ")
+        path = Path(first[4:])
+        assert path.is_symlink() and os.readlink(path).startswith("/dev/pts/")
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+    assert not path.exists()  # the link is removed with the simulator
+    assert json.loads(history.read_text())["events"][0]["kind"] == "boot"
+
+
+def test_the_issue_scenario_passes_every_safety_check(tmp_path):
+    report_path = tmp_path / "r.json"
+    result = navrun(
+        "hil",
+        "--profile",
+        "scooter",
+        "--fault",
+        "flip=0.01,drop=0.01,garbage=0.01,disconnect=2+1,reset=5,host_stall=7+1",
+        "--duration",
+        "10",
+        "--report",
+        str(report_path),
+    )
+    assert result.returncode == 0, result.stderr
+    report = json.loads(report_path.read_text())
+    assert report["forged_commands"] == 0
+    assert report["reconnects"] >= 1
+    assert report["failsafe_trips"] >= 1
+    assert report["max_stop_latency_ms"] <= 220
+    for key in ("commands_sent", "commands_applied", "crc_errors", "stop_trials", "checks"):
+        assert key in report
+
+
+def test_a_failed_safety_check_exits_1(tmp_path):
+    result = navrun("hil", "--profile", "spherical", "--fault", "latency=80", "--duration", "2", "--quiet")
+    assert result.returncode == 1
+    assert "FAILED checks: no_stale_applies" in result.stderr
