@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
             spawn_simulator(sim, Path(tmp)) as pty_path,
             MotorLink(LinkConfig.from_profile(profile, pty_path)) as link,
         ):
+            link.wait_for_controller()
             link.arm()
             for regime, pause in (("idle", time.sleep), ("busy", _spin)):
                 sends, polls = [], []

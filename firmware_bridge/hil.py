@@ -154,6 +154,7 @@ def run_hil(
             link = MotorLink(LinkConfig.from_profile(profile, url=pty_path))
             host = HostScript(profile, link, faults.host_stall, epoch_ns, progress)
             with link:
+                link.wait_for_controller()
                 host.run(duration_s)
                 link.safe_stop(EstopReason.SHUTDOWN)
         history = SimHistory.load(history_path)

@@ -7,7 +7,6 @@ with backoff from inside send()/poll(), so the process never needs a restart.
 
 import contextlib
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from types import TracebackType
@@ -15,7 +14,7 @@ from typing import Any
 
 import serial
 
-from firmware_bridge.errors import LinkClosed, LinkError
+from firmware_bridge.errors import LinkClosed, LinkError, LinkTimeout
 from firmware_bridge.port_io import PortIO
 from firmware_bridge.protocol import (
     MAX_TTL_MS,
@@ -37,6 +36,7 @@ from profiles.schema import Profile
 
 MS = 1_000_000
 _NOT_DRIVING = (ControllerState.DISARMED, ControllerState.FAILSAFE)
+_STATES = frozenset(ControllerState)
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,6 +88,7 @@ class LinkStats:
     telemetry_received: int = 0
     events_received: int = 0
     telemetry_seq_gaps: int = 0
+    invalid_states: int = 0
     open_failures: int = 0
     disconnects: int = 0
     reconnects: int = 0
@@ -109,7 +110,6 @@ class MotorLink:
     ) -> None:
         self.config = config
         self.stats = LinkStats()
-        self.events: deque[tuple[int, Event]] = deque(maxlen=64)
         self._clock = clock
         self._opener = opener
         self._port: PortIO | None = None
@@ -193,6 +193,20 @@ class MotorLink:
     def counters(self) -> dict[str, int]:
         return {**asdict(self.stats), **{f"rx_{k}": v for k, v in asdict(self._decoder.stats).items()}}
 
+    def wait_for_controller(self, timeout_s: float = 1.0) -> Telemetry:
+        """Block until the first telemetry, for start-up only; raises LinkTimeout naming likely causes."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self.poll()
+            if self.healthy and self._telemetry is not None:
+                return self._telemetry
+            if time.monotonic() > deadline:
+                raise LinkTimeout(
+                    f"no telemetry from a controller on {self.config.url!r} within {timeout_s:g} s "
+                    f"(wrong port, baud {self.config.baud}, or firmware not speaking protocol v1?)"
+                )
+            time.sleep(0.002)
+
     # -- commands ------------------------------------------------------------------------------------
     def send(self, command: DriveCommand) -> DriveCommand | None:
         """Clip, quantise and send one DRIVE. Returns what went on the wire, or None if nothing did."""
@@ -256,43 +270,44 @@ class MotorLink:
         return latest
 
     def _on_packet(self, packet: Packet, now_ns: int) -> Telemetry | None:
+        message = packet.message
+        if not isinstance(message, Telemetry | Event):
+            return None  # host-to-controller messages, e.g. our own on loop://
+        if message.state not in _STATES:
+            self.stats.invalid_states += 1  # a well-formed frame from firmware newer than this host
+            return None
+        if self._note_uptime(message.uptime_ms):
+            self._rx_seq = None  # its sequence counter restarted with it
         if self._rx_seq is not None:
             ahead = (packet.seq - self._rx_seq) & 0xFF
             if 1 < ahead < 128:
                 self.stats.telemetry_seq_gaps += ahead - 1
         self._rx_seq = packet.seq
-        message = packet.message
         if isinstance(message, Event):
             self.stats.events_received += 1
-            self.events.append((now_ns, message))
-            self._note_uptime(message.uptime_ms)
             return None
-        if not isinstance(message, Telemetry):
-            return None
-        self._note_uptime(message.uptime_ms)
         self.stats.telemetry_received += 1
         self._accumulate_counters(message)
-        was = self.controller_state
         self._telemetry = message
         self._telemetry_ns = now_ns
         self._acked_seq = message.last_seq
-        state = ControllerState(message.state)
-        if state is ControllerState.ARMED:
-            self._handshake = False
-        elif was is ControllerState.ARMED and state in _NOT_DRIVING:
-            # The controller tripped; re-arming is the caller's decision, not the link's.
+        if message.state == ControllerState.ARMED:
+            # Handshake done. If the controller trips later, re-arming is the caller's decision.
             self._handshake = False
         return message
 
-    def _note_uptime(self, uptime_ms: int) -> None:
-        # A drop in uptime is a reboot; a drop of more than half the u32 range is its wrap-around.
-        if self._uptime_ms is not None and 0 < self._uptime_ms - uptime_ms < 2**31:
+    def _note_uptime(self, uptime_ms: int) -> bool:
+        """True when uptime fell: the controller rebooted (a fall of over 2**31 is the u32 wrap)."""
+        rebooted = self._uptime_ms is not None and 0 < self._uptime_ms - uptime_ms < 2**31
+        if rebooted:
             self.stats.controller_resets += 1
             self._counters = None
             self._acked_seq = None
             self._handshake = False
             self._telemetry = None
+            self._telemetry_ns = None
         self._uptime_ms = uptime_ms
+        return rebooted
 
     def _accumulate_counters(self, t: Telemetry) -> None:
         now = (t.crc_errors, t.seq_gaps, t.rejected)

@@ -335,6 +335,26 @@ def test_a_write_timeout_drops_the_frame_and_flushes(clock):
         assert link.connected
 
 
+def test_wait_for_controller_times_out_with_a_hint(link):
+    with pytest.raises(LinkTimeout, match="no telemetry from a controller") as info:
+        link.wait_for_controller(timeout_s=0.05)
+    assert "\n" not in str(info.value)
+
+
+def test_wait_for_controller_returns_the_first_telemetry(link, pty):
+    Controller(pty).say(telemetry(uptime_ms=1234))
+    assert link.wait_for_controller().uptime_ms == 1234
+
+
+def test_an_unknown_state_from_newer_firmware_is_discarded(link, pty):
+    controller = Controller(pty)
+    controller.say(Telemetry(9, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1000))
+    controller.say(telemetry(uptime_ms=1020))
+    delivered(link, controller)
+    assert link.stats.invalid_states == 1
+    assert link.telemetry.uptime_ms == 1020
+
+
 def test_open_failure_is_one_clear_error(tmp_path):
     link = MotorLink(LinkConfig(url=str(tmp_path / "missing")))
     with pytest.raises(LinkError, match="cannot open serial port") as info:
