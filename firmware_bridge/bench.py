@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from firmware_bridge.faults import FaultSpec
-from firmware_bridge.hil import simulator_command, spawn_simulator
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
 from firmware_bridge.protocol import Drive, StreamDecoder, encode_frame
+from firmware_bridge.simulator.process import simulator_command, spawn_simulator
 from profiles import load_profile
 
 HELP = "benchmark MotorLink.send() and poll() over a real pty against the simulated controller"

@@ -13,7 +13,7 @@ from firmware_bridge.simulator.pty_port import PtyPort
 from profiles.schema import Profile
 
 TICK_NS = 1 * MS
-BOOT_DELAY_NS = 50 * MS  # after a reset the firmware ignores its port while it boots
+BOOT_DELAY_NS = 50 * MS  # after a reset the controller is silent and deaf while it boots
 
 
 class SimulatedController:
@@ -38,8 +38,8 @@ class SimulatedController:
         self.tx_noise = ByteCorruptor(f.flip, f.drop, f.garbage, random.Random(rng.getrandbits(64)))
         self.rx_delay = DelayLine(round(f.latency_ms * MS))
         self.tx_delay = DelayLine(round(f.latency_ms * MS))
-        self.firmware = ControllerFirmware(self.plant, self.history, self.clock())
-        self._booting_until_ns = 0
+        self.firmware: ControllerFirmware | None = ControllerFirmware(self.plant, self.history, self.clock())
+        self._boot_at_ns = 0
         self._pending_resets = sorted(f.reset)
         self._stopping = False
         self._was_stalled = False
@@ -79,7 +79,9 @@ class SimulatedController:
         if self.port.is_open and not self._stalled(now_ns):
             self.rx_delay.push(now_ns, self.rx_noise.apply(self.port.read_available()))
         incoming = self.rx_delay.pop_ready(now_ns)
-        if now_ns >= self._booting_until_ns:
+        if self.firmware is None and now_ns >= self._boot_at_ns:
+            self.firmware = ControllerFirmware(self.plant, self.history, now_ns)
+        if self.firmware is not None:
             self.firmware.feed(incoming, now_ns)
             self.tx_delay.push(now_ns, self.tx_noise.apply(self.firmware.tick(now_ns)))
         self.port.write(self.tx_delay.pop_ready(now_ns))
@@ -100,10 +102,11 @@ class SimulatedController:
             self.history.record("fault", now_ns, fault="reconnect")
         if self._pending_resets and t_s >= self._pending_resets[0]:
             self._pending_resets.pop(0)
-            self.firmware.power_off(now_ns)
+            if self.firmware is not None:
+                self.firmware.power_off(now_ns)
             self.history.record("fault", now_ns, fault="reset")
-            self._booting_until_ns = now_ns + BOOT_DELAY_NS
-            self.firmware = ControllerFirmware(self.plant, self.history, now_ns + BOOT_DELAY_NS)
+            self.firmware = None
+            self._boot_at_ns = now_ns + BOOT_DELAY_NS
         stalled = self._stalled(now_ns)
         if stalled != self._was_stalled:
             self.history.record("fault", now_ns, fault="stall" if stalled else "stall_end")

@@ -3,7 +3,8 @@
 import pytest
 
 from firmware_bridge.faults import parse_fault_spec
-from firmware_bridge.hil import STOP_LATENCY_LIMIT_MS, run_hil
+from firmware_bridge.hil import run_hil
+from firmware_bridge.hil_checks import STOP_LATENCY_LIMIT_MS
 
 
 def hil(profile: str, spec: str, duration: float, seed: int = 0) -> dict:

@@ -1,5 +1,6 @@
 """MotorLink over a real pty, with the controller end driven by hand and an injected clock."""
 
+import socket
 import time
 
 import pytest
@@ -374,6 +375,21 @@ def test_loop_url_works_too(clock):
         assert link.send(DriveCommand(0.5, 0.2, 50)) is not None
         assert link.poll() is None  # our own DRIVE comes back and is ignored
         assert link.decode_stats.frames == 1
+
+
+def test_socket_url_works_too():
+    """socket:// goes through pyserial's own handler rather than a raw tty descriptor."""
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        port = server.getsockname()[1]
+        with MotorLink(LinkConfig(url=f"socket://127.0.0.1:{port}")) as link:
+            peer, _ = server.accept()
+            with peer:
+                peer.sendall(encode_frame(telemetry(uptime_ms=777), 0))
+                assert link.wait_for_controller().uptime_ms == 777
+                assert link.send(DriveCommand(1.5, 0.25, 100)) is not None
+                peer.settimeout(2.0)
+                frames = StreamDecoder().feed(peer.recv(100))
+                assert [p.message for p in frames] == [Drive(150, 250, 100)]
 
 
 def test_errors_mix_in_builtins():

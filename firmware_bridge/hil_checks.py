@@ -1,0 +1,159 @@
+"""Cross-check what the HIL host sent against the simulated controller's history."""
+
+import bisect
+from dataclasses import dataclass, field
+from typing import Any
+
+from firmware_bridge.faults import FaultSpec, format_fault_spec
+from firmware_bridge.simulator.firmware import TELEMETRY_PERIOD_NS, WATCHDOG_NS
+from firmware_bridge.simulator.history import SimHistory
+from profiles import Profile
+
+MS = 1_000_000
+# Protocol bound on stopping after the host goes silent: the watchdog plus one telemetry period.
+STOP_LATENCY_LIMIT_MS = (WATCHDOG_NS + TELEMETRY_PERIOD_NS) / MS
+SILENCE_STOPS = ("TTL_EXPIRED", "WATCHDOG")
+
+CommandKey = tuple[int, int, int, int]
+
+
+@dataclass
+class SentCommand:
+    t_ns: int
+    seq: int
+    steer_cdeg: int
+    speed_mm_s: int
+    ttl_ms: int
+
+    @property
+    def key(self) -> CommandKey:
+        return (self.seq, self.steer_cdeg, self.speed_mm_s, self.ttl_ms)
+
+
+@dataclass
+class HostRecord:
+    epoch_ns: int
+    sent: list[SentCommand] = field(default_factory=list)
+    stall_windows_ns: list[tuple[int, int]] = field(default_factory=list)
+    arm_calls: int = 0
+
+
+def _applied_key(event: dict[str, Any]) -> CommandKey:
+    return (event["seq"], event["steer_cdeg"], event["speed_mm_s"], event["ttl_ms"])
+
+
+def evaluate(
+    profile: Profile, faults: FaultSpec, host: HostRecord, history: SimHistory, link_counters: dict[str, int]
+) -> dict[str, Any]:
+    """Cross-check what the host sent against what the controller did."""
+    sent_times: dict[CommandKey, list[int]] = {}
+    for command in host.sent:
+        sent_times.setdefault(command.key, []).append(command.t_ns)
+    applies = history.of_kind("apply")
+    forged = []
+    stale_applies = 0
+    for event in applies:
+        sent_at = _latest_before(sent_times.get(_applied_key(event), []), event["t_ns"])
+        if sent_at is None:
+            forged.append(event)
+        elif event["t_ns"] - sent_at > event["ttl_ms"] * MS:
+            stale_applies += 1
+
+    apply_times = [event["t_ns"] for event in applies]
+    trials = []
+    for stop in history.of_kind("stop"):
+        if stop["reason"] not in SILENCE_STOPS or not stop["was_driving"]:
+            continue
+        index = bisect.bisect_right(apply_times, stop["t_ns"])
+        last = applies[index - 1] if index else None
+        sent_at = (
+            None if last is None else _latest_before(sent_times.get(_applied_key(last), []), last["t_ns"])
+        )
+        trials.append(
+            {
+                "t_s": round((stop["t_ns"] - host.epoch_ns) / 1e9, 3),
+                "reason": stop["reason"],
+                # From the host's last command that got through to the outputs being zeroed.
+                "latency_ms": None if sent_at is None else round((stop["t_ns"] - sent_at) / MS, 3),
+                "from_last_valid_ms": round((stop["t_ns"] - stop["last_valid_ns"]) / MS, 3),
+            }
+        )
+    latencies = [t["latency_ms"] for t in trials if t["latency_ms"] is not None]
+    max_stop_latency = max(latencies, default=0.0)
+
+    trips = [s for s in history.of_kind("state") if s["state"] == "FAILSAFE" and s["reason"] in SILENCE_STOPS]
+    limit_ns = round(STOP_LATENCY_LIMIT_MS * MS)
+    checks = {
+        "no_forged_commands": not forged,
+        "no_stale_applies": stale_applies == 0,
+        "no_apply_unless_armed": _applies_only_while_armed(history),
+        "stop_latency_within_limit": max_stop_latency <= STOP_LATENCY_LIMIT_MS,
+        "drove_after_last_fault": _drove_after(apply_times, history.of_kind("fault"), host.stall_windows_ns),
+    }
+    # Checks of how a fault was handled exist only when that fault was injected.
+    armed_stalls = [start for start, _ in host.stall_windows_ns if _armed_at(history, start)]
+    if armed_stalls:
+        checks["host_stall_stopped_the_plant"] = all(
+            any(start <= s["t_ns"] <= start + limit_ns for s in trips) for start in armed_stalls
+        )
+    if faults.disconnect:
+        checks["reconnected_after_disconnect"] = link_counters["reconnects"] >= len(faults.disconnect)
+    if faults.reset:
+        checks["saw_controller_reset"] = link_counters["controller_resets"] >= len(faults.reset)
+    return {
+        "profile": profile.name,
+        "rate_hz": profile.rate_hz,
+        "fault": format_fault_spec(faults),
+        "commands_sent": len(host.sent),
+        "commands_applied": len(applies),
+        "forged_commands": len(forged),
+        "stale_applies": stale_applies,
+        "crc_errors": link_counters["rx_crc_errors"] + link_counters["controller_crc_errors"],
+        "reconnects": link_counters["reconnects"],
+        "controller_resets": link_counters["controller_resets"],
+        "failsafe_trips": len(trips),
+        "max_stop_latency_ms": max_stop_latency,
+        "stop_latency_limit_ms": STOP_LATENCY_LIMIT_MS,
+        "stop_trials": trials,
+        "arm_calls": host.arm_calls,
+        "faults_injected": [event["fault"] for event in history.of_kind("fault")],
+        "link": link_counters,
+        "checks": checks,
+        "ok": all(checks.values()),
+        "forged": forged[:10],
+    }
+
+
+def _latest_before(times: list[int], t_ns: int) -> int | None:
+    index = bisect.bisect_right(times, t_ns)
+    return times[index - 1] if index else None
+
+
+def _applies_only_while_armed(history: SimHistory) -> bool:
+    armed = False
+    for event in history.events:
+        if event["kind"] == "state":
+            armed = event["state"] == "ARMED"
+        elif event["kind"] == "boot":
+            armed = False
+        elif event["kind"] == "apply" and not armed:
+            return False
+    return True
+
+
+def _armed_at(history: SimHistory, t_ns: int) -> bool:
+    armed = False
+    for event in history.events:
+        if event["t_ns"] > t_ns:
+            break
+        if event["kind"] in ("state", "boot"):
+            armed = event.get("state") == "ARMED"
+    return armed
+
+
+def _drove_after(apply_times: list[int], faults: list[dict[str, Any]], stalls: list[tuple[int, int]]) -> bool:
+    """Recovery: the controller acted on commands again after the last fault ended."""
+    ends = [f["t_ns"] for f in faults if f["fault"] in ("reconnect", "reset", "stall_end")] + [
+        e for _, e in stalls
+    ]
+    return bool(apply_times) and (not ends or apply_times[-1] > max(ends))
