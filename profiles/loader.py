@@ -3,15 +3,11 @@
 Every problem is reported as one ProfileError line naming the file, the key and what is wrong.
 """
 
-import dataclasses
-import difflib
 import tomllib
-import types
-import typing
 from pathlib import Path
-from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from profiles.schema import Profile
+from profiles.validate import build_dataclass
 
 PROFILE_DIR = Path(__file__).resolve().parent
 MAX_TTL_MS = 200  # the wire protocol's cap on one DRIVE's lifetime
@@ -45,69 +41,9 @@ def load_profile(name_or_path: str) -> Profile:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ProfileError(f"{path}: not valid TOML: {exc}") from exc
-    profile = _build(Profile, data, path, "")
+    profile = build_dataclass(Profile, data, str(path), ProfileError)
     _check_semantics(profile, path)
     return profile
-
-
-def _build(cls: type, data: Any, path: Path, where: str) -> Any:
-    label = where or "the top level"
-    if not isinstance(data, dict):
-        raise ProfileError(f"{path}: {label} must be a table, got {type(data).__name__}")
-    hints = get_type_hints(cls)
-    known = {f.name: f for f in dataclasses.fields(cls)}
-    for key in data:
-        if key not in known:
-            near = difflib.get_close_matches(key, known, n=1)
-            hint = (
-                f"; did you mean {_dotted(where, near[0])!r}?"
-                if near
-                else f"; valid keys: {', '.join(known)}"
-            )
-            raise ProfileError(f"{path}: unknown key {_dotted(where, key)!r}{hint}")
-    values = {}
-    for name, field in known.items():
-        key = _dotted(where, name)
-        if name not in data:
-            if field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
-                raise ProfileError(f"{path}: missing key {key!r}")
-            continue
-        values[name] = _coerce(hints[name], data[name], path, key)
-    return cls(**values)
-
-
-def _coerce(hint: Any, value: Any, path: Path, key: str) -> Any:
-    origin = get_origin(hint)
-    if origin in (types.UnionType, typing.Union):
-        return _build(_pick_variant(get_args(hint), value, path, key), value, path, key)
-    if dataclasses.is_dataclass(hint):
-        return _build(hint, value, path, key)
-    if origin is Literal:
-        if value not in get_args(hint):
-            raise ProfileError(f"{path}: {key} must be one of {list(get_args(hint))}, got {value!r}")
-        return value
-    if origin is tuple:
-        if not isinstance(value, list):
-            raise ProfileError(f"{path}: {key} must be an array, got {type(value).__name__}")
-        item = get_args(hint)[0]
-        return tuple(_coerce(item, v, path, f"{key}[{i}]") for i, v in enumerate(value))
-    if hint is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if not isinstance(value, hint) or (hint is int and isinstance(value, bool)):
-        raise ProfileError(f"{path}: {key} must be {hint.__name__}, got {type(value).__name__} {value!r}")
-    return value
-
-
-def _pick_variant(variants: tuple[type, ...], value: Any, path: Path, key: str) -> type:
-    kinds = {get_args(get_type_hints(v)["kind"])[0]: v for v in variants}
-    kind = value.get("kind") if isinstance(value, dict) else None
-    if kind not in kinds:
-        raise ProfileError(f"{path}: {key}.kind must be one of {sorted(kinds)}, got {kind!r}")
-    return kinds[kind]
-
-
-def _dotted(where: str, key: str) -> str:
-    return f"{where}.{key}" if where else key
 
 
 def _check_semantics(profile: Profile, path: Path) -> None:
