@@ -30,9 +30,7 @@ PERCENTILES = (50, 99, 99.9)
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", default="spherical", help="profile whose link settings to use")
     parser.add_argument("--iterations", type=int, default=1000, help="timed calls per regime (default 1000)")
-    parser.add_argument(
-        "--rate", type=float, default=100.0, help="calls per second, as in the loop (default 100)"
-    )
+    parser.add_argument("--rate", type=float, default=100.0, help="calls per second, as in the loop (default 100)")
     parser.add_argument("--json", type=Path, help="also write the numbers as JSON")
 
 
@@ -62,9 +60,7 @@ def run(args: argparse.Namespace) -> int:
     results: dict[str, dict[str, float]] = {}
 
     frame = encode_frame(Drive(1250, 500, 50), 1)
-    results["encode_drive"] = _summary(
-        [_time(lambda: encode_frame(Drive(1250, 500, 50), 1)) for _ in range(20000)]
-    )
+    results["encode_drive"] = _summary([_time(lambda: encode_frame(Drive(1250, 500, 50), 1)) for _ in range(20000)])
     decoder = StreamDecoder()
     results["decode_drive"] = _summary([_time(lambda: decoder.feed(frame)) for _ in range(20000)])
 
@@ -97,9 +93,7 @@ def run(args: argparse.Namespace) -> int:
 
     print(f"{'call':17s} {'p50 us':>9s} {'p99 us':>9s} {'p99.9 us':>9s} {'max us':>9s}")
     for name, row in results.items():
-        print(
-            f"{name:17s} {row['p50_us']:9.1f} {row['p99_us']:9.1f} {row['p999_us']:9.1f} {row['max_us']:9.1f}"
-        )
+        print(f"{name:17s} {row['p50_us']:9.1f} {row['p99_us']:9.1f} {row['p999_us']:9.1f} {row['max_us']:9.1f}")
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
     return 0

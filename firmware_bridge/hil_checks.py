@@ -66,9 +66,7 @@ def evaluate(
             continue
         index = bisect.bisect_right(apply_times, stop["t_ns"])
         last = applies[index - 1] if index else None
-        sent_at = (
-            None if last is None else _latest_before(sent_times.get(_applied_key(last), []), last["t_ns"])
-        )
+        sent_at = None if last is None else _latest_before(sent_times.get(_applied_key(last), []), last["t_ns"])
         trials.append(
             {
                 "t_s": round((stop["t_ns"] - host.epoch_ns) / 1e9, 3),
@@ -153,7 +151,5 @@ def _armed_at(history: SimHistory, t_ns: int) -> bool:
 
 def _drove_after(apply_times: list[int], faults: list[dict[str, Any]], stalls: list[tuple[int, int]]) -> bool:
     """Recovery: the controller acted on commands again after the last fault ended."""
-    ends = [f["t_ns"] for f in faults if f["fault"] in ("reconnect", "reset", "stall_end")] + [
-        e for _, e in stalls
-    ]
+    ends = [f["t_ns"] for f in faults if f["fault"] in ("reconnect", "reset", "stall_end")] + [e for _, e in stalls]
     return bool(apply_times) and (not ends or apply_times[-1] > max(ends))

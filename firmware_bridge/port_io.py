@@ -50,9 +50,7 @@ class PortIO:
             deadline = deadline or time.monotonic() + self.write_timeout_s
             left = deadline - time.monotonic()
             if left <= 0 or not select.select([], [self._fd], [], left)[1]:
-                raise serial.SerialTimeoutException(
-                    f"write timeout after {self.write_timeout_s * 1e3:.1f} ms"
-                )
+                raise serial.SerialTimeoutException(f"write timeout after {self.write_timeout_s * 1e3:.1f} ms")
 
     def discard_output(self) -> None:
         self.port.reset_output_buffer()

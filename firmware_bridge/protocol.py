@@ -151,9 +151,7 @@ class _Layout:
 
 
 _LAYOUTS: dict[int, _Layout] = {
-    cls.MSG_ID: _Layout(
-        cls, struct.Struct(cls.FORMAT), bytes([schema_byte(cls)]), tuple(f.name for f in fields(cls))
-    )
+    cls.MSG_ID: _Layout(cls, struct.Struct(cls.FORMAT), bytes([schema_byte(cls)]), tuple(f.name for f in fields(cls)))
     for cls in MESSAGE_TYPES
 }
 _LAYOUT_BY_TYPE: dict[type[Message], _Layout] = {layout.cls: layout for layout in _LAYOUTS.values()}
@@ -212,10 +210,7 @@ def _parse(encoded: bytes) -> Packet | str:
     if len(body) != HEADER.size + layout.payload.size + CRC.size:
         return LENGTH
     covered = memoryview(body)[:-2]
-    if (
-        crc16_ccitt_false(layout.schema, crc16_ccitt_false(covered))
-        != CRC.unpack_from(body, len(body) - 2)[0]
-    ):
+    if crc16_ccitt_false(layout.schema, crc16_ccitt_false(covered)) != CRC.unpack_from(body, len(body) - 2)[0]:
         return BAD_CRC
     return Packet(seq, layout.cls(*layout.payload.unpack_from(body, HEADER.size)))
 

@@ -22,11 +22,7 @@ def build_dataclass(cls: type[T], data: Any, source: str, error: type[ValueError
     for key in data:
         if key not in known:
             near = difflib.get_close_matches(key, known, n=1)
-            hint = (
-                f"; did you mean {_dotted(where, near[0])!r}?"
-                if near
-                else f"; valid keys: {', '.join(known)}"
-            )
+            hint = f"; did you mean {_dotted(where, near[0])!r}?" if near else f"; valid keys: {', '.join(known)}"
             raise error(f"{source}: unknown key {_dotted(where, key)!r}{hint}")
     values = {}
     for name, field in known.items():
@@ -39,14 +35,17 @@ def build_dataclass(cls: type[T], data: Any, source: str, error: type[ValueError
     return cls(**values)
 
 
+def build_value(hint: Any, data: Any, source: str, error: type[ValueError], where: str = "") -> Any:
+    """Like build_dataclass, for any supported type hint: a union of dataclasses picks one by `kind`."""
+    return _coerce(hint, data, source, error, where)
+
+
 def _coerce(hint: Any, value: Any, source: str, error: type[ValueError], key: str) -> Any:
     origin = get_origin(hint)
     if origin in (types.UnionType, typing.Union):
         variants = get_args(hint)
         if all(dataclasses.is_dataclass(v) for v in variants):
-            return build_dataclass(
-                _pick_variant(variants, value, source, error, key), value, source, error, key
-            )
+            return build_dataclass(_pick_variant(variants, value, source, error, key), value, source, error, key)
         for variant in variants:
             if variant is type(None) and value is None:
                 return None
@@ -82,9 +81,7 @@ def _matches(hint: type, value: Any) -> bool:
     return isinstance(value, hint)
 
 
-def _pick_variant(
-    variants: tuple[type, ...], value: Any, source: str, error: type[ValueError], key: str
-) -> type:
+def _pick_variant(variants: tuple[type, ...], value: Any, source: str, error: type[ValueError], key: str) -> type:
     kinds = {get_args(get_type_hints(v)["kind"])[0]: v for v in variants}
     kind = value.get("kind") if isinstance(value, dict) else None
     if kind not in kinds:

@@ -21,9 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
     parser.add_argument("--link", type=Path, help="where to put the pty symlink (default: a temp dir)")
     parser.add_argument("--history", type=Path, help="write the timestamped history as JSON on exit")
-    parser.add_argument(
-        "--duration", type=float, help="exit after this many seconds (default: until SIGTERM)"
-    )
+    parser.add_argument("--duration", type=float, help="exit after this many seconds (default: until SIGTERM)")
     parser.add_argument("--epoch-ns", type=int, help="CLOCK_MONOTONIC time that fault times count from")
 
 
@@ -53,6 +51,4 @@ def _serve(sim: SimulatedController, duration_s: float | None, history: Path | N
         sim.close()
         if history:
             sim.history.save(history)
-    print(
-        f"sim-controller: stopped after {len(sim.history.of_kind('apply'))} applied commands", file=sys.stderr
-    )
+    print(f"sim-controller: stopped after {len(sim.history.of_kind('apply'))} applied commands", file=sys.stderr)

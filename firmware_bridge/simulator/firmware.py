@@ -152,9 +152,7 @@ class ControllerFirmware:
     def power_off(self, now_ns: int) -> None:
         """A reset cuts the outputs at once; the firmware that boots next starts with them off."""
         if self.state is ControllerState.ARMED:
-            self.history.record(
-                "stop", now_ns, reason="RESET", was_driving=True, last_valid_ns=self._last_valid_ns
-            )
+            self.history.record("stop", now_ns, reason="RESET", was_driving=True, last_valid_ns=self._last_valid_ns)
 
     def _stop(self, reason: StopReason, now_ns: int, state: ControllerState) -> None:
         was_driving = self.state is ControllerState.ARMED

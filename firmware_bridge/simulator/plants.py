@@ -100,9 +100,7 @@ class Unicycle:
 
     def step(self, steer_target_deg: float, speed_target_mps: float, dt_s: float) -> None:
         c = self.config
-        rate_target = max(
-            -c.max_yaw_rate_dps, min(c.max_yaw_rate_dps, c.heading_gain_per_s * steer_target_deg)
-        )
+        rate_target = max(-c.max_yaw_rate_dps, min(c.max_yaw_rate_dps, c.heading_gain_per_s * steer_target_deg))
         self._yaw_rate = _approach(self._yaw_rate, rate_target, c.max_yaw_accel_dps2 * dt_s)
         self._speed = _track_speed(self._speed, speed_target_mps, c.max_accel_mps2, c.brake_decel_mps2, dt_s)
         self.yaw_deg += self._yaw_rate * dt_s

@@ -14,9 +14,7 @@ from firmware_bridge.faults import FaultSpec, format_fault_spec
 START_TIMEOUT_S = 15.0
 
 
-def simulator_command(
-    profile_ref: str, workdir: Path, faults: FaultSpec, seed: int, epoch_ns: int
-) -> list[str]:
+def simulator_command(profile_ref: str, workdir: Path, faults: FaultSpec, seed: int, epoch_ns: int) -> list[str]:
     """The command line; it writes its history to workdir/history.json when it exits."""
     return [
         sys.executable, "-m", "firmware_bridge.simulator",
@@ -42,9 +40,7 @@ def spawn_simulator(command: list[str], workdir: Path) -> Iterator[str]:
             proc.kill()
             proc.wait()
             tail = stderr_path.read_text(errors="replace").strip().splitlines()
-            raise SimulatorError(
-                f"simulated controller did not start: {tail[-1] if tail else line or 'no output'}"
-            )
+            raise SimulatorError(f"simulated controller did not start: {tail[-1] if tail else line or 'no output'}")
         yield line[4:]
     finally:
         if proc.poll() is None:

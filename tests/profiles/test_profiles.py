@@ -71,9 +71,7 @@ def test_ttl_shorter_than_a_period(tmp_path):
 
 
 def test_steering_beyond_the_limit(tmp_path):
-    assert "exceed actuation.max_steer_deg" in _error(
-        _replace(tmp_path, "max_steer_deg = 5", "max_steer_deg = 4")
-    )
+    assert "exceed actuation.max_steer_deg" in _error(_replace(tmp_path, "max_steer_deg = 5", "max_steer_deg = 4"))
 
 
 def test_unknown_plant_kind(tmp_path):
@@ -91,9 +89,7 @@ def test_bad_toml(tmp_path):
 
 
 def test_unknown_profile_lists_the_available_ones():
-    with pytest.raises(
-        ProfileError, match="unknown profile 'nosuch'; available profiles: scooter, spherical"
-    ):
+    with pytest.raises(ProfileError, match="unknown profile 'nosuch'; available profiles: scooter, spherical"):
         load_profile("nosuch")
 
 

@@ -11,9 +11,7 @@ NAVRUN = str(Path(sys.executable).with_name("navrun"))
 
 
 def navrun(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [NAVRUN, *args], capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL
-    )
+    return subprocess.run([NAVRUN, *args], capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
 
 
 def test_list_profiles():
@@ -32,9 +30,7 @@ def test_no_command_prints_usage_and_the_commands():
 def test_unknown_profile_is_one_line_and_exit_2():
     result = navrun("hil", "--profile", "nosuch", "--duration", "1")
     assert result.returncode == 2
-    assert result.stderr.strip() == (
-        "navrun hil: unknown profile 'nosuch'; available profiles: scooter, spherical"
-    )
+    assert result.stderr.strip() == ("navrun hil: unknown profile 'nosuch'; available profiles: scooter, spherical")
 
 
 def test_bad_fault_spec_is_one_line_and_exit_2():

@@ -1,0 +1,103 @@
+"""`navrun dataset ...`: the data preparation of the seed papers, on dataset folders."""
+
+import argparse
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from export.contracts import default_preprocess, steering_table
+from export.data import (
+    balance_small_angles,
+    channel_stats,
+    depth_unit,
+    load_depth,
+    load_image,
+    read_dataset,
+    reject_blurry,
+    subsample,
+    synthesize_rotations,
+    write_dataset,
+)
+from export.models import ARCHITECTURES, config_for
+from runtime.contract import ImagePreprocess
+from runtime.preprocess import preprocessor_for
+
+HELP = "prepare datasets: sharpness, subsample, synthesize, stats, preview, balance"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    tools = parser.add_subparsers(dest="tool", required=True)
+
+    def tool(name: str, help_text: str, out: bool = True) -> argparse.ArgumentParser:
+        sub = tools.add_parser(name, help=help_text, description=help_text)
+        sub.add_argument("--in", dest="source", type=Path, required=True, help="dataset folder with labels.csv")
+        if out:
+            sub.add_argument("--out", type=Path, required=True, help="folder for the new labels.csv")
+        sub.add_argument("--seed", type=int, default=0)
+        return sub
+
+    sharp = tool("sharpness", "reject blurry frames by temporal relative sharpness (eq. 4-5)")
+    sharp.add_argument("--group", type=int, default=60, help="frames compared together (default 60: 1 s at 60 fps)")
+    sharp.add_argument("--threshold", type=float, default=0.9, help="keep frames at least this x average (0.9)")
+    sub = tool("subsample", "keep N random frames per second of each sequence")
+    sub.add_argument("--fps-in", type=float, required=True)
+    sub.add_argument("--fps-out", type=float, default=2.0, help="frames kept per second (default 2)")
+    syn = tool("synthesize", "rotation label synthesis for upward fisheye frames")
+    syn.add_argument("--classes", type=int, default=7, help="2K+1 heading classes (3, 5 or 7; default 7)")
+    syn.add_argument("--per-frame", type=int, default=4, help="rotated copies per frame (default 4)")
+    syn.add_argument("--spread", type=float, default=1.0, help="std of the offset, in class steps (default 1)")
+    stats = tool("stats", "per-channel mean/std after resize and YUV, outside the sky mask", out=False)
+    stats.add_argument("--arch", choices=ARCHITECTURES[:3], default="model2")
+    preview = tool("preview", "write what the network sees: masked YUV, or clipped and scaled depth")
+    preview.add_argument("--arch", choices=ARCHITECTURES, required=True)
+    preview.add_argument("--limit", type=int, default=20, help="frames to write (default 20)")
+    balance = tool("balance", "discard excess small-angle frames (002_e03da93321323334.txt)")
+    balance.add_argument("--arch", choices=ARCHITECTURES, default="scooter")
+    balance.add_argument("--classes", type=int)
+    balance.add_argument("--small-deg", type=float, default=1.0, help="|steering| counted as small (default 1)")
+
+
+def run(args: argparse.Namespace) -> int:
+    samples = read_dataset(args.source)
+    if args.tool == "sharpness":
+        kept, _ = reject_blurry(samples, args.group, args.threshold)
+        return _written(args.out, kept, len(samples))
+    if args.tool == "subsample":
+        return _written(args.out, subsample(samples, args.fps_in, args.fps_out, args.seed), len(samples))
+    if args.tool == "synthesize":
+        k = (config_for("model2", args.classes).classes - 1) // 2
+        made = synthesize_rotations(samples, args.out, k, args.per_frame, args.spread, args.seed)
+        return _written(args.out, made, len(samples))
+    if args.tool == "balance":
+        table = steering_table(config_for(args.arch, args.classes))
+        return _written(args.out, balance_small_angles(samples, table, args.small_deg, args.seed), len(samples))
+    if args.tool == "stats":
+        spec = default_preprocess(config_for(args.arch))
+        if not isinstance(spec, ImagePreprocess):
+            raise ValueError(f"stats are per colour channel; {args.arch} takes depth")
+        mean, std = channel_stats((load_image(s.frame) for s in samples), spec)
+        print(json.dumps({"color": spec.color, "mean": mean, "std": std, "frames": len(samples)}))
+        return 0
+    return _preview(args, samples)
+
+
+def _written(out: Path, samples: list, total: int) -> int:
+    count = write_dataset(out, samples)
+    print(f"wrote {out / 'labels.csv'}: {count} of {total} input frames' worth")
+    return 0
+
+
+def _preview(args: argparse.Namespace, samples: list) -> int:
+    spec = default_preprocess(config_for(args.arch))
+    depth = not isinstance(spec, ImagePreprocess)
+    preprocessor = preprocessor_for(spec, depth_unit(samples[0].frame))
+    args.out.mkdir(parents=True, exist_ok=True)
+    for index, sample in enumerate(samples[: args.limit]):
+        tensor = preprocessor(load_depth(sample.frame) if depth else load_image(sample.frame))[0]
+        # Map the network's input range to 0..255 for the eye: [0, 1] depth, or +-3 std.
+        view = tensor[0] if depth else np.clip((tensor.transpose(1, 2, 0) + 3) / 6, 0, 1)
+        cv2.imwrite(str(args.out / f"{index:04d}_class{sample.label}.png"), (view * 255).astype(np.uint8))
+    print(f"wrote {min(len(samples), args.limit)} previews to {args.out}")
+    return 0

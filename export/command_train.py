@@ -1,0 +1,48 @@
+"""`navrun train`: train a seed network on a dataset folder; writes checkpoint.pt and model.onnx."""
+
+import argparse
+from pathlib import Path
+
+from export.data import read_dataset
+from export.models import ARCHITECTURES
+from export.train import DEFAULT_LR, TrainOptions, train
+
+HELP = "train a network on a dataset folder (frames + labels.csv); writes a checkpoint and the ONNX model"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, required=True, help="dataset folder with labels.csv")
+    parser.add_argument("--arch", choices=ARCHITECTURES, required=True)
+    parser.add_argument("--classes", type=int, help="output classes (spherical: 3, 5 or 7; default 7 / 11)")
+    parser.add_argument("--out", type=Path, required=True, help="folder for checkpoint.pt and model.onnx")
+    parser.add_argument("--epochs", type=int, default=30, help="total epochs, counting resumed ones (default 30)")
+    parser.add_argument("--batch-size", type=int, default=10, help="mini-batch size (default 10)")
+    lrs = ", ".join(f"{a} {lr:g}" for a, lr in DEFAULT_LR.items())
+    parser.add_argument("--lr", type=float, help=f"Adagrad learning rate (default: {lrs})")
+    parser.add_argument("--val-fraction", type=float, default=0.25, help="share of sequences held out (0.25)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--resume", type=Path, help="continue from this checkpoint.pt")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.epochs < 1 or args.batch_size < 1:
+        raise ValueError("--epochs and --batch-size must be at least 1")
+    if not 0 < args.val_fraction < 1:
+        raise ValueError("--val-fraction must be between 0 and 1")
+    options = TrainOptions(
+        arch=args.arch,
+        classes=args.classes,
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        val_fraction=args.val_fraction,
+        seed=args.seed,
+    )
+    result = train(read_dataset(args.data), options, args.out, resume=args.resume)
+    last = result.history[-1]
+    print(f"train accuracy {last.train_acc:.3f}, validation accuracy {last.val_acc:.3f} (last epoch)")
+    print("validation confusion matrix (rows: true class, columns: predicted):")
+    for index, row in enumerate(result.confusion):
+        print(f"  {index:2d} | " + " ".join(f"{n:5d}" for n in row))
+    print(f"wrote {result.checkpoint_path} and {result.onnx_path}")
+    return 0

@@ -1,0 +1,94 @@
+"""The model contract each architecture is exported with: its input, preprocessing and steering table."""
+
+import datetime
+import importlib.metadata
+from typing import Any
+
+from export.models import ScooterConfig, SphericalConfig, input_shape
+from runtime.contract import (
+    DepthPreprocess,
+    ImagePreprocess,
+    ModelContract,
+    OutputSpec,
+    Provenance,
+    TensorSpec,
+)
+
+INPUT_NAME = "input"
+OUTPUT_NAME = "logits"
+DEPTH_CLIP_M = 15.0  # 002_e03da93321323334.txt truncates depth at 15 m
+SCOOTER_STEP_DEG = 1.0  # handlebar classes 1 degree apart
+SPHERICAL_MAX_DEG = 90.0  # Y_K = 90 degrees in 000_f9af2950c2ee09f5.txt
+
+
+def sky_mask_radius(size: int) -> int:
+    """The public code of 000_f9af2950c2ee09f5.txt zeroes a disc of radius floor(size/2)/2."""
+    return (size // 2) // 2
+
+
+def steering_table(config: SphericalConfig | ScooterConfig) -> tuple[float, ...]:
+    """Class index -> steering in degrees, ascending, so index 0 is the hardest right turn (REP 103)."""
+    if isinstance(config, SphericalConfig):
+        step = SPHERICAL_MAX_DEG / config.k
+        return tuple(step * i for i in range(-config.k, config.k + 1))
+    half = (config.classes - 1) / 2
+    return tuple(SCOOTER_STEP_DEG * (i - half) for i in range(config.classes))
+
+
+def default_preprocess(
+    config: SphericalConfig | ScooterConfig,
+    mean: tuple[float, ...] = (0.0, 0.0, 0.0),
+    std: tuple[float, ...] = (1.0, 1.0, 1.0),
+) -> ImagePreprocess | DepthPreprocess:
+    if isinstance(config, SphericalConfig):
+        size = config.input_size
+        return ImagePreprocess("image", size, size, "area", "yuv", mean, std, sky_mask_radius(size))
+    return DepthPreprocess("depth", config.input_width, config.input_height, "nearest", DEPTH_CLIP_M)
+
+
+def tool_versions() -> dict[str, str]:
+    versions = {}
+    for package in ("navrun", "torch", "onnx", "onnxruntime"):
+        try:
+            versions[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            versions[package] = "unknown"
+    return versions
+
+
+def make_contract(
+    arch: str,
+    config: SphericalConfig | ScooterConfig,
+    preprocess: ImagePreprocess | DepthPreprocess,
+    *,
+    trained: bool,
+    seed: int,
+    epochs: int,
+    dataset_sha256: str | None = None,
+    metrics: dict[str, Any] | None = None,
+) -> ModelContract:
+    channels, height, width = input_shape(config)
+    contract = ModelContract(
+        arch=arch,
+        arch_config=_config_dict(config),
+        input=TensorSpec(INPUT_NAME, "NCHW", ("batch", channels, height, width), "float32"),
+        preprocess=preprocess,
+        output=OutputSpec(OUTPUT_NAME, "logits", steering_table(config)),
+        provenance=Provenance(
+            trained=trained,
+            seed=seed,
+            epochs=epochs,
+            dataset_sha256=dataset_sha256,
+            metrics=metrics or {},
+            created_utc=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            tools=tool_versions(),
+        ),
+    )
+    contract.check()
+    return contract
+
+
+def _config_dict(config: SphericalConfig | ScooterConfig) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    return {"type": type(config).__name__, **asdict(config)}

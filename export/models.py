@@ -1,0 +1,136 @@
+"""Every seed network in one file, each with a config dataclass whose fields say why they are so.
+
+spherical (000_f9af2950c2ee09f5.txt, Table 1): four 4x4 convolutions with 32 filters, each followed
+by 2x2 max-pooling and then the activation, then FC 288 -> 200 -> 2K+1. The three variants differ
+only in that activation: Giusti baseline Tanh, Model 1 ReLU, Model 2 BatchNorm + PReLU (one shared
+parameter, as in the authors' Torch7 code).
+
+scooter (002_e03da93321323334.txt): the paper's figure of its net is not in its text, so this is a
+small depth ConvNet of our own: three conv-pool-ReLU blocks on 1x48x64 depth, then FC 128 -> 11.
+Both output logits; the authors' LogSoftMax lives in the loss (cross-entropy) instead.
+"""
+
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from torch import nn
+
+SPHERICAL_VARIANTS = ("giusti", "model1", "model2")
+
+
+@dataclass(frozen=True)
+class SphericalConfig:
+    variant: Literal["giusti", "model1", "model2"] = "model2"  # which activation, Table 1
+    k: int = 3  # 2K+1 heading classes; K=3 is 7 classes 30 degrees apart
+    filters: int = 32  # every convolution in Table 1
+    kernel: int = 4  # 4x4 kernels, no padding: 101 -> 98 -> 49 -> ...
+    hidden: int = 200  # FC1 width
+    input_size: int = 101  # 3x101x101 YUV
+
+    @property
+    def classes(self) -> int:
+        return 2 * self.k + 1
+
+
+def _activation(variant: str, channels: int, spatial: bool) -> nn.Module:
+    if variant == "giusti":
+        return nn.Tanh()
+    if variant == "model1":
+        return nn.ReLU()
+    norm = nn.BatchNorm2d(channels) if spatial else nn.BatchNorm1d(channels)
+    return nn.Sequential(norm, nn.PReLU(num_parameters=1))
+
+
+class SphericalNet(nn.Module):
+    def __init__(self, config: SphericalConfig) -> None:
+        super().__init__()
+        self.config = config
+        layers: list[nn.Module] = []
+        channels, size = 3, config.input_size
+        for _ in range(4):
+            layers += [
+                nn.Conv2d(channels, config.filters, config.kernel),
+                nn.MaxPool2d(2),
+                _activation(config.variant, config.filters, spatial=True),
+            ]
+            channels, size = config.filters, (size - config.kernel + 1) // 2
+        self.features = nn.Sequential(*layers)
+        flat = channels * size * size  # 32 * 3 * 3 = 288
+        self.classifier = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(flat, config.hidden),
+            _activation(config.variant, config.hidden, spatial=False),
+            nn.Linear(config.hidden, config.classes),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.classifier(self.features(x))
+
+
+@dataclass(frozen=True)
+class ScooterConfig:
+    classes: int = 11  # handlebar -5..+5 degrees in 1 degree steps
+    channels: tuple[int, int, int] = (16, 32, 64)  # small: the scooter runs at 16 Hz on a CPU
+    first_kernel: int = 5  # a wider first kernel sees depth edges through sensor noise
+    hidden: int = 128
+    dropout: float = 0.5  # ~110 k frames per task in the paper: regularise the FC layer
+    input_height: int = 48
+    input_width: int = 64
+
+
+class ScooterNet(nn.Module):
+    def __init__(self, config: ScooterConfig) -> None:
+        super().__init__()
+        self.config = config
+        layers: list[nn.Module] = []
+        channels_in = 1
+        for index, channels_out in enumerate(config.channels):
+            kernel = config.first_kernel if index == 0 else 3
+            layers += [
+                nn.Conv2d(channels_in, channels_out, kernel, padding=kernel // 2),
+                nn.MaxPool2d(2),
+                nn.ReLU(),
+            ]
+            channels_in = channels_out
+        self.features = nn.Sequential(*layers)
+        shrink = 2 ** len(config.channels)
+        flat = channels_in * (config.input_height // shrink) * (config.input_width // shrink)
+        self.classifier = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(flat, config.hidden),
+            nn.ReLU(),
+            nn.Dropout(config.dropout),
+            nn.Linear(config.hidden, config.classes),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.classifier(self.features(x))
+
+
+ARCHITECTURES = (*SPHERICAL_VARIANTS, "scooter")
+
+
+def config_for(arch: str, classes: int | None = None) -> SphericalConfig | ScooterConfig:
+    """The default config of an architecture, with its class count checked."""
+    if arch in SPHERICAL_VARIANTS:
+        classes = 7 if classes is None else classes
+        if classes not in (3, 5, 7):
+            raise ValueError(f"--classes for {arch} must be 3, 5 or 7 (2K+1 for K = 1, 2, 3), got {classes}")
+        return SphericalConfig(variant=arch, k=(classes - 1) // 2)  # type: ignore[arg-type]
+    if arch == "scooter":
+        classes = 11 if classes is None else classes
+        if classes < 2:
+            raise ValueError(f"--classes must be at least 2, got {classes}")
+        return ScooterConfig(classes=classes)
+    raise ValueError(f"unknown architecture {arch!r}; choose one of {', '.join(ARCHITECTURES)}")
+
+
+def build_model(config: SphericalConfig | ScooterConfig) -> nn.Module:
+    return SphericalNet(config) if isinstance(config, SphericalConfig) else ScooterNet(config)
+
+
+def input_shape(config: SphericalConfig | ScooterConfig) -> tuple[int, int, int]:
+    if isinstance(config, SphericalConfig):
+        return (3, config.input_size, config.input_size)
+    return (1, config.input_height, config.input_width)

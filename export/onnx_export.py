@@ -1,0 +1,131 @@
+"""Export a network to ONNX with its contract, and refuse to write one that disagrees with PyTorch."""
+
+import contextlib
+import io
+import logging
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import torch
+from torch import nn
+
+from export.contracts import INPUT_NAME, OUTPUT_NAME
+from runtime.contract import CONTRACT_KEY, ModelContract, read_contract
+
+OPSET = 18
+PARITY_SAMPLES = 1000
+PARITY_TOLERANCE = 1e-4  # max |logit difference| between ONNX Runtime CPU and PyTorch eval
+
+
+class ExportError(RuntimeError):
+    """The exported model failed a check and was not written."""
+
+
+@dataclass(frozen=True)
+class ParityResult:
+    samples: int
+    max_abs_diff: float
+    argmax_agreement: float
+
+    @property
+    def ok(self) -> bool:
+        return self.max_abs_diff <= PARITY_TOLERANCE and self.argmax_agreement == 1.0
+
+
+def to_onnx(model: nn.Module, input_shape: tuple[int, ...], contract: ModelContract) -> onnx.ModelProto:
+    """Trace with the torch.export-based exporter; the batch axis stays dynamic, the contract is attached."""
+    model.eval()
+    # A batch of 2 keeps the exporter from specialising the batch axis to 1.
+    example = torch.randn(2, *input_shape)
+    with _quiet_exporter():
+        program = torch.onnx.export(
+            model,
+            (example,),
+            dynamo=True,
+            input_names=[INPUT_NAME],
+            output_names=[OUTPUT_NAME],
+            dynamic_shapes=({0: torch.export.Dim("batch")},),
+            opset_version=OPSET,
+            verbose=False,
+        )
+    proto = program.model_proto
+    set_contract(proto, contract)
+    onnx.checker.check_model(proto, full_check=True)
+    return proto
+
+
+def set_contract(proto: onnx.ModelProto, contract: ModelContract) -> None:
+    for entry in list(proto.metadata_props):
+        if entry.key == CONTRACT_KEY:
+            proto.metadata_props.remove(entry)
+    proto.metadata_props.add(key=CONTRACT_KEY, value=contract.to_json())
+
+
+def contract_of(proto: onnx.ModelProto, source: str) -> ModelContract:
+    return read_contract({p.key: p.value for p in proto.metadata_props}, source)
+
+
+def cpu_session(proto: onnx.ModelProto, threads: int = 0) -> ort.InferenceSession:
+    """threads=0 lets ONNX Runtime choose; benchmarks pin 1, as on the robot."""
+    options = ort.SessionOptions()
+    options.log_severity_level = 3
+    options.intra_op_num_threads = threads
+    return ort.InferenceSession(proto.SerializeToString(), options, providers=["CPUExecutionProvider"])
+
+
+def parity_check(
+    model: nn.Module, proto: onnx.ModelProto, input_shape: tuple[int, ...], samples: int = PARITY_SAMPLES, seed: int = 0
+) -> ParityResult:
+    """ONNX Runtime CPU against PyTorch eval on `samples` random inputs."""
+    model.eval()
+    session = cpu_session(proto)
+    generator = torch.Generator().manual_seed(seed)
+    worst, agree = 0.0, 0
+    for start in range(0, samples, 100):
+        batch = torch.randn(min(100, samples - start), *input_shape, generator=generator)
+        with torch.no_grad():
+            expected = model(batch).numpy()
+        got = session.run([OUTPUT_NAME], {INPUT_NAME: batch.numpy()})[0]
+        worst = max(worst, float(np.max(np.abs(got - expected))))
+        agree += int(np.sum(got.argmax(1) == expected.argmax(1)))
+    return ParityResult(samples, worst, agree / samples)
+
+
+def export_checked(
+    model: nn.Module, input_shape: tuple[int, ...], contract: ModelContract, out: Path
+) -> tuple[onnx.ModelProto, ParityResult]:
+    """Export, check parity, then write atomically; nothing is written if a check fails."""
+    proto = to_onnx(model, input_shape, contract)
+    parity = parity_check(model, proto, input_shape)
+    if not parity.ok:
+        raise ExportError(
+            f"parity check failed: max |logit diff| {parity.max_abs_diff:.2e} (limit {PARITY_TOLERANCE:.0e}), "
+            f"argmax agreement {parity.argmax_agreement:.2%}; {out} not written"
+        )
+    save_atomically(proto, out)
+    return proto, parity
+
+
+def save_atomically(proto: onnx.ModelProto, out: Path) -> None:
+    tmp = out.with_name(f".{out.name}.tmp")
+    onnx.save(proto, tmp)
+    os.replace(tmp, out)
+
+
+@contextlib.contextmanager
+def _quiet_exporter() -> object:
+    """The exporter narrates every step and warns about optional packages; keep the CLI's output ours."""
+    logger = logging.getLogger("torch.onnx")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+            warnings.simplefilter("ignore")
+            yield None
+    finally:
+        logger.setLevel(level)

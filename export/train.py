@@ -1,0 +1,239 @@
+"""Training loop. Defaults follow 000_f9af2950c2ee09f5.txt: Adagrad, learning rate 1e-4 (Model 1)
+or 1e-5 (Model 2) divided by 10 when the validation loss stops falling, mini-batches of 10
+shuffled every epoch, and a train/validation split by recording."""
+
+import random
+import sys
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from export.contracts import default_preprocess, make_contract
+from export.data import (
+    Sample,
+    channel_stats,
+    dataset_sha256,
+    depth_unit,
+    load_depth,
+    load_image,
+    split_by_sequence,
+)
+from export.models import SphericalConfig, build_model, config_for, input_shape
+from export.onnx_export import ParityResult, export_checked
+from runtime.contract import DepthPreprocess, ImagePreprocess, preprocess_from_dict
+from runtime.preprocess import preprocessor_for
+
+# Learning rates the paper gives (Model 1, Model 2); the others reuse Model 1's.
+DEFAULT_LR = {"giusti": 1e-4, "model1": 1e-4, "model2": 1e-5, "scooter": 1e-4}
+
+
+@dataclass
+class TrainOptions:
+    arch: str
+    classes: int | None = None
+    epochs: int = 30
+    batch_size: int = 10
+    lr: float | None = None  # None: DEFAULT_LR[arch]
+    plateau_patience: int = 2  # epochs without a lower validation loss before lr /= 10
+    val_fraction: float = 0.25
+    seed: int = 0
+
+
+@dataclass
+class EpochResult:
+    epoch: int
+    lr: float
+    train_loss: float
+    train_acc: float
+    val_loss: float
+    val_acc: float
+
+
+@dataclass
+class TrainResult:
+    history: list[EpochResult] = field(default_factory=list)
+    confusion: list[list[int]] = field(default_factory=list)
+    onnx_path: Path | None = None
+    checkpoint_path: Path | None = None
+    parity: ParityResult | None = None
+
+
+def preprocess_all(samples: list[Sample], spec: ImagePreprocess | DepthPreprocess) -> np.ndarray:
+    """Every frame through the runtime's own preprocessing, so training sees what driving will."""
+    unit = depth_unit(samples[0].frame)
+    preprocessor = preprocessor_for(spec, unit)
+    load = load_depth if isinstance(spec, DepthPreprocess) else load_image
+    return np.concatenate([preprocessor(load(s.frame)).copy() for s in samples])
+
+
+def _seed_everything(seed: int) -> torch.Generator:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    return torch.Generator().manual_seed(seed)
+
+
+def _evaluate(model: nn.Module, x: torch.Tensor, y: torch.Tensor, classes: int) -> tuple[float, float, np.ndarray]:
+    model.eval()
+    with torch.no_grad():
+        logits = torch.cat([model(x[i : i + 256]) for i in range(0, len(x), 256)])
+    loss = nn.functional.cross_entropy(logits, y).item()
+    predicted = logits.argmax(1)
+    confusion = np.zeros((classes, classes), dtype=np.int64)
+    np.add.at(confusion, (y.numpy(), predicted.numpy()), 1)
+    return loss, float((predicted == y).float().mean()), confusion
+
+
+def train(samples: list[Sample], options: TrainOptions, out: Path, resume: Path | None = None) -> TrainResult:
+    out.mkdir(parents=True, exist_ok=True)
+    config = config_for(options.arch, options.classes)
+    classes = config.classes
+    bad = sorted({s.label for s in samples if not 0 <= s.label < classes})
+    if bad:
+        raise ValueError(f"labels {bad} are outside 0..{classes - 1} for {options.arch} with {classes} classes")
+    digest = dataset_sha256(samples)
+    state = torch.load(resume, weights_only=False) if resume else None
+    if state is not None:
+        if state["dataset_sha256"] != digest:
+            raise ValueError(f"{resume} was trained on other data (dataset hash differs); cannot resume")
+        options = replace(TrainOptions(**state["options"]), epochs=options.epochs)
+    generator = _seed_everything(options.seed)
+    train_set, val_set = split_by_sequence(samples, options.val_fraction, options.seed)
+
+    preprocess = default_preprocess(config)
+    if isinstance(preprocess, ImagePreprocess):
+        mean, std = channel_stats((load_image(s.frame) for s in train_set), preprocess)
+        preprocess = replace(preprocess, mean=mean, std=std)
+    x_train = torch.from_numpy(preprocess_all(train_set, preprocess))
+    y_train = torch.tensor([s.label for s in train_set])
+    x_val = torch.from_numpy(preprocess_all(val_set, preprocess))
+    y_val = torch.tensor([s.label for s in val_set])
+
+    model = build_model(config)
+    optimizer = torch.optim.Adagrad(model.parameters(), lr=options.lr or DEFAULT_LR[options.arch])
+    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, factor=0.1, patience=options.plateau_patience)
+    result = TrainResult()
+    best: dict[str, Any] = {"val_loss": float("inf"), "weights": None}
+    start_epoch = 0
+    if state is not None:
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        generator.set_state(state["generator"])
+        result.history = [EpochResult(**e) for e in state["history"]]
+        best = state["best"]
+        start_epoch = state["epoch"]
+
+    result.checkpoint_path = out / "checkpoint.pt"
+    if state is not None:
+        torch.save(state, result.checkpoint_path)
+    loss_fn = nn.CrossEntropyLoss()
+    for epoch in range(start_epoch + 1, options.epochs + 1):
+        model.train()
+        order = torch.randperm(len(x_train), generator=generator)  # shuffled every epoch
+        total_loss, correct = 0.0, 0
+        bar = tqdm(
+            range(0, len(order), options.batch_size),
+            desc=f"epoch {epoch}/{options.epochs}",
+            unit="batch",
+            leave=False,
+            file=sys.stderr,
+            disable=None,
+        )
+        for start in bar:
+            index = order[start : start + options.batch_size]
+            if len(index) < 2 and isinstance(config, SphericalConfig) and config.variant == "model2":
+                continue  # BatchNorm cannot train on a batch of one
+            logits = model(x_train[index])
+            loss = loss_fn(logits, y_train[index])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            total_loss += loss.item() * len(index)
+            correct += int((logits.argmax(1) == y_train[index]).sum())
+            bar.set_postfix(loss=f"{loss.item():.3f}")
+        val_loss, val_acc, _ = _evaluate(model, x_val, y_val, classes)
+        scheduler.step(val_loss)
+        record = EpochResult(
+            epoch,
+            optimizer.param_groups[0]["lr"],
+            total_loss / len(x_train),
+            correct / len(x_train),
+            val_loss,
+            val_acc,
+        )
+        result.history.append(record)
+        print(
+            f"epoch {epoch:3d}  lr {record.lr:.1e}  train loss {record.train_loss:.4f} acc {record.train_acc:.3f}"
+            f"  val loss {val_loss:.4f} acc {val_acc:.3f}",
+            file=sys.stderr,
+        )
+        if val_loss < best["val_loss"]:
+            best = {
+                "val_loss": val_loss,
+                "epoch": epoch,
+                "weights": {k: v.clone() for k, v in model.state_dict().items()},
+            }
+        torch.save(
+            {
+                "options": asdict(options),
+                "epoch": epoch,
+                "model": model.state_dict(),
+                "optimizer": optimizer.state_dict(),
+                "scheduler": scheduler.state_dict(),
+                "generator": generator.get_state(),
+                "history": [asdict(e) for e in result.history],
+                "best": best,
+                "dataset_sha256": digest,
+                "preprocess": asdict(preprocess),
+            },
+            result.checkpoint_path,
+        )
+
+    if best["weights"] is not None:
+        model.load_state_dict(best["weights"])
+    _, train_acc, _ = _evaluate(model, x_train, y_train, classes)
+    val_loss, val_acc, confusion = _evaluate(model, x_val, y_val, classes)
+    result.confusion = confusion.tolist()
+    checkpoint = torch.load(result.checkpoint_path, weights_only=False)
+    checkpoint["final_metrics"] = {
+        "train_accuracy": train_acc,
+        "val_accuracy": val_acc,
+        "val_loss": val_loss,
+        "best_epoch": best.get("epoch"),
+        "train_frames": len(train_set),
+        "val_frames": len(val_set),
+        "val_sequences": sorted({s.sequence for s in val_set}),
+        "confusion": result.confusion,
+    }
+    torch.save(checkpoint, result.checkpoint_path)
+    result.onnx_path = out / "model.onnx"
+    _, result.parity = export_checkpoint(result.checkpoint_path, result.onnx_path)
+    return result
+
+
+def export_checkpoint(checkpoint_path: Path, out: Path) -> tuple[onnx.ModelProto, ParityResult]:
+    """The best weights of a training checkpoint as ONNX, with a trained contract."""
+    state = torch.load(checkpoint_path, weights_only=False)
+    options = TrainOptions(**state["options"])
+    config = config_for(options.arch, options.classes)
+    model = build_model(config)
+    model.load_state_dict(state["best"]["weights"] or state["model"])
+    preprocess = preprocess_from_dict(state["preprocess"], str(checkpoint_path))
+    contract = make_contract(
+        options.arch,
+        config,
+        preprocess,
+        trained=True,
+        seed=options.seed,
+        epochs=state["epoch"],
+        dataset_sha256=state["dataset_sha256"],
+        metrics=state.get("final_metrics") or {"best_epoch": state["best"].get("epoch")},
+    )
+    return export_checked(model, input_shape(config), contract, out)

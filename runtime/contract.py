@@ -1,0 +1,147 @@
+"""The model contract: what an ONNX file must carry so the runtime can use it correctly.
+
+It is one JSON entry, under CONTRACT_KEY, in the model's metadata_props. It holds the architecture,
+the input tensor, every preprocessing parameter, the class-to-steering table and provenance,
+so that a wrong model fails at start instead of driving.
+Standard library only: export writes it, runtime reads it.
+"""
+
+import json
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+from profiles.validate import build_dataclass, build_value
+from runtime.errors import ContractError
+
+CONTRACT_KEY = "navrun.contract"
+CONTRACT_VERSION = 1
+STEERING_CONVENTION = "ROS REP 103: positive is counter-clockwise (a left turn), degrees"
+
+
+@dataclass(frozen=True)
+class TensorSpec:
+    name: str
+    layout: str  # e.g. "NCHW"
+    shape: tuple[int | str, ...]  # a str names a dynamic axis, e.g. "batch"
+    dtype: str  # numpy dtype name, e.g. "float32"
+
+
+@dataclass(frozen=True)
+class ImagePreprocess:
+    """Camera BGR uint8 -> resize -> colour conversion -> /255 -> (x - mean) / std -> zero the mask disc."""
+
+    kind: Literal["image"]
+    width: int
+    height: int
+    interpolation: Literal["nearest", "linear", "area", "cubic"]
+    color: Literal["yuv", "bgr", "rgb"]  # yuv: OpenCV BGR2YUV (BT.601, full range)
+    mean: tuple[float, ...]  # per channel, after /255, measured on the training set
+    std: tuple[float, ...]
+    mask_radius_px: int  # centred disc set to 0 after normalising; 0 for none
+
+
+@dataclass(frozen=True)
+class DepthPreprocess:
+    """Depth in metres -> resize -> clip to [0, clip_m] -> / clip_m, so [0, 1]; a 0 (no return) stays 0."""
+
+    kind: Literal["depth"]
+    width: int
+    height: int
+    interpolation: Literal["nearest", "linear", "area", "cubic"]
+    clip_m: float
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    name: str
+    meaning: Literal["logits"]  # unnormalised class scores; softmax gives confidence
+    steering_deg: tuple[float, ...]  # class index -> steering value
+    convention: str = STEERING_CONVENTION
+
+
+@dataclass(frozen=True)
+class StateSpec:
+    """A recurrent state tensor fed back from output to input on the next tick."""
+
+    input: str
+    output: str
+    shape: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class Provenance:
+    trained: bool
+    seed: int
+    epochs: int
+    dataset_sha256: str | None = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+    created_utc: str = ""
+    tools: dict[str, Any] = field(default_factory=dict)  # package versions used to make the file
+
+
+@dataclass(frozen=True)
+class ModelContract:
+    arch: str
+    arch_config: dict[str, Any]
+    input: TensorSpec
+    preprocess: ImagePreprocess | DepthPreprocess
+    output: OutputSpec
+    provenance: Provenance
+    state: tuple[StateSpec, ...] = ()
+    version: int = CONTRACT_VERSION
+
+    @property
+    def classes(self) -> int:
+        return len(self.output.steering_deg)
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str, source: str = "model contract") -> "ModelContract":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ContractError(f"{source}: not valid JSON: {exc}") from exc
+        if isinstance(data, dict) and data.get("version") != CONTRACT_VERSION:
+            raise ContractError(
+                f"{source}: contract version {data.get('version')!r} is not {CONTRACT_VERSION}; "
+                "re-export the model with this navrun"
+            )
+        contract = build_dataclass(cls, data, source, ContractError)
+        contract.check()
+        return contract
+
+    def check(self) -> None:
+        """Internal consistency; raises ContractError naming the first problem."""
+        pre = self.preprocess
+        problems = []
+        if not self.output.steering_deg:
+            problems.append("output.steering_deg is empty")
+        if self.input.layout != "NCHW" or len(self.input.shape) != 4:
+            problems.append(f"input must be NCHW with 4 dimensions, got {self.input.layout} {self.input.shape}")
+        elif tuple(self.input.shape[2:]) != (pre.height, pre.width):
+            problems.append(f"input shape {self.input.shape} does not match preprocess {pre.height}x{pre.width}")
+        if isinstance(pre, ImagePreprocess):
+            if not len(pre.mean) == len(pre.std) == self.input.shape[1]:
+                problems.append("preprocess.mean and std need one value per input channel")
+            if any(s <= 0 for s in pre.std):
+                problems.append("preprocess.std must be positive")
+        elif pre.clip_m <= 0:
+            problems.append("preprocess.clip_m must be positive")
+        if problems:
+            raise ContractError(f"contract for {self.arch}: {problems[0]}")
+
+
+def preprocess_from_dict(data: dict[str, Any], source: str) -> ImagePreprocess | DepthPreprocess:
+    return build_value(ImagePreprocess | DepthPreprocess, data, source, ContractError, "preprocess")
+
+
+def read_contract(metadata: dict[str, str], source: str) -> ModelContract:
+    """The contract from an ONNX model's metadata_props (as a dict), or a ContractError saying it is missing."""
+    if CONTRACT_KEY not in metadata:
+        raise ContractError(
+            f"{source}: the model carries no navrun contract (metadata key {CONTRACT_KEY!r}); "
+            "export it with 'navrun export'"
+        )
+    return ModelContract.from_json(metadata[CONTRACT_KEY], source)

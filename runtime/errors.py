@@ -1,0 +1,9 @@
+"""The runtime's errors, mixed with built-ins. Configuration mistakes derive from ValueError (exit 2)."""
+
+
+class NavError(Exception):
+    """Root of every error raised by runtime."""
+
+
+class ContractError(NavError, ValueError):
+    """A model contract that is missing, malformed, or does not match the profile."""

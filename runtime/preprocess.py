@@ -1,0 +1,91 @@
+"""Pixels to the network's input tensor, exactly as the model contract says, into preallocated buffers.
+
+Export uses these same functions for training, so training and driving cannot preprocess differently.
+"""
+
+import cv2
+import numpy as np
+
+from runtime.contract import DepthPreprocess, ImagePreprocess
+
+INTERPOLATION = {
+    "nearest": cv2.INTER_NEAREST,
+    "linear": cv2.INTER_LINEAR,
+    "area": cv2.INTER_AREA,
+    "cubic": cv2.INTER_CUBIC,
+}
+_COLOR_CONVERSION = {"yuv": cv2.COLOR_BGR2YUV, "rgb": cv2.COLOR_BGR2RGB, "bgr": None}
+
+
+def disc_mask(width: int, height: int, radius_px: int) -> np.ndarray:
+    """True inside the centred disc of radius_px (the sky of an upward fisheye)."""
+    ys, xs = np.ogrid[:height, :width]
+    cy, cx = (height - 1) / 2, (width - 1) / 2
+    return (xs - cx) ** 2 + (ys - cy) ** 2 <= radius_px**2
+
+
+class ImagePreprocessor:
+    """BGR uint8 frame of any size -> float32 (1, 3, H, W). The returned array is reused on every call."""
+
+    def __init__(self, spec: ImagePreprocess) -> None:
+        self.spec = spec
+        self._size = (spec.width, spec.height)
+        self._interpolation = INTERPOLATION[spec.interpolation]
+        self._conversion = _COLOR_CONVERSION[spec.color]
+        self._resized = np.empty((spec.height, spec.width, 3), np.uint8)
+        self._converted = np.empty_like(self._resized)
+        # Fold /255, -mean and /std into one multiply-add per channel.
+        std = np.asarray(spec.std, np.float32)
+        self._scale = (1.0 / (255.0 * std)).reshape(3, 1, 1)
+        self._offset = (-np.asarray(spec.mean, np.float32) / std).reshape(3, 1, 1)
+        self._mask = disc_mask(spec.width, spec.height, spec.mask_radius_px) if spec.mask_radius_px else None
+        self._out = np.empty((1, 3, spec.height, spec.width), np.float32)
+
+    def __call__(self, pixels: np.ndarray) -> np.ndarray:
+        if pixels.ndim != 3 or pixels.shape[2] != 3 or pixels.dtype != np.uint8:
+            raise ValueError(f"expected an HxWx3 uint8 BGR frame, got {pixels.shape} {pixels.dtype}")
+        cv2.resize(pixels, self._size, dst=self._resized, interpolation=self._interpolation)
+        source = self._resized
+        if self._conversion is not None:
+            cv2.cvtColor(self._resized, self._conversion, dst=self._converted)
+            source = self._converted
+        out = self._out[0]
+        np.multiply(source.transpose(2, 0, 1), self._scale, out=out)
+        out += self._offset
+        if self._mask is not None:
+            out[:, self._mask] = 0.0
+        return self._out
+
+
+class DepthPreprocessor:
+    """Depth frame of any size (uint16 mm or float metres) -> float32 (1, 1, H, W) in [0, 1]."""
+
+    def __init__(self, spec: DepthPreprocess, unit: str) -> None:
+        if unit not in ("mm", "m"):
+            raise ValueError(f"depth unit must be 'mm' or 'm', got {unit!r}")
+        self.spec = spec
+        self._size = (spec.width, spec.height)
+        self._interpolation = INTERPOLATION[spec.interpolation]
+        self._to_unit_range = (0.001 if unit == "mm" else 1.0) / spec.clip_m
+        self._dtype = np.dtype(np.uint16 if unit == "mm" else np.float32)
+        self._resized = np.empty((spec.height, spec.width), self._dtype)
+        self._out = np.empty((1, 1, spec.height, spec.width), np.float32)
+
+    def __call__(self, depth: np.ndarray) -> np.ndarray:
+        if depth.ndim != 2 or depth.dtype != self._dtype:
+            raise ValueError(f"expected an HxW {self._dtype} depth frame, got {depth.shape} {depth.dtype}")
+        cv2.resize(depth, self._size, dst=self._resized, interpolation=self._interpolation)
+        out = self._out[0, 0]
+        np.multiply(self._resized, self._to_unit_range, out=out, casting="unsafe")
+        # Non-finite readings carry no depth: treat them like the camera's 0 (no return).
+        np.nan_to_num(out, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+        np.clip(out, 0.0, 1.0, out=out)
+        return self._out
+
+
+def preprocessor_for(
+    spec: ImagePreprocess | DepthPreprocess, depth_unit: str = "mm"
+) -> ImagePreprocessor | DepthPreprocessor:
+    if isinstance(spec, ImagePreprocess):
+        return ImagePreprocessor(spec)
+    return DepthPreprocessor(spec, depth_unit)
