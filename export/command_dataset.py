@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _written(out: Path, samples: list, total: int) -> int:
     count = write_dataset(out, samples)
-    print(f"wrote {out / 'labels.csv'}: {count} of {total} input frames' worth")
+    print(f"wrote {out / 'labels.csv'}: {count} frames from {total}")
     return 0
 
 

@@ -6,6 +6,7 @@ of both, measured side by side on this CPU, since INT8 is often no faster for sm
 """
 
 import json
+import logging
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
@@ -142,6 +143,10 @@ def make_variant(
 def _int8(fp32_path: Path, out: Path, calibration: np.ndarray) -> onnx.ModelProto:
     prepared = out.with_name(f".{out.stem}.prepared.onnx")
     staged = out.with_name(f".{out.stem}.int8.onnx")
+    root = logging.getLogger()
+    level = root.level
+    # The quantizer logs a warning for every rank-1 BatchNorm weight it skips per-channel; not ours to show.
+    root.setLevel(logging.ERROR)
     try:
         quant_pre_process(str(fp32_path), str(prepared), skip_symbolic_shape=True)
         quantize_static(
@@ -155,5 +160,6 @@ def _int8(fp32_path: Path, out: Path, calibration: np.ndarray) -> onnx.ModelProt
         )
         return onnx.load(staged)
     finally:
+        root.setLevel(level)
         prepared.unlink(missing_ok=True)
         staged.unlink(missing_ok=True)

@@ -86,3 +86,38 @@ def test_a_failed_safety_check_exits_1(tmp_path):
     result = navrun("hil", "--profile", "spherical", "--fault", "latency=80", "--duration", "2", "--quiet")
     assert result.returncode == 1
     assert "FAILED checks: no_stale_applies" in result.stderr
+
+
+def test_a_command_whose_extra_is_missing_names_the_extra(monkeypatch, capsys):
+    from importlib.metadata import EntryPoint
+
+    from runtime import cli
+
+    def load_without_torch(self):
+        raise ModuleNotFoundError("No module named 'torch'", name="torch")
+
+    monkeypatch.setattr(EntryPoint, "load", load_without_torch)
+    assert cli.main(["export", "--untrained", "--arch", "model2", "--out", "m.onnx"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "navrun export: needs torch which is not installed; install it with: pip install 'navrun[export]'"
+    )
+
+
+def test_export_usage_errors_exit_2(tmp_path):
+    result = navrun("export", "--untrained", "--out", str(tmp_path / "m.onnx"))
+    assert result.returncode == 2 and result.stderr.strip() == "navrun export: --untrained needs --arch"
+
+
+def test_dataset_tools_run_from_the_cli(tmp_path):
+    from tests.export.synthetic import write_fisheye_dataset
+
+    write_fisheye_dataset(tmp_path / "base", sequences=2, frames=3, k=3)
+    result = navrun("dataset", "synthesize", "--in", str(tmp_path / "base"), "--out", str(tmp_path / "syn"))
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "syn" / "labels.csv").read_text().count("\n") == 1 + 6 * 5
+    stats = navrun("dataset", "stats", "--in", str(tmp_path / "syn"))
+    assert stats.returncode == 0 and json.loads(stats.stdout)["frames"] == 30
+    preview = navrun(
+        "dataset", "preview", "--in", str(tmp_path / "syn"), "--arch", "model2", "--out", str(tmp_path / "p")
+    )
+    assert preview.returncode == 0 and len(list((tmp_path / "p").glob("*.png"))) == 20

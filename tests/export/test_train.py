@@ -1,0 +1,60 @@
+import cv2
+import numpy as np
+import onnx
+import pytest
+
+from export.data import read_dataset
+from export.onnx_export import contract_of, cpu_session
+from export.train import TrainOptions, train
+from runtime.preprocess import ImagePreprocessor
+
+from .synthetic import write_depth_dataset
+
+
+def test_tiny_training_lowers_the_loss_and_writes_a_loadable_model(trained_model1, fisheye_dataset):
+    result, out = trained_model1
+    losses = [e.train_loss for e in result.history]
+    assert losses[-1] < losses[0]
+    assert (out / "checkpoint.pt").is_file() and result.onnx_path == out / "model.onnx"
+    model = onnx.load(result.onnx_path)
+    contract = contract_of(model, "model.onnx")
+    assert contract.provenance.trained is True
+    assert contract.provenance.epochs == 3
+    assert len(contract.provenance.dataset_sha256) == 64
+    assert 0.0 <= contract.provenance.metrics["val_accuracy"] <= 1.0
+    assert len(contract.provenance.metrics["confusion"]) == 7
+    assert contract.preprocess.std != (1.0, 1.0, 1.0)  # measured on the training split
+    # The model drives from the contract alone: preprocess a frame, run it, get a class.
+    sample = read_dataset(fisheye_dataset)[0]
+    tensor = ImagePreprocessor(contract.preprocess)(cv2.imread(str(sample.frame)))
+    logits = cpu_session(model).run(None, {"input": tensor})[0]
+    assert logits.shape == (1, 7) and np.isfinite(logits).all()
+
+
+def test_resume_continues_the_same_run(fisheye_dataset, tmp_path):
+    samples = read_dataset(fisheye_dataset)
+    first = train(samples, TrainOptions(arch="model1", epochs=1, lr=0.01), tmp_path)
+    resumed = train(samples, TrainOptions(arch="model1", epochs=2), tmp_path, resume=tmp_path / "checkpoint.pt")
+    assert [e.epoch for e in resumed.history] == [1, 2]
+    assert resumed.history[0] == first.history[0]
+    assert resumed.history[1].lr == 0.01  # options came from the checkpoint
+
+
+def test_resume_refuses_other_data(fisheye_dataset, tmp_path):
+    train(read_dataset(fisheye_dataset), TrainOptions(arch="model1", epochs=1, lr=0.01), tmp_path / "a")
+    other = write_depth_dataset(tmp_path / "depth", sequences=2, frames=4, classes=7)
+    with pytest.raises(ValueError, match="trained on other data"):
+        train(other, TrainOptions(arch="model1", epochs=2), tmp_path / "b", resume=tmp_path / "a" / "checkpoint.pt")
+
+
+def test_scooter_trains_on_depth(tmp_path):
+    samples = write_depth_dataset(tmp_path / "depth", sequences=3, frames=12, classes=11)
+    result = train(samples, TrainOptions(arch="scooter", epochs=2, lr=0.01), tmp_path / "out")
+    contract = contract_of(onnx.load(result.onnx_path), "scooter")
+    assert contract.preprocess.kind == "depth" and contract.preprocess.clip_m == 15.0
+    assert contract.classes == 11
+
+
+def test_labels_outside_the_classes_are_refused(fisheye_dataset, tmp_path):
+    with pytest.raises(ValueError, match=r"outside 0\.\.2"):
+        train(read_dataset(fisheye_dataset), TrainOptions(arch="model1", classes=3, epochs=1), tmp_path)

@@ -1,0 +1,65 @@
+import cv2
+import numpy as np
+import pytest
+
+from runtime.contract import DepthPreprocess, ImagePreprocess
+from runtime.preprocess import DepthPreprocessor, ImagePreprocessor, disc_mask
+
+SPEC = ImagePreprocess("image", 101, 101, "area", "yuv", (0.4, 0.5, 0.45), (0.2, 0.1, 0.05), 25)
+
+
+def reference(frame: np.ndarray, spec: ImagePreprocess) -> np.ndarray:
+    """The contract's steps written out plainly, to check the optimised version against."""
+    resized = cv2.resize(frame, (spec.width, spec.height), interpolation=cv2.INTER_AREA)
+    yuv = cv2.cvtColor(resized, cv2.COLOR_BGR2YUV).astype(np.float64) / 255.0
+    normalised = (yuv - np.array(spec.mean)) / np.array(spec.std)
+    normalised[disc_mask(spec.width, spec.height, spec.mask_radius_px)] = 0.0
+    return normalised.transpose(2, 0, 1)[None].astype(np.float32)
+
+
+def test_image_matches_the_contract_steps():
+    frame = np.random.default_rng(0).integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    np.testing.assert_allclose(ImagePreprocessor(SPEC)(frame), reference(frame, SPEC), atol=1e-5)
+
+
+def test_the_sky_disc_is_zero_and_its_radius_is_exact():
+    out = ImagePreprocessor(SPEC)(np.full((300, 300, 3), 200, np.uint8))[0]
+    assert (out[:, 50, 50] == 0).all() and (out[:, 50, 25] == 0).all()  # on the radius
+    assert (out[:, 50, 24] != 0).all()  # just outside
+
+
+def test_buffers_are_reused():
+    pre = ImagePreprocessor(SPEC)
+    frame = np.zeros((120, 160, 3), np.uint8)
+    assert pre(frame) is pre(frame)
+
+
+def test_wrong_frames_are_refused():
+    with pytest.raises(ValueError, match="HxWx3 uint8"):
+        ImagePreprocessor(SPEC)(np.zeros((10, 10), np.uint8))
+
+
+DEPTH = DepthPreprocess("depth", 64, 48, "nearest", 15.0)
+
+
+def test_depth_in_mm_and_in_m_agree():
+    mm = np.random.default_rng(1).integers(0, 20000, (480, 640)).astype(np.uint16)
+    from_mm = DepthPreprocessor(DEPTH, "mm")(mm).copy()
+    from_m = DepthPreprocessor(DEPTH, "m")(mm.astype(np.float32) / 1000)
+    np.testing.assert_allclose(from_mm, from_m, atol=1e-6)
+    assert from_mm.shape == (1, 1, 48, 64)
+
+
+def test_depth_is_clipped_at_15m_scaled_to_unit_range_and_holes_stay_zero():
+    depth = np.zeros((48, 64), np.float32)
+    depth[0, 0], depth[0, 1], depth[0, 2], depth[0, 3] = 7.5, 30.0, np.nan, np.inf
+    out = DepthPreprocessor(DEPTH, "m")(depth)[0, 0]
+    assert out[0, 0] == pytest.approx(0.5) and out[0, 1] == 1.0
+    assert out[0, 2] == 0.0 and out[0, 3] == 0.0 and out[1, 1] == 0.0
+
+
+def test_depth_unit_must_match_the_frame():
+    with pytest.raises(ValueError, match="uint16"):
+        DepthPreprocessor(DEPTH, "mm")(np.zeros((48, 64), np.float32))
+    with pytest.raises(ValueError, match="'mm' or 'm'"):
+        DepthPreprocessor(DEPTH, "cm")
