@@ -42,7 +42,16 @@ def default_preprocess(
 ) -> ImagePreprocess | DepthPreprocess:
     if isinstance(config, SphericalConfig):
         size = config.input_size
-        return ImagePreprocess("image", size, size, "area", "yuv", mean, std, sky_mask_radius(size))
+        return ImagePreprocess(
+            kind="image",
+            width=size,
+            height=size,
+            interpolation="area",
+            color="yuv",
+            mask_radius_px=sky_mask_radius(size),
+            mean=mean,
+            std=std,
+        )
     return DepthPreprocess("depth", config.input_width, config.input_height, "nearest", DEPTH_CLIP_M)
 
 

@@ -1,15 +1,25 @@
 """Load a platform profile from TOML into frozen dataclasses. Standard library only.
 
+Layers, later ones winning key by key:
+1. the profile itself (a bundled name such as spherical, or a path to a .toml);
+2. /etc/navrun/<name>.toml, if it exists (the robot's own settings);
+3. each --config FILE, in the order given;
+4. each --set key=value, in the order given (value in TOML syntax; a bare word is a string).
+
 Every problem is reported as one ProfileError line naming the file, the key and what is wrong.
 """
 
+import dataclasses
 import tomllib
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-from profiles.schema import Profile
+from profiles.schema import DepthPreprocess, Profile
 from profiles.validate import build_dataclass
 
 PROFILE_DIR = Path(__file__).resolve().parent
+SYSTEM_DIR = Path("/etc/navrun")
 MAX_TTL_MS = 200  # the wire protocol's cap on one DRIVE's lifetime
 
 
@@ -34,39 +44,124 @@ def profile_path(name_or_path: str) -> Path:
     return path
 
 
-def load_profile(name_or_path: str) -> Profile:
-    """A bundled profile by name (spherical, scooter) or any profile by its .toml path."""
+def load_profile(
+    name_or_path: str,
+    configs: Sequence[Path] = (),
+    sets: Sequence[str] = (),
+    system_dir: Path | None = SYSTEM_DIR,
+) -> Profile:
+    """The profile with its override layers applied, validated."""
     path = profile_path(name_or_path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ProfileError(f"{path}: not valid TOML: {exc}") from exc
-    profile = build_dataclass(Profile, data, str(path), ProfileError)
-    _check_semantics(profile, path)
+    data = _read_toml(path)
+    layers = [str(path)]
+    system = None if system_dir is None else system_dir / f"{path.stem}.toml"
+    for extra in ([system] if system is not None and system.is_file() else []) + list(configs):
+        if not extra.is_file():
+            raise ProfileError(f"{extra}: no such config file")
+        _merge(data, _read_toml(extra))
+        layers.append(str(extra))
+    for assignment in sets:
+        _merge(data, _parse_set(assignment))
+    if sets:
+        layers.append("--set " + " ".join(sets))
+    source = " + ".join(layers)
+    data.pop("source", None)
+    profile = build_dataclass(Profile, data, source, ProfileError)
+    profile = dataclasses.replace(profile, source=str(path))
+    _check_semantics(profile, source)
     return profile
 
 
-def _check_semantics(profile: Profile, path: Path) -> None:
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ProfileError(f"{path}: not valid TOML: {exc}") from exc
+
+
+def _merge(base: dict[str, Any], layer: dict[str, Any]) -> None:
+    for key, value in layer.items():
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            _merge(base[key], value)
+        else:
+            base[key] = value
+
+
+def _parse_set(assignment: str) -> dict[str, Any]:
+    key, sep, text = assignment.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not part for part in key.split(".")):
+        raise ProfileError(f"--set {assignment!r}: expected key=value, e.g. actuation.speed_mps=0.3")
+    try:
+        value = tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()  # a bare word, e.g. link.url=/dev/ttyUSB0
+    nested: dict[str, Any] = {}
+    cursor = nested
+    *parents, leaf = key.split(".")
+    for part in parents:
+        cursor = cursor.setdefault(part, {})
+    cursor[leaf] = value
+    return nested
+
+
+def _check_semantics(profile: Profile, source: str) -> None:
     period_ms = 1000.0 / profile.rate_hz if profile.rate_hz > 0 else float("inf")
-    problems = []
-    if profile.rate_hz <= 0:
-        problems.append(f"rate_hz must be positive, got {profile.rate_hz}")
-    act = profile.actuation
-    if not 0 < act.ttl_ms <= MAX_TTL_MS:
-        problems.append(f"actuation.ttl_ms must be in 1..{MAX_TTL_MS} (protocol cap), got {act.ttl_ms}")
-    elif act.ttl_ms <= period_ms:
-        problems.append(
-            f"actuation.ttl_ms ({act.ttl_ms}) must exceed one period ({period_ms:.1f} ms) "
-            "or every command expires before the next"
-        )
-    if not profile.steering.classes_deg:
-        problems.append("steering.classes_deg must not be empty")
+    problem = next((p for p in _problems(profile, period_ms) if p), None)
+    if problem:
+        raise ProfileError(f"{source}: {problem}")
+
+
+def _problems(profile: Profile, period_ms: float) -> list[str | None]:
+    act, budget, deadline = profile.actuation, profile.budget, profile.deadline
+    stages = {
+        "capture_ms": budget.capture_ms,
+        "preprocess_ms": budget.preprocess_ms,
+        "infer_ms": budget.infer_ms,
+        "filter_ms": budget.filter_ms,
+        "actuate_ms": budget.actuate_ms,
+    }
+    depth_camera = profile.camera.format != "bgr8"
     wide = [v for v in profile.steering.classes_deg if abs(v) > act.max_steer_deg]
-    if wide:
-        problems.append(f"steering.classes_deg {wide} exceed actuation.max_steer_deg ({act.max_steer_deg})")
-    if not 0 <= act.speed_mps <= act.max_speed_mps:
-        problems.append(f"actuation.speed_mps must be in 0..max_speed_mps ({act.max_speed_mps})")
-    if profile.link.telemetry_timeout_ms <= 0 or profile.link.write_timeout_ms <= 0:
-        problems.append("link.telemetry_timeout_ms and link.write_timeout_ms must be positive")
-    if problems:
-        raise ProfileError(f"{path}: {problems[0]}")
+    return [
+        f"rate_hz must be positive, got {profile.rate_hz}" if profile.rate_hz <= 0 else None,
+        f"actuation.ttl_ms must be in 1..{MAX_TTL_MS} (protocol cap), got {act.ttl_ms}"
+        if not 0 < act.ttl_ms <= MAX_TTL_MS
+        else None,
+        f"actuation.ttl_ms ({act.ttl_ms}) must exceed one period ({period_ms:.1f} ms) "
+        "or every command expires before the next"
+        if 0 < act.ttl_ms <= period_ms
+        else None,
+        "steering.classes_deg must not be empty" if not profile.steering.classes_deg else None,
+        f"steering.classes_deg {wide} exceed actuation.max_steer_deg ({act.max_steer_deg})" if wide else None,
+        f"actuation.speed_mps must be in 0..max_speed_mps ({act.max_speed_mps})"
+        if not 0 <= act.speed_mps <= act.max_speed_mps
+        else None,
+        "actuation.max_steer_rate_dps must be positive" if act.max_steer_rate_dps <= 0 else None,
+        "link.telemetry_timeout_ms and link.write_timeout_ms must be positive"
+        if profile.link.telemetry_timeout_ms <= 0 or profile.link.write_timeout_ms <= 0
+        else None,
+        f"budget.total_ms ({budget.total_ms}) exceeds the period ({period_ms:.2f} ms at {profile.rate_hz:g} Hz)"
+        if budget.total_ms > period_ms
+        else None,
+        next((f"budget.{k} must be positive, got {v}" for k, v in stages.items() if v <= 0), None),
+        next((f"budget.{k} ({v}) exceeds budget.total_ms ({budget.total_ms})" for k, v in stages.items()
+              if v > budget.total_ms), None),  # fmt: skip
+        f"filter.window must be odd and at least 1, got {profile.filter.window}"
+        if profile.filter.window < 1 or profile.filter.window % 2 == 0
+        else None,
+        "deadline.max_frame_age_ms must be positive" if deadline.max_frame_age_ms <= 0 else None,
+        "deadline.miss_limit and deadline.recover_ticks must be at least 1"
+        if deadline.miss_limit < 1 or deadline.recover_ticks < 1
+        else None,
+        f"preprocess.kind {profile.preprocess.kind!r} does not fit camera.format {profile.camera.format!r}"
+        if depth_camera != isinstance(profile.preprocess, DepthPreprocess)
+        else None,
+        "camera.fps, camera.width and camera.height must be positive"
+        if min(profile.camera.fps, profile.camera.width, profile.camera.height) <= 0
+        else None,
+        f"realtime.sched_fifo_priority must be 0..99, got {profile.realtime.sched_fifo_priority}"
+        if not 0 <= profile.realtime.sched_fifo_priority <= 99
+        else None,
+        "model.intra_op_threads must be at least 1" if profile.model.intra_op_threads < 1 else None,
+    ]

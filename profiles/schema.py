@@ -8,6 +8,33 @@ from typing import Literal
 
 
 @dataclass(frozen=True)
+class ImagePreprocess:
+    """Camera BGR uint8 -> resize -> colour conversion -> /255 -> (x - mean) / std -> zero the mask disc."""
+
+    kind: Literal["image"]
+    width: int
+    height: int
+    interpolation: Literal["nearest", "linear", "area", "cubic"]
+    color: Literal["yuv", "bgr", "rgb"]  # yuv: OpenCV BGR2YUV (BT.601, full range)
+    mask_radius_px: int  # centred disc set to 0 after normalising; 0 for none
+    # Per channel, after /255, measured on the training set. A model's contract always carries its
+    # own; a profile needs them only to run a model that has no contract.
+    mean: tuple[float, ...] = (0.0, 0.0, 0.0)
+    std: tuple[float, ...] = (1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class DepthPreprocess:
+    """Depth in metres -> resize -> clip to [0, clip_m] -> / clip_m, so [0, 1]; a 0 (no return) stays 0."""
+
+    kind: Literal["depth"]
+    width: int
+    height: int
+    interpolation: Literal["nearest", "linear", "area", "cubic"]
+    clip_m: float
+
+
+@dataclass(frozen=True)
 class Steering:
     # Steering value of each class index, in degrees; index order is the network's output order.
     classes_deg: tuple[float, ...]
@@ -19,6 +46,62 @@ class Actuation:
     max_speed_mps: float  # the host never commands more than this
     max_steer_deg: float  # the host clips steering to +-this before sending
     ttl_ms: int  # how long the controller may act on one DRIVE; <= 200 by protocol, > one period
+    max_steer_rate_dps: float = 1000.0  # slew limit on the commanded steering
+
+
+@dataclass(frozen=True)
+class Camera:
+    # A V4L2 device path or index, a video file, an image folder, a GStreamer pipeline ("gst:..."),
+    # or synthetic:// (generated frames of this format, for profiling).
+    uri: str = "synthetic://"
+    format: Literal["bgr8", "depth16_mm", "depth32f_m"] = "bgr8"  # depth: uint16 mm or float32 m
+    width: int = 640
+    height: int = 480
+    fps: float = 30.0
+
+
+@dataclass(frozen=True)
+class Model:
+    path: str  # relative to the profile file, or absolute
+    providers: tuple[str, ...] = ("TensorrtExecutionProvider", "CUDAExecutionProvider", "CPUExecutionProvider")
+    intra_op_threads: int = 1  # one thread, no spinning: the loop owns the CPU it runs on
+    warmup_runs: int = 20
+    trt_fp16: bool = True
+    trt_engine_cache: str = "/var/cache/navrun/trt"
+    contract_from_profile: bool = False  # run a model without a contract using this profile's preprocess
+    allow_untrained: bool = False  # drive a real port with an untrained model (sim:// always may)
+
+
+@dataclass(frozen=True)
+class Filter:
+    kind: Literal["median"] = "median"  # temporal median over class indices
+    window: int = 3  # 000_f9af2950c2ee09f5.txt: a window of 3 removes most spurious commands
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Milliseconds per stage and per tick; a tick's deadline is its release plus total_ms."""
+
+    capture_ms: float
+    preprocess_ms: float
+    infer_ms: float
+    filter_ms: float
+    actuate_ms: float
+    total_ms: float
+
+
+@dataclass(frozen=True)
+class Deadline:
+    max_frame_age_ms: float  # no command is ever computed from an older frame
+    miss_limit: int = 3  # consecutive deadline misses, or ticks without a fresh frame, before a safe stop
+    recover_ticks: int = 50  # healthy ticks in FAILSAFE before re-arming
+
+
+@dataclass(frozen=True)
+class Realtime:
+    sched_fifo_priority: int = 0  # 1..99 asks for SCHED_FIFO; 0 leaves the scheduler alone
+    cpu_affinity: tuple[int, ...] = ()  # CPUs for the control thread; empty leaves it alone
+    gc: Literal["freeze", "disable", "default"] = "freeze"  # freeze: collect once, then freeze survivors
 
 
 @dataclass(frozen=True)
@@ -72,10 +155,18 @@ class Profile:
     name: str
     description: str
     rate_hz: float  # control loop rate
+    model: Model
+    preprocess: ImagePreprocess | DepthPreprocess  # what the model's contract must say
     steering: Steering
     actuation: Actuation
+    budget: Budget
+    deadline: Deadline
     plant: StepperHandlebarPlant | UnicyclePlant  # what the simulated controller emulates
+    camera: Camera = Camera()
+    filter: Filter = Filter()
+    realtime: Realtime = Realtime()
     link: Link = Link()
+    source: str = ""  # the file it was loaded from (set by the loader)
 
     @property
     def period_ns(self) -> int:

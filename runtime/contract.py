@@ -10,11 +10,13 @@ import json
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
+from profiles.schema import DepthPreprocess, ImagePreprocess
 from profiles.validate import build_dataclass, build_value
 from runtime.errors import ContractError
 
 CONTRACT_KEY = "navrun.contract"
 CONTRACT_VERSION = 1
+
 STEERING_CONVENTION = "ROS REP 103: positive is counter-clockwise (a left turn), degrees"
 
 
@@ -24,31 +26,6 @@ class TensorSpec:
     layout: str  # e.g. "NCHW"
     shape: tuple[int | str, ...]  # a str names a dynamic axis, e.g. "batch"
     dtype: str  # numpy dtype name, e.g. "float32"
-
-
-@dataclass(frozen=True)
-class ImagePreprocess:
-    """Camera BGR uint8 -> resize -> colour conversion -> /255 -> (x - mean) / std -> zero the mask disc."""
-
-    kind: Literal["image"]
-    width: int
-    height: int
-    interpolation: Literal["nearest", "linear", "area", "cubic"]
-    color: Literal["yuv", "bgr", "rgb"]  # yuv: OpenCV BGR2YUV (BT.601, full range)
-    mean: tuple[float, ...]  # per channel, after /255, measured on the training set
-    std: tuple[float, ...]
-    mask_radius_px: int  # centred disc set to 0 after normalising; 0 for none
-
-
-@dataclass(frozen=True)
-class DepthPreprocess:
-    """Depth in metres -> resize -> clip to [0, clip_m] -> / clip_m, so [0, 1]; a 0 (no return) stays 0."""
-
-    kind: Literal["depth"]
-    width: int
-    height: int
-    interpolation: Literal["nearest", "linear", "area", "cubic"]
-    clip_m: float
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ def contract(**changes):
         arch="model2",
         arch_config={"type": "SphericalConfig", "k": 3},
         input=TensorSpec("input", "NCHW", ("batch", 3, 101, 101), "float32"),
-        preprocess=ImagePreprocess("image", 101, 101, "area", "yuv", (0.4, 0.5, 0.5), (0.2, 0.05, 0.05), 25),
+        preprocess=ImagePreprocess("image", 101, 101, "area", "yuv", 25, (0.4, 0.5, 0.5), (0.2, 0.05, 0.05)),
         output=OutputSpec("logits", "logits", (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)),
         provenance=Provenance(trained=True, seed=1, epochs=12, dataset_sha256="ab" * 32, metrics={"val": 0.8}),
     )

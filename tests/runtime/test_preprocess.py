@@ -5,7 +5,7 @@ import pytest
 from runtime.contract import DepthPreprocess, ImagePreprocess
 from runtime.preprocess import DepthPreprocessor, ImagePreprocessor, disc_mask
 
-SPEC = ImagePreprocess("image", 101, 101, "area", "yuv", (0.4, 0.5, 0.45), (0.2, 0.1, 0.05), 25)
+SPEC = ImagePreprocess("image", 101, 101, "area", "yuv", 25, (0.4, 0.5, 0.45), (0.2, 0.1, 0.05))
 
 
 def reference(frame: np.ndarray, spec: ImagePreprocess) -> np.ndarray:
