@@ -145,8 +145,14 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         if budget.total_ms > period_ms
         else None,
         next((f"budget.{k} must be positive, got {v}" for k, v in stages.items() if v <= 0), None),
-        next((f"budget.{k} ({v}) exceeds budget.total_ms ({budget.total_ms})" for k, v in stages.items()
-              if v > budget.total_ms), None),  # fmt: skip
+        next(
+            (
+                f"budget.{k} ({v}) exceeds budget.total_ms ({budget.total_ms})"
+                for k, v in stages.items()
+                if v > budget.total_ms
+            ),
+            None,
+        ),
         f"filter.window must be odd and at least 1, got {profile.filter.window}"
         if profile.filter.window < 1 or profile.filter.window % 2 == 0
         else None,

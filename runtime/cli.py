@@ -1,17 +1,21 @@
 """`navrun`: the one console script.
 
-Commands that live outside runtime (the simulator, the HIL harness, later export) plug in through the
-`navrun.commands` entry-point group; each is a module with HELP, add_arguments(parser) and run(args).
-Exit codes: 0 success, 1 a runtime fault or failed check, 2 a usage or configuration error.
+`navrun --profile P` drives. Other commands (check, the simulator, the HIL harness, export) plug in
+through the `navrun.commands` entry-point group; each is a module with HELP, add_arguments(parser)
+and run(args). Exit codes: 0 success, 1 a runtime fault or failed check, 2 a usage or configuration
+error.
 """
 
 import argparse
+import logging
 import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import EntryPoint, entry_points
 from importlib.metadata import version as package_version
+from pathlib import Path
 
 from profiles import available_profiles, load_profile
+from runtime.drive import DriveOptions, drive
 
 EXTRA_FOR_MODULE = {"torch": "export", "onnx": "export"}
 
@@ -28,10 +32,25 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
         epilog=f"commands (navrun COMMAND --help):\n{listing}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--profile", help="platform profile to drive with: a bundled name or a .toml path")
+    add_override_arguments(parser)
+    parser.add_argument("--camera", help="camera URI, overriding the profile (e.g. synthetic://, /dev/video0)")
+    parser.add_argument("--port", help="controller port URL, overriding the profile (e.g. sim://, /dev/ttyUSB0)")
+    parser.add_argument("--model", help="ONNX model, overriding the profile's")
+    parser.add_argument("--frames", type=int, help="stop after this many ticks")
+    parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    parser.add_argument("--report", type=Path, help="write the JSON run report here")
+    parser.add_argument("--quiet", action="store_true", help="no live status line")
     parser.add_argument("--list-profiles", action="store_true", help="list the bundled platform profiles")
     parser.add_argument("--version", action="version", version=f"navrun {package_version('navrun')}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     return parser
+
+
+def add_override_arguments(parser: argparse.ArgumentParser) -> None:
+    """Profile layers: the profile, /etc/navrun/<name>.toml, each --config, each --set (later wins)."""
+    parser.add_argument("--config", type=Path, action="append", default=[], help="TOML overriding the profile")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one key")
 
 
 def _list_profiles() -> int:
@@ -48,10 +67,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run_command(args[0], commands[args[0]], [a for a in args[1:] if a != "--debug"], debug)
     parser = _top_parser(commands)
     options = parser.parse_args(args)
+    logging.basicConfig(level=logging.INFO, format="navrun: %(message)s", stream=sys.stderr)
     if options.list_profiles:
         return _guarded("navrun", _list_profiles, debug)
-    parser.print_help(sys.stderr)
-    return 2
+    if options.profile is None:
+        parser.print_help(sys.stderr)
+        return 2
+    for name, value in (("--frames", options.frames), ("--duration", options.duration)):
+        if value is not None and value <= 0:
+            print(f"navrun: {name} must be positive, got {value}", file=sys.stderr)
+            return 2
+    drive_options = DriveOptions(
+        profile=options.profile,
+        configs=options.config,
+        sets=options.set,
+        camera=options.camera,
+        port=options.port,
+        model=options.model,
+        frames=options.frames,
+        duration_s=options.duration,
+        report=options.report,
+        quiet=options.quiet,
+    )
+    return _guarded("navrun", lambda: drive(drive_options), debug)
 
 
 def _run_command(name: str, entry: EntryPoint, argv: list[str], debug: bool) -> int:

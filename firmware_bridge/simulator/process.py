@@ -27,22 +27,40 @@ def simulator_command(profile_ref: str, workdir: Path, faults: FaultSpec, seed: 
     ]  # fmt: skip
 
 
-@contextlib.contextmanager
-def spawn_simulator(command: list[str], workdir: Path) -> Iterator[str]:
-    """Start the simulated controller as a child process; yields its pty path, SIGTERMs it on exit."""
-    stderr_path = workdir / "sim.stderr"
-    with stderr_path.open("wb") as stderr:
-        proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=stderr, stdin=subprocess.DEVNULL)
-    try:
+class SimulatorProcess:
+    """The simulated controller as a child process: start() waits for its 'PTY <path>' line."""
+
+    def __init__(self, command: list[str], workdir: Path) -> None:
+        self.command = command
+        self.stderr_path = workdir / "sim.stderr"
+        self._proc: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> str:
+        with self.stderr_path.open("wb") as stderr:
+            proc = subprocess.Popen(self.command, stdout=subprocess.PIPE, stderr=stderr, stdin=subprocess.DEVNULL)
+        self._proc = proc
+        assert proc.stdout is not None
         ready, _, _ = select.select([proc.stdout], [], [], START_TIMEOUT_S)
         line = proc.stdout.readline().decode(errors="replace").strip() if ready else ""
         if not line.startswith("PTY "):
-            proc.kill()
-            proc.wait()
-            tail = stderr_path.read_text(errors="replace").strip().splitlines()
+            self.stop()
+            tail = self.stderr_path.read_text(errors="replace").strip().splitlines()
             raise SimulatorError(f"simulated controller did not start: {tail[-1] if tail else line or 'no output'}")
-        yield line[4:]
-    finally:
+        return line[4:]
+
+    @property
+    def alive(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
+
+    @property
+    def pid(self) -> int | None:
+        return None if self._proc is None else self._proc.pid
+
+    def stop(self) -> None:
+        """SIGTERM, so it saves its history; SIGKILL if it does not exit within 10 s."""
+        proc = self._proc
+        if proc is None:
+            return
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
             try:
@@ -50,4 +68,16 @@ def spawn_simulator(command: list[str], workdir: Path) -> Iterator[str]:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-        proc.stdout.close()
+        if proc.stdout is not None:
+            proc.stdout.close()
+        self._proc = None
+
+
+@contextlib.contextmanager
+def spawn_simulator(command: list[str], workdir: Path) -> Iterator[str]:
+    """Start the simulated controller as a child process; yields its pty path, SIGTERMs it on exit."""
+    process = SimulatorProcess(command, workdir)
+    try:
+        yield process.start()
+    finally:
+        process.stop()

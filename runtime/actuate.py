@@ -1,0 +1,25 @@
+"""Filtered class -> DriveCommand: the class's steering value, the profile's speed, limits and slew."""
+
+from firmware_bridge.link import DriveCommand
+from profiles.schema import Actuation
+
+
+class Actuator:
+    """Steering follows ROS REP 103 (positive turns left). Steering changes at most
+    max_steer_rate_dps per second; a hold is speed 0 with steering centred."""
+
+    def __init__(self, steering_deg: tuple[float, ...], actuation: Actuation, period_s: float) -> None:
+        self.steering_deg = steering_deg
+        self.actuation = actuation
+        self._max_step = actuation.max_steer_rate_dps * period_s
+        self._steer = 0.0
+
+    def command(self, class_index: int) -> DriveCommand:
+        a = self.actuation
+        target = max(-a.max_steer_deg, min(a.max_steer_deg, self.steering_deg[class_index]))
+        self._steer += max(-self._max_step, min(self._max_step, target - self._steer))
+        return DriveCommand(self._steer, min(a.speed_mps, a.max_speed_mps), a.ttl_ms)
+
+    def hold(self) -> DriveCommand:
+        self._steer = 0.0
+        return DriveCommand(0.0, 0.0, self.actuation.ttl_ms)

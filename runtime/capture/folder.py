@@ -1,0 +1,49 @@
+"""An image folder replayed at the profile's rate, in name order (PNG, JPEG, or .npy depth)."""
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from runtime.capture.camera import GrabberCamera
+from runtime.errors import CameraError
+
+SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".npy")
+
+
+class FolderCamera(GrabberCamera):
+    def __init__(self, folder: Path, fmt: str, fps: float, clock: Callable[[], int] = time.monotonic_ns) -> None:
+        super().__init__(str(folder), clock)
+        self.files = sorted(p for p in folder.iterdir() if p.suffix.lower() in SUFFIXES)
+        if not self.files:
+            raise CameraError(f"{folder}: no images ({', '.join(SUFFIXES)})")
+        self.fmt = fmt
+        self._period_ns = round(1e9 / fps)
+        self._index = 0
+        self._next_ns = 0
+
+    def open(self) -> None:
+        self._next_ns = self._clock()
+        self.start_grabbing()
+
+    def grab(self) -> np.ndarray | None:
+        if self._index >= len(self.files):
+            return None
+        delay = self._next_ns - self._clock()
+        if delay > 0:
+            time.sleep(delay / 1e9)
+        self._next_ns += self._period_ns
+        path = self.files[self._index]
+        self._index += 1
+        if path.suffix == ".npy":
+            return np.load(path)
+        flag = cv2.IMREAD_COLOR if self.fmt == "bgr8" else cv2.IMREAD_UNCHANGED
+        pixels = cv2.imread(str(path), flag)
+        if pixels is None:
+            raise CameraError(f"{path}: OpenCV cannot read this image")
+        return pixels
+
+    def close(self) -> None:
+        self.stop_grabbing()

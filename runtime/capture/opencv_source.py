@@ -1,0 +1,81 @@
+"""OpenCV sources: a V4L2 device or index, a video file, or a GStreamer pipeline.
+
+pip's opencv-python-headless is built without GStreamer, so "gst:" pipelines (Jetson CSI cameras)
+need an OpenCV built with it, such as JetPack's; open() says so when it is missing.
+"""
+
+import re
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from runtime.capture.camera import GrabberCamera
+from runtime.errors import CameraError
+
+
+def has_gstreamer() -> bool:
+    return re.search(r"GStreamer:\s+YES", cv2.getBuildInformation()) is not None
+
+
+class OpenCVCamera(GrabberCamera):
+    def __init__(
+        self, uri: str, fmt: str, width: int, height: int, fps: float, clock: Callable[[], int] = time.monotonic_ns
+    ) -> None:
+        super().__init__(uri, clock)
+        self.uri = uri
+        self.fmt = fmt
+        self.size = (width, height)
+        self.fps = fps
+        self.is_file = Path(uri).is_file()
+        self._capture: cv2.VideoCapture | None = None
+        self._pace_ns = round(1e9 / fps) if self.is_file else 0
+        self._next_ns = 0
+
+    def open(self) -> None:
+        if self.uri.startswith("gst:"):
+            if not has_gstreamer():
+                raise CameraError(
+                    f"{self.uri!r}: this OpenCV has no GStreamer (pip's opencv-python-headless never does); "
+                    "use JetPack's OpenCV or a V4L2 device"
+                )
+            capture = cv2.VideoCapture(self.uri[4:], cv2.CAP_GSTREAMER)
+        elif self.uri.isdigit():
+            capture = cv2.VideoCapture(int(self.uri), cv2.CAP_V4L2)
+        else:
+            capture = cv2.VideoCapture(self.uri, cv2.CAP_V4L2 if self.uri.startswith("/dev/") else cv2.CAP_ANY)
+        if not capture.isOpened():
+            raise CameraError(f"camera {self.uri!r} could not be opened")
+        if not self.is_file:
+            # The driver's queue is what makes frames stale: keep one buffer, ask for the profile's mode.
+            capture.set(cv2.CAP_PROP_BUFFERSIZE, 1)
+            capture.set(cv2.CAP_PROP_FRAME_WIDTH, self.size[0])
+            capture.set(cv2.CAP_PROP_FRAME_HEIGHT, self.size[1])
+            capture.set(cv2.CAP_PROP_FPS, self.fps)
+            if self.fmt != "bgr8":
+                capture.set(cv2.CAP_PROP_CONVERT_RGB, 0)  # depth nodes deliver 16-bit values, not colour
+        self._capture = capture
+        self._next_ns = self._clock()
+        self.start_grabbing()
+
+    def grab(self) -> np.ndarray | None:
+        assert self._capture is not None
+        if self._pace_ns:
+            # A file has no clock of its own: release its frames at the profile's fps.
+            delay = self._next_ns - self._clock()
+            if delay > 0:
+                time.sleep(delay / 1e9)
+            self._next_ns += self._pace_ns
+        ok, pixels = self._capture.read()
+        if not ok:
+            return None
+        if self.fmt == "depth16_mm" and pixels.dtype != np.uint16:
+            raise CameraError(f"{self.uri!r} delivered {pixels.dtype} frames, not 16-bit depth")
+        return pixels
+
+    def close(self) -> None:
+        self.stop_grabbing()
+        if self._capture is not None:
+            self._capture.release()

@@ -1,0 +1,199 @@
+"""`navrun --profile P`: build the loop from the profile and drive until told to stop."""
+
+import contextlib
+import logging
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+
+from firmware_bridge.link import LinkConfig, MotorLink
+from firmware_bridge.protocol import EstopReason
+from profiles import Profile, load_profile
+from runtime.actuate import Actuator
+from runtime.capture.camera import Camera
+from runtime.capture.factory import open_camera
+from runtime.errors import CameraError, ContractError
+from runtime.filters import MedianFilter
+from runtime.infer import ModelRunner, model_path
+from runtime.loop import ControlLoop
+from runtime.preprocess import preprocessor_for
+from runtime.realtime import apply_realtime
+from runtime.report import StatusLine, build_report, sha256_of, write_report
+from runtime.sim_port import SimPort, is_sim_url
+from runtime.supervisor import Supervisor
+from runtime.timing import Ratekeeper
+
+log = logging.getLogger("navrun")
+DEPTH_UNIT = {"bgr8": "mm", "depth16_mm": "mm", "depth32f_m": "m"}
+CONTROLLER_TIMEOUT_S = 3.0
+SPIN_NS = 200_000  # busy-wait the last 0.2 ms before each release (see Ratekeeper)
+PHASE_AFTER_FRAME_NS = 300_000  # release ticks this long after the camera's frame times
+FIRST_FRAME_TIMEOUT_S = 3.0
+
+
+@dataclass
+class DriveOptions:
+    profile: str
+    configs: list[Path] = field(default_factory=list)
+    sets: list[str] = field(default_factory=list)
+    camera: str | None = None
+    port: str | None = None
+    model: str | None = None
+    frames: int | None = None
+    duration_s: float | None = None
+    report: Path | None = None
+    quiet: bool = False
+
+
+def resolve_profile(options: DriveOptions) -> Profile:
+    """The profile with its layers; --camera and --port are shorthand for the last --set."""
+    sets = list(options.sets)
+    if options.camera:
+        sets.append(f'camera.uri="{options.camera}"')
+    if options.port:
+        sets.append(f'link.url="{options.port}"')
+    return load_profile(options.profile, options.configs, sets)
+
+
+def _zero_frame(profile: Profile) -> np.ndarray:
+    camera = profile.camera
+    if camera.format == "bgr8":
+        return np.zeros((camera.height, camera.width, 3), np.uint8)
+    return np.zeros((camera.height, camera.width), np.uint16 if camera.format == "depth16_mm" else np.float32)
+
+
+def camera_phase_ns(camera: Camera, timeout_s: float) -> int:
+    """When the camera's frames arrive, from its first frame: the loop's releases are aligned to it.
+
+    A loop whose releases fall just after frame arrival reads each frame within a fraction of a
+    millisecond of its capture; an unaligned one reads it up to a whole period old. A camera whose
+    rate drifts against the loop's slowly walks out of phase again: docs/latency.md.
+    """
+    deadline = time.monotonic() + timeout_s
+    while (frame := camera.read_latest()) is None:
+        if time.monotonic() > deadline:
+            raise CameraError(f"no frame from the camera within {timeout_s:g} s")
+        time.sleep(0.0005)
+    return frame.t_capture_ns + PHASE_AFTER_FRAME_NS
+
+
+def drive(options: DriveOptions) -> int:
+    profile = resolve_profile(options)
+    runner = ModelRunner(model_path(profile, options.model), profile)
+    sim = is_sim_url(profile.link.url)
+    if not runner.contract.provenance.trained:
+        if not sim and not profile.model.allow_untrained:
+            raise ContractError(
+                f"{runner.path} is untrained (its contract says so); refusing to drive {profile.link.url}. "
+                "Set model.allow_untrained=true to do it anyway"
+            )
+        log.warning("model %s is UNTRAINED (its contract says so): its steering means nothing", runner.path.name)
+    preprocess = preprocessor_for(runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+    runner.warm_up(preprocess(_zero_frame(profile)).copy(), profile.model.warmup_runs)
+    camera = open_camera(profile.camera)
+
+    with contextlib.ExitStack() as stack:
+        url = profile.link.url
+        sim_port = None
+        if sim:
+            sim_port = SimPort(url, profile.source)
+            stack.callback(sim_port.close)
+            url = sim_port.start()
+        link = MotorLink(LinkConfig.from_profile(profile, url))
+        link.open()
+        stack.callback(link.close)
+        link.wait_for_controller(CONTROLLER_TIMEOUT_S)
+        camera.open()
+        stack.callback(camera.close)
+        loop = ControlLoop(
+            camera=camera,
+            preprocess=preprocess,
+            runner=runner,
+            median=MedianFilter(profile.filter.window),
+            actuator=Actuator(profile.steering.classes_deg, profile.actuation, 1.0 / profile.rate_hz),
+            link=link,
+            supervisor=Supervisor(profile.deadline.miss_limit, profile.deadline.recover_ticks),
+            budget=profile.budget,
+            deadline=profile.deadline,
+            ratekeeper=Ratekeeper(
+                profile.period_ns, spin_ns=SPIN_NS, phase_ns=camera_phase_ns(camera, FIRST_FRAME_TIMEOUT_S)
+            ),
+            capacity=max(1, options.frames or 0) if options.frames else 1 << 18,
+        )
+        # On SIGINT/SIGTERM the next tick commands the safe stop; the loop ends after it.
+        stack.callback(link.safe_stop, EstopReason.SHUTDOWN)
+
+        def request_stop(signum: int, frame: FrameType | None) -> None:
+            loop.stop_requested = True
+
+        previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        stack.callback(lambda: [signal.signal(s, h) for s, h in previous.items()])
+        realtime = apply_realtime(profile.realtime)
+        elapsed = _run(loop, options, sim_port)
+        report = build_report(
+            loop,
+            profile=profile.name,
+            rate_hz=profile.rate_hz,
+            duration_s=elapsed,
+            provider=runner.providers[0],
+            model={
+                "path": str(runner.path),
+                "sha256": sha256_of(runner.path),
+                "arch": runner.contract.arch,
+                "trained": runner.contract.provenance.trained,
+            },
+            realtime=realtime,
+            extra=_port_report(sim_port, url),
+        )
+    if options.report:
+        write_report(report, options.report)
+    _summary(report)
+    return 0
+
+
+def _run(loop: ControlLoop, options: DriveOptions, sim_port: SimPort | None) -> float:
+    status = StatusLine(not options.quiet)
+    start = time.monotonic_ns()
+    end = None if options.duration_s is None else start + round(options.duration_s * 1e9)
+    next_status = start + 1_000_000_000
+    try:
+        while True:
+            loop.tick()
+            now = time.monotonic_ns()
+            if loop.stop_requested and loop.supervisor.state.value == "STOPPED":
+                break
+            if options.frames is not None and loop.counters.ticks >= options.frames:
+                break
+            if end is not None and now >= end:
+                break
+            if sim_port is not None:
+                sim_port.supervise(now)
+            if now >= next_status:
+                status.show(loop, (now - start) / 1e9, 1.0)
+                next_status += 1_000_000_000
+    finally:
+        status.close()
+    return (time.monotonic_ns() - start) / 1e9
+
+
+def _port_report(sim_port: SimPort | None, url: str) -> dict[str, Any]:
+    if sim_port is None:
+        return {"port": {"kind": "serial", "url": url}}
+    return {"port": {"kind": "sim", "url": url, "simulator_restarts": sim_port.restarts}}
+
+
+def _summary(report: dict[str, Any]) -> None:
+    e2e = report["latency_ms"]["end_to_end"]
+    print(
+        f"navrun {report['profile']}: {report['frames']} ticks in {report['duration_s']:.1f} s "
+        f"({report['fps']:.1f} fps), e2e p50 {e2e['p50']} p99 {e2e['p99']} ms, "
+        f"deadline misses {report['deadline_misses']}, safe stops {report['safe_stops']}, "
+        f"telemetry {report['link']['telemetry_received']}",
+        file=sys.stderr,
+    )

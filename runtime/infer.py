@@ -1,0 +1,150 @@
+"""ModelRunner: an ONNX Runtime session with the profile's providers, its contract, and warm-up."""
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+
+from profiles.schema import Model as ModelConfig
+from profiles.schema import Profile
+from runtime.contract import ModelContract, OutputSpec, Provenance, TensorSpec, read_contract
+from runtime.errors import ContractError, ModelError
+
+log = logging.getLogger("navrun.infer")
+
+
+@dataclass(frozen=True)
+class Decision:
+    class_index: int
+    confidence: float
+    finite: bool
+
+
+def model_path(profile: Profile, override: str | None = None) -> Path:
+    path = Path(override or profile.model.path)
+    return path if path.is_absolute() or override else Path(profile.source).parent / path
+
+
+def _provider_options(name: str, config: ModelConfig) -> dict[str, str]:
+    if name == "TensorrtExecutionProvider":
+        return {
+            "trt_fp16_enable": str(config.trt_fp16),
+            "trt_engine_cache_enable": "True",
+            "trt_engine_cache_path": config.trt_engine_cache,
+        }
+    return {}
+
+
+class ModelRunner:
+    def __init__(self, path: Path, profile: Profile) -> None:
+        if not path.is_file():
+            raise ModelError(f"model {path} does not exist")
+        config = profile.model
+        available = ort.get_available_providers()
+        wanted = [p for p in config.providers if p in available]
+        if not wanted:
+            raise ModelError(f"none of the providers {list(config.providers)} is in this onnxruntime ({available})")
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = config.intra_op_threads
+        options.inter_op_num_threads = 1
+        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        # A spinning worker thread would steal the CPU the control loop runs on.
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        options.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(
+                str(path), options, providers=[(p, _provider_options(p, config)) for p in wanted]
+            )
+        except Exception as exc:  # onnxruntime raises its own untyped errors for bad files
+            raise ModelError(f"model {path} cannot be loaded: {exc}") from exc
+        self.path = path
+        self.providers = self.session.get_providers()
+        self.fallback = [p for p in config.providers if p not in self.providers]
+        if self.fallback:
+            log.warning(
+                "provider fallback: asked for %s, running on %s (%s not available here)",
+                ", ".join(config.providers),
+                ", ".join(self.providers),
+                ", ".join(self.fallback),
+            )
+        metadata = self.session.get_modelmeta().custom_metadata_map
+        self.contract = self._contract(metadata, profile, path)
+        check_contract(self.contract, profile, str(path))
+        self._input = self.contract.input.name
+        self._output = self.contract.output.name
+        self._feed: dict[str, np.ndarray] = {}
+        self._state = {s.input: np.zeros(s.shape, np.float32) for s in self.contract.state}
+
+    @staticmethod
+    def _contract(metadata: dict[str, str], profile: Profile, path: Path) -> ModelContract:
+        try:
+            return read_contract(metadata, str(path))
+        except ContractError:
+            if not profile.model.contract_from_profile:
+                raise
+        # An explicit override: the profile says how to feed this contract-less model.
+        pre = profile.preprocess
+        channels = 3 if pre.kind == "image" else 1
+        return ModelContract(
+            arch="unknown",
+            arch_config={},
+            input=TensorSpec("input", "NCHW", ("batch", channels, pre.height, pre.width), "float32"),
+            preprocess=pre,
+            output=OutputSpec("logits", "logits", profile.steering.classes_deg),
+            provenance=Provenance(trained=False, seed=0, epochs=0),
+        )
+
+    def run(self, tensor: np.ndarray) -> np.ndarray:
+        """Logits for one preprocessed frame; recurrent state, if any, carries over to the next call."""
+        feed = self._feed
+        feed[self._input] = tensor
+        feed.update(self._state)
+        outputs = self.session.run(None, feed)
+        if self._state:
+            names = [o.name for o in self.session.get_outputs()]
+            for spec in self.contract.state:
+                self._state[spec.input] = outputs[names.index(spec.output)]
+        return outputs[0]
+
+    def reset_state(self) -> None:
+        for name in self._state:
+            self._state[name][...] = 0.0
+
+    def warm_up(self, tensor: np.ndarray, runs: int) -> None:
+        for _ in range(runs):
+            self.run(tensor)
+        self.reset_state()
+
+
+def decide(logits: np.ndarray) -> Decision:
+    """Argmax and softmax confidence; a non-finite output is flagged, never turned into a class."""
+    row = logits[0]
+    if not np.isfinite(row).all():
+        return Decision(-1, 0.0, False)
+    index = int(row.argmax())
+    shifted = np.exp(row - row[index])
+    return Decision(index, float(1.0 / shifted.sum()), True)
+
+
+def check_contract(contract: ModelContract, profile: Profile, source: str) -> None:
+    """A model and a profile that do not match give one clear error at start."""
+    expected = profile.preprocess
+    actual = contract.preprocess
+    if type(expected) is not type(actual):
+        raise ContractError(
+            f"{source}: the model takes {actual.kind} input, profile {profile.name} gives {expected.kind}"
+        )
+    ignore = {"mean": expected.__dict__.get("mean"), "std": expected.__dict__.get("std")}
+    mismatched = [
+        f"preprocess.{key}: profile {value!r}, model {getattr(actual, key)!r}"
+        for key, value in expected.__dict__.items()
+        if key not in ignore and getattr(actual, key) != value
+    ]
+    if tuple(contract.output.steering_deg) != tuple(profile.steering.classes_deg):
+        mismatched.append(
+            f"steering: profile {list(profile.steering.classes_deg)}, model {list(contract.output.steering_deg)}"
+        )
+    if mismatched:
+        raise ContractError(f"{source} does not fit profile {profile.name}: " + "; ".join(mismatched))

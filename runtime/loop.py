@@ -1,0 +1,178 @@
+"""The tick: capture -> preprocess -> infer -> median filter -> actuate, on absolute deadlines.
+
+It knows interfaces only; cli.py builds the concrete objects. Every stage is timed in monotonic ns.
+The budget policy lives here and in supervisor.py: a stage over its budget is counted, a tick that
+ends past release + budget.total_ms is a deadline miss, and the supervisor turns runs of misses,
+stale frames, non-finite outputs and link faults into safe stops.
+"""
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from firmware_bridge.link import DriveCommand, MotorLink
+from firmware_bridge.protocol import ControllerState
+from profiles.schema import Budget, Deadline
+from runtime.actuate import Actuator
+from runtime.capture.camera import Camera, Frame
+from runtime.filters import MedianFilter
+from runtime.infer import decide
+from runtime.supervisor import Action, Supervisor, TickStatus
+from runtime.timing import LatencyRecord, Ratekeeper
+
+STAGES = ("capture", "preprocess", "infer", "filter", "actuate")
+MS = 1_000_000
+
+
+class Runner(Protocol):
+    def run(self, tensor: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class LoopCounters:
+    ticks: int = 0
+    frames_inferred: int = 0
+    deadline_misses: int = 0
+    skipped_releases: int = 0
+    stale_frames_rejected: int = 0
+    ticks_without_new_frame: int = 0
+    nonfinite_outputs: int = 0
+    stage_overruns: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STAGES, 0))
+    actions: dict[str, int] = field(default_factory=lambda: {a.value: 0 for a in Action})
+
+
+class ControlLoop:
+    def __init__(
+        self,
+        *,
+        camera: Camera,
+        preprocess: Callable[[np.ndarray], np.ndarray],
+        runner: Runner,
+        median: MedianFilter,
+        actuator: Actuator,
+        link: MotorLink,
+        supervisor: Supervisor,
+        budget: Budget,
+        deadline: Deadline,
+        ratekeeper: Ratekeeper,
+        clock: Callable[[], int] = time.monotonic_ns,
+        capacity: int = 1 << 18,
+    ) -> None:
+        self.camera = camera
+        self.preprocess = preprocess
+        self.runner = runner
+        self.median = median
+        self.actuator = actuator
+        self.link = link
+        self.supervisor = supervisor
+        self.ratekeeper = ratekeeper
+        self.clock = clock
+        self.counters = LoopCounters()
+        self.latency = LatencyRecord((*STAGES, "end_to_end", "from_release"), capacity)
+        self._budget_ns = {
+            "capture": round(budget.capture_ms * MS),
+            "preprocess": round(budget.preprocess_ms * MS),
+            "infer": round(budget.infer_ms * MS),
+            "filter": round(budget.filter_ms * MS),
+            "actuate": round(budget.actuate_ms * MS),
+        }
+        self._total_ns = round(budget.total_ms * MS)
+        self._max_age_ns = round(deadline.max_frame_age_ms * MS)
+        self._frame: Frame | None = None  # newest frame seen
+        self._command_frame: Frame | None = None  # the frame the current filtered class came from
+        self._filtered: int | None = None
+        self._missed = False
+        self.stop_requested = False
+        self.last_command: DriveCommand | None = None
+        self.last_action = Action.HOLD
+
+    def _stage(self, name: str, start: int, end: int) -> None:
+        duration = end - start
+        self.latency.add(name, duration)
+        if duration > self._budget_ns[name]:
+            self.counters.stage_overruns[name] += 1
+
+    def tick(self) -> None:
+        c = self.counters
+        release, skipped = self.ratekeeper.wait()
+        t0 = self.clock()
+        frame = self.camera.read_latest()
+        t1 = self.clock()
+        self._stage("capture", t0, t1)
+        if frame is None:
+            c.ticks_without_new_frame += 1
+        else:
+            self._frame = frame
+        finite = True
+        after_filter = t1
+        if frame is not None and t1 - frame.t_capture_ns <= self._max_age_ns:
+            tensor = self.preprocess(frame.pixels)
+            t2 = self.clock()
+            logits = self.runner.run(tensor)
+            t3 = self.clock()
+            decision = decide(logits)
+            if decision.finite:
+                self._filtered = self.median.update(decision.class_index)
+                self._command_frame = frame
+            else:
+                finite = False
+                c.nonfinite_outputs += 1
+                self._filtered = None
+                self.median.reset()
+            after_filter = self.clock()
+            self._stage("preprocess", t1, t2)
+            self._stage("infer", t2, t3)
+            self._stage("filter", t3, after_filter)
+            c.frames_inferred += 1
+        elif self._frame is not None and (frame is not None or t1 - self._frame.t_capture_ns > self._max_age_ns):
+            c.stale_frames_rejected += 1
+        # The command in hand is usable only while the frame it came from is young enough.
+        fresh = (
+            self._filtered is not None
+            and self._command_frame is not None
+            and t1 - self._command_frame.t_capture_ns <= self._max_age_ns
+        )
+        link = self.link
+        status = TickStatus(
+            link_healthy=link.healthy,
+            controller_armed=link.controller_state is ControllerState.ARMED,
+            needs_arm=link.needs_arm,
+            frame_fresh=fresh,
+            outputs_finite=finite,
+            deadline_missed=self._missed,
+            stop_requested=self.stop_requested,
+        )
+        action = self.supervisor.decide(status)
+        self._act(action)
+        link.poll()
+        end = self.clock()
+        self._stage("actuate", after_filter, end)
+        if action is Action.DRIVE and self._command_frame is not None:
+            self.latency.add("end_to_end", end - self._command_frame.t_capture_ns)
+        self.latency.add("from_release", end - release)
+        for missed_release in skipped:  # releases that never ran: their wait counts too
+            self.latency.add("from_release", end - missed_release)
+        c.skipped_releases += len(skipped)
+        self._missed = end > release + self._total_ns
+        c.deadline_misses += self._missed + len(skipped)
+        c.ticks += 1
+
+    def _act(self, action: Action) -> None:
+        self.counters.actions[action.value] += 1
+        self.last_action = action
+        link = self.link
+        if action is Action.DRIVE and self._filtered is not None:
+            self.last_command = link.send(self.actuator.command(self._filtered))
+            return
+        if action is Action.SAFE_STOP:
+            link.safe_stop()
+            self.median.reset()
+            self._filtered = None
+            self.last_command = self.actuator.hold()
+            return
+        if action is Action.ARM:
+            link.arm()
+        self.last_command = link.send(self.actuator.hold())
