@@ -16,6 +16,7 @@ from pathlib import Path
 
 from profiles import available_profiles, load_profile
 from runtime.drive import DriveOptions, drive
+from runtime.options import add_profile_arguments
 
 EXTRA_FOR_MODULE = {"torch": "export", "onnx": "export"}
 
@@ -32,11 +33,7 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
         epilog=f"commands (navrun COMMAND --help):\n{listing}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--profile", help="platform profile to drive with: a bundled name or a .toml path")
-    add_override_arguments(parser)
-    parser.add_argument("--camera", help="camera URI, overriding the profile (e.g. synthetic://, /dev/video0)")
-    parser.add_argument("--port", help="controller port URL, overriding the profile (e.g. sim://, /dev/ttyUSB0)")
-    parser.add_argument("--model", help="ONNX model, overriding the profile's")
+    add_profile_arguments(parser, required=False)
     parser.add_argument("--frames", type=int, help="stop after this many ticks")
     parser.add_argument("--duration", type=float, help="stop after this many seconds")
     parser.add_argument("--report", type=Path, help="write the JSON run report here")
@@ -47,12 +44,6 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
     return parser
 
 
-def add_override_arguments(parser: argparse.ArgumentParser) -> None:
-    """Profile layers: the profile, /etc/navrun/<name>.toml, each --config, each --set (later wins)."""
-    parser.add_argument("--config", type=Path, action="append", default=[], help="TOML overriding the profile")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one key")
-
-
 def _list_profiles() -> int:
     for name in available_profiles():
         print(f"{name:12s} {load_profile(name).description}")
@@ -61,13 +52,13 @@ def _list_profiles() -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
+    logging.basicConfig(level=logging.INFO, format="navrun: %(message)s", stream=sys.stderr)
     debug = "--debug" in args
     commands = _commands()
     if args and args[0] in commands:
         return _run_command(args[0], commands[args[0]], [a for a in args[1:] if a != "--debug"], debug)
     parser = _top_parser(commands)
     options = parser.parse_args(args)
-    logging.basicConfig(level=logging.INFO, format="navrun: %(message)s", stream=sys.stderr)
     if options.list_profiles:
         return _guarded("navrun", _list_profiles, debug)
     if options.profile is None:

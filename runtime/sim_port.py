@@ -8,7 +8,7 @@ import shutil
 import tempfile
 import time
 from pathlib import Path
-from urllib.parse import parse_qs, urlparse
+from urllib.parse import unquote, urlsplit
 
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.simulator.process import SimulatorProcess, simulator_command
@@ -22,15 +22,16 @@ def is_sim_url(url: str) -> bool:
 
 class SimPort:
     def __init__(self, url: str, profile_ref: str) -> None:
-        query = parse_qs(urlparse(url).query)
+        # Split by hand: form decoding would turn the '+' of 'disconnect=3+1' into a space.
+        query = dict(part.partition("=")[::2] for part in urlsplit(url).query.split("&") if part)
         unknown = set(query) - {"fault", "seed"}
         if unknown:
             raise ValueError(f"{url!r}: unknown sim:// option(s) {', '.join(sorted(unknown))}; use fault= and seed=")
         try:
-            seed = int(query.get("seed", ["0"])[0])
+            seed = int(query.get("seed", "0"))
         except ValueError:
             raise ValueError(f"{url!r}: seed must be an integer") from None
-        faults = parse_fault_spec(query.get("fault", [""])[0])
+        faults = parse_fault_spec(unquote(query.get("fault", "")))
         self.workdir = Path(tempfile.mkdtemp(prefix="navrun-sim-"))
         command = simulator_command(profile_ref, self.workdir, faults, seed, time.monotonic_ns())
         self.process = SimulatorProcess(command, self.workdir)

@@ -1,0 +1,72 @@
+"""`navrun check --profile P`: validate the profile, model, camera and port without driving."""
+
+import argparse
+import time
+
+from firmware_bridge.link import LinkConfig, MotorLink
+from firmware_bridge.protocol import ControllerState
+from profiles import Profile
+from runtime.capture.factory import open_camera
+from runtime.drive import DEPTH_UNIT, DriveOptions, resolve_profile
+from runtime.infer import ModelRunner, model_path
+from runtime.options import add_profile_arguments
+from runtime.preprocess import preprocessor_for
+from runtime.sim_port import SimPort, is_sim_url
+
+HELP = "check the profile, model, camera and port without driving; exits 2 with the reasons"
+FRAME_TIMEOUT_S = 3.0
+CONTROLLER_TIMEOUT_S = 3.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_profile_arguments(parser, required=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    options = DriveOptions(args.profile, args.config, args.set, args.camera, args.port, args.model)
+    profile = resolve_profile(options)  # a bad profile raises: one line, exit 2
+    print(f"ok  profile {profile.name} ({profile.source})")
+    problems = []
+    for name, check in (
+        ("model", lambda: _check_model(profile, options)),
+        ("camera", lambda: _check_camera(profile)),
+        ("port", lambda: _check_port(profile)),
+    ):
+        try:
+            print(f"ok  {name}: {check()}")
+        except Exception as exc:  # every check runs, and each failure is reported on its own line
+            problems.append(f"{name}: {exc}")
+            print(f"FAIL {name}: {exc}")
+    return 2 if problems else 0
+
+
+def _check_model(profile: Profile, options: DriveOptions) -> str:
+    runner = ModelRunner(model_path(profile, options.model), profile)
+    state = "trained" if runner.contract.provenance.trained else "UNTRAINED"
+    return f"{runner.path.name}: {runner.contract.arch}, {state}, contract matches, on {runner.providers[0]}"
+
+
+def _check_camera(profile: Profile) -> str:
+    camera = open_camera(profile.camera)
+    with camera:
+        deadline = time.monotonic() + FRAME_TIMEOUT_S
+        while (frame := camera.read_latest()) is None:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"{profile.camera.uri}: no frame within {FRAME_TIMEOUT_S:g} s")
+            time.sleep(0.005)
+    preprocessor_for(profile.preprocess, DEPTH_UNIT[profile.camera.format])(frame.pixels)
+    return f"{profile.camera.uri}: frame {frame.pixels.shape} {frame.pixels.dtype}, preprocesses"
+
+
+def _check_port(profile: Profile) -> str:
+    url = profile.link.url
+    sim = SimPort(url, profile.source) if is_sim_url(url) else None
+    try:
+        port = sim.start() if sim else url
+        with MotorLink(LinkConfig.from_profile(profile, port)) as link:
+            telemetry = link.wait_for_controller(CONTROLLER_TIMEOUT_S)
+        state = ControllerState(telemetry.state).name
+        return f"{url}: controller answers, state {state}, uptime {telemetry.uptime_ms} ms"
+    finally:
+        if sim:
+            sim.close()

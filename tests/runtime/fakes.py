@@ -1,0 +1,115 @@
+"""Fakes for the loop's collaborators, passed in through constructors; each records what it saw."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from firmware_bridge.link import DriveCommand, LinkStats
+from firmware_bridge.protocol import ControllerState, DecodeStats
+from runtime.capture.camera import Camera, Frame
+
+MS = 1_000_000
+
+
+class FakeClock:
+    def __init__(self, start_ns: int = 1_000 * MS) -> None:
+        self.now = start_ns
+
+    def __call__(self) -> int:
+        return self.now
+
+    def advance_ms(self, ms: float) -> None:
+        self.now += round(ms * MS)
+
+    def sleep(self, seconds: float) -> None:
+        self.now += round(seconds * 1e9)
+
+
+class FakeCamera(Camera):
+    """A new frame on every read unless told otherwise; its capture time is `age_ms` before now."""
+
+    def __init__(self, clock: FakeClock) -> None:
+        self.clock = clock
+        self.age_ms = 0.5
+        self.deliver = True
+        self.seq = 0
+
+    def open(self) -> None:
+        pass
+
+    def read_latest(self) -> Frame | None:
+        if not self.deliver:
+            return None
+        self.seq += 1
+        return Frame(np.zeros((4, 4, 3), np.uint8), self.clock.now - round(self.age_ms * MS), self.seq, "fake")
+
+    def close(self) -> None:
+        pass
+
+
+class FakeRunner:
+    """Returns logits picking `cls`; each run takes `infer_ms` of fake time; `nan` poisons the output."""
+
+    def __init__(self, clock: FakeClock, classes: int = 7) -> None:
+        self.clock = clock
+        self.classes = classes
+        self.cls = 3
+        self.infer_ms = 1.0
+        self.nan = False
+        self.calls = 0
+
+    def run(self, tensor: np.ndarray) -> np.ndarray:
+        self.calls += 1
+        self.clock.advance_ms(self.infer_ms)
+        logits = np.zeros((1, self.classes), np.float32)
+        logits[0, self.cls] = 5.0
+        if self.nan:
+            logits[0, 0] = np.nan
+        return logits
+
+
+@dataclass
+class FakeLink:
+    """A link whose health and controller state the test sets; it arms instantly when asked."""
+
+    healthy: bool = True
+    controller_state: ControllerState | None = ControllerState.DISARMED
+    arming: bool = False
+    sent: list[DriveCommand] = field(default_factory=list)
+    calls: list[str] = field(default_factory=list)
+    stats: LinkStats = field(default_factory=LinkStats)
+    decode_stats: DecodeStats = field(default_factory=DecodeStats)
+    arm_succeeds: bool = True
+
+    @property
+    def needs_arm(self) -> bool:
+        return self.healthy and not self.arming and self.controller_state in (
+            ControllerState.DISARMED,
+            ControllerState.FAILSAFE,
+        )
+
+    def send(self, command: DriveCommand) -> DriveCommand | None:
+        self.calls.append("send")
+        self.sent.append(command)
+        self.stats.commands_sent += 1
+        return command
+
+    def safe_stop(self, reason: int = 1) -> bool:
+        self.calls.append("safe_stop")
+        self.controller_state = ControllerState.FAILSAFE
+        return True
+
+    def arm(self) -> None:
+        self.calls.append("arm")
+        if self.arm_succeeds:
+            self.controller_state = ControllerState.ARMED
+
+    def poll(self) -> None:
+        self.calls.append("poll")
+
+    def counters(self) -> dict[str, int]:
+        return {}
+
+
+def preprocess(pixels: np.ndarray) -> np.ndarray:
+    return np.zeros((1, 3, 4, 4), np.float32)

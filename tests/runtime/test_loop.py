@@ -1,0 +1,208 @@
+"""Every path of the budget policy, on an injected clock with fake stages. No wall-clock timing."""
+
+import pytest
+
+from firmware_bridge.protocol import ControllerState
+from profiles import load_profile
+from runtime.actuate import Actuator
+from runtime.filters import MedianFilter
+from runtime.loop import ControlLoop
+from runtime.supervisor import Action, State, Supervisor
+from runtime.timing import Ratekeeper
+
+from .fakes import FakeCamera, FakeClock, FakeLink, FakeRunner, preprocess
+
+PROFILE = load_profile("spherical")  # 100 Hz, budget total 10 ms, infer 4 ms, max frame age 30 ms
+
+
+@pytest.fixture
+def rig():
+    clock = FakeClock()
+    camera, runner, link = FakeCamera(clock), FakeRunner(clock), FakeLink()
+    loop = ControlLoop(
+        camera=camera,
+        preprocess=preprocess,
+        runner=runner,
+        median=MedianFilter(3),
+        actuator=Actuator(PROFILE.steering.classes_deg, PROFILE.actuation, 0.01),
+        link=link,
+        supervisor=Supervisor(miss_limit=3, recover_ticks=5),
+        budget=PROFILE.budget,
+        deadline=PROFILE.deadline,
+        ratekeeper=Ratekeeper(PROFILE.period_ns, clock=clock, sleep=clock.sleep),
+        clock=clock,
+        capacity=1000,
+    )
+    return loop, clock, camera, runner, link
+
+
+def run(loop, ticks):
+    for _ in range(ticks):
+        loop.tick()
+
+
+def arm(loop):
+    run(loop, 2)  # STARTING: the first tick arms, the next sees ARMED
+    assert loop.supervisor.state is State.ARMED
+
+
+def test_a_healthy_run_drives_at_the_rate_with_no_misses(rig):
+    loop, clock, _, runner, link = rig
+    start = clock.now
+    arm(loop)
+    run(loop, 100)
+    assert loop.counters.deadline_misses == 0
+    assert loop.counters.actions["DRIVE"] == 101
+    assert link.sent[-1].steer_deg == 0.0 and link.sent[-1].speed_mps == PROFILE.actuation.speed_mps
+    # Absolute deadlines: 102 ticks span exactly 101 periods plus the last tick's work.
+    assert clock.now - start == 101 * PROFILE.period_ns + round((runner.infer_ms) * 1e6)
+    assert loop.latency.summary_ms("infer")["p50"] == pytest.approx(1.0)
+
+
+def test_a_stage_over_its_budget_is_counted(rig):
+    loop, _, _, runner, _ = rig
+    arm(loop)
+    runner.infer_ms = 5.0  # budget 4 ms, total still inside 10 ms
+    run(loop, 3)
+    assert loop.counters.stage_overruns["infer"] == 3
+    assert loop.counters.deadline_misses == 0
+    assert loop.supervisor.state is State.ARMED
+
+
+def test_a_tick_past_its_deadline_is_counted(rig):
+    loop, _, _, runner, _ = rig
+    arm(loop)
+    runner.infer_ms = 11.0
+    run(loop, 1)
+    assert loop.counters.deadline_misses == 1
+    assert loop.supervisor.state is State.ARMED  # one miss is not a fault
+
+
+def test_a_run_of_misses_stops_safely_then_recovers_after_healthy_ticks_and_a_rearm(rig):
+    loop, _, _, runner, link = rig
+    arm(loop)
+    runner.infer_ms = 10.5  # each tick ends past its 10 ms deadline
+    run(loop, 4)  # misses seen by the supervisor on the next tick: 3 in a row by the 4th
+    assert loop.supervisor.state is State.DEGRADED
+    assert link.calls.count("safe_stop") == 1 and loop.supervisor.safe_stops == 1
+    run(loop, 1)
+    assert loop.supervisor.state is State.FAILSAFE
+    runner.infer_ms = 1.0
+    link.calls.clear()
+    run(loop, 5)  # the miss of the previous tick still counts against the first of these
+    assert "arm" not in link.calls
+    run(loop, 2)
+    assert link.calls.count("arm") == 1
+    run(loop, 1)
+    assert loop.supervisor.state is State.ARMED
+    assert [t[0] for t in loop.supervisor.transitions] == ["ARMED", "DEGRADED", "FAILSAFE", "STARTING", "ARMED"]
+
+
+def test_a_frame_older_than_the_max_age_is_never_acted_on(rig):
+    loop, _, camera, runner, link = rig
+    camera.age_ms = 31.0  # a camera lagging past the 30 ms maximum frame age
+    run(loop, 2)
+    assert runner.calls == 0  # not even inferred
+    assert loop.counters.stale_frames_rejected == 2
+    assert loop.counters.actions["DRIVE"] == 0 and all(c.speed_mps == 0.0 for c in link.sent)
+
+
+def test_stale_frames_in_a_row_are_a_fault(rig):
+    loop, _, camera, _, link = rig
+    arm(loop)
+    camera.deliver = False  # the camera stops: the last frame is past 30 ms old from the 3rd tick on
+    run(loop, 4)
+    assert loop.supervisor.state is State.ARMED  # two stale ticks: holding, not yet a fault
+    run(loop, 1)
+    assert loop.supervisor.state is State.DEGRADED and link.calls.count("safe_stop") == 1
+    assert loop.supervisor.last_fault == "3 consecutive ticks without a fresh frame"
+
+
+def test_without_a_new_frame_the_last_command_is_repeated_only_while_its_frame_is_young(rig):
+    loop, _, camera, runner, link = rig
+    arm(loop)
+    camera.deliver = False
+    calls = runner.calls
+    run(loop, 2)  # the last frame is 0.5 + 10 and + 20 ms old: still young enough
+    assert runner.calls == calls
+    assert loop.counters.actions["DRIVE"] == 3 and link.sent[-1].speed_mps > 0
+    run(loop, 1)  # now 30.5 ms old
+    assert loop.last_action is Action.HOLD and link.sent[-1].speed_mps == 0.0
+
+
+def test_a_non_finite_output_stops_at_once(rig):
+    loop, _, _, runner, link = rig
+    arm(loop)
+    runner.nan = True
+    run(loop, 1)
+    assert loop.supervisor.state is State.DEGRADED
+    assert link.calls[-2:] == ["safe_stop", "poll"]
+    assert loop.counters.nonfinite_outputs == 1
+
+
+def test_a_link_fault_stops_and_waits_for_the_link(rig):
+    loop, _, _, _, link = rig
+    arm(loop)
+    link.healthy = False
+    run(loop, 1)
+    assert loop.supervisor.state is State.DEGRADED
+    run(loop, 20)
+    assert loop.supervisor.state is State.FAILSAFE and "arm" not in link.calls[-40:]
+    link.healthy = True
+    run(loop, 5)
+    assert link.calls.count("arm") == 2  # the first arming, and the re-arm
+    run(loop, 1)
+    assert loop.supervisor.state is State.ARMED
+
+
+def test_the_controller_tripping_by_itself_is_a_fault(rig):
+    loop, _, _, _, link = rig
+    arm(loop)
+    link.controller_state = ControllerState.FAILSAFE
+    run(loop, 1)
+    assert loop.supervisor.state is State.DEGRADED
+
+
+def test_a_stop_request_commands_a_safe_stop_once(rig):
+    loop, _, _, _, link = rig
+    arm(loop)
+    loop.stop_requested = True
+    run(loop, 3)
+    assert loop.supervisor.state is State.STOPPED
+    assert link.calls.count("safe_stop") == 1
+    assert loop.counters.actions["DRIVE"] == 1
+
+
+def test_an_overrun_skips_releases_instead_of_bursting_and_still_records_them(rig):
+    loop, clock, _, runner, _ = rig
+    arm(loop)
+    runner.infer_ms = 35.0  # three and a half periods
+    run(loop, 1)
+    runner.infer_ms = 1.0
+    before = loop.latency.count("from_release")
+    run(loop, 1)
+    # Releases at +10 and +20 ms are skipped; the one at +30 runs at once, 5 ms late, not in a burst.
+    assert loop.counters.skipped_releases == 2
+    assert loop.latency.count("from_release") == before + 3  # this tick plus the 2 it skipped
+    assert loop.counters.deadline_misses == 1 + 2
+
+
+def test_the_median_filter_removes_a_single_spurious_class(rig):
+    loop, _, _, runner, link = rig
+    arm(loop)
+    run(loop, 3)
+    runner.cls = 6  # one frame says hard left
+    run(loop, 1)
+    runner.cls = 3
+    run(loop, 2)
+    assert all(command.steer_deg == 0.0 for command in link.sent if command.speed_mps > 0)
+
+
+def test_end_to_end_latency_is_measured_from_capture_and_from_release(rig):
+    loop, _, camera, _, _ = rig
+    camera.age_ms = 2.0
+    arm(loop)
+    run(loop, 10)
+    e2e = loop.latency.summary_ms("end_to_end")
+    release = loop.latency.summary_ms("from_release")
+    assert e2e["p50"] == pytest.approx(release["p50"] + 2.0, abs=0.01)
