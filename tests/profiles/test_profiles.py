@@ -96,3 +96,59 @@ def test_unknown_profile_lists_the_available_ones():
 def test_missing_file():
     with pytest.raises(ProfileError, match="no such profile file"):
         load_profile("/nonexistent/x.toml")
+
+
+def test_budget_over_the_period(tmp_path):
+    message = _error(_replace(tmp_path, "total_ms = 10.0", "total_ms = 12.0", base="spherical"))
+    assert "budget.total_ms (12.0) exceeds the period (10.00 ms at 100 Hz)" in message
+
+
+def test_a_stage_budget_over_the_total(tmp_path):
+    message = _error(_replace(tmp_path, "infer_ms = 4.0", "infer_ms = 11.0", base="spherical"))
+    assert "budget.infer_ms (11.0) exceeds budget.total_ms (10.0)" in message
+
+
+def test_an_even_median_window(tmp_path):
+    assert "filter.window must be odd" in _error(_replace(tmp_path, "window = 3", "window = 4"))
+
+
+def test_preprocess_must_fit_the_camera(tmp_path):
+    message = _error(_replace(tmp_path, 'format = "depth16_mm"', 'format = "bgr8"'))
+    assert "preprocess.kind 'depth' does not fit camera.format 'bgr8'" in message
+
+
+def test_layers_apply_in_order_and_later_wins(tmp_path):
+    system = tmp_path / "etc"
+    system.mkdir()
+    (system / "scooter.toml").write_text("[actuation]\nspeed_mps = 1.0\nmax_speed_mps = 1.8\n")
+    first = tmp_path / "a.toml"
+    first.write_text("[actuation]\nspeed_mps = 1.2\n")
+    second = tmp_path / "b.toml"
+    second.write_text('[link]\nurl = "/dev/ttyACM0"\n')
+    profile = load_profile("scooter", [first, second], ["actuation.speed_mps=0.4"], system_dir=system)
+    assert profile.actuation.speed_mps == 0.4  # --set beats --config beats /etc beats the profile
+    assert profile.actuation.max_speed_mps == 1.8  # from /etc, untouched by the later layers
+    assert profile.link.url == "/dev/ttyACM0"
+    assert profile.steering.classes_deg[0] == -5.0  # everything else from the profile
+    assert load_profile("scooter", [first], system_dir=system).actuation.speed_mps == 1.2
+
+
+def test_set_values_are_toml_and_bare_words_are_strings():
+    profile = load_profile("spherical", sets=["link.url=/dev/ttyUSB0", "realtime.cpu_affinity=[1]", "rate_hz=50"])
+    assert profile.link.url == "/dev/ttyUSB0" and profile.realtime.cpu_affinity == (1,) and profile.rate_hz == 50
+
+
+def test_a_set_with_an_unknown_key_suggests_the_nearest():
+    with pytest.raises(ProfileError, match=r"did you mean 'actuation\.speed_mps'") as info:
+        load_profile("spherical", sets=["actuation.sped_mps=1"])
+    assert "--set actuation.sped_mps=1" in str(info.value)
+
+
+def test_a_malformed_set():
+    with pytest.raises(ProfileError, match="expected key=value"):
+        load_profile("spherical", sets=["speed"])
+
+
+def test_a_missing_config_file(tmp_path):
+    with pytest.raises(ProfileError, match="no such config file"):
+        load_profile("spherical", [tmp_path / "nope.toml"])

@@ -83,9 +83,14 @@ class FakeLink:
 
     @property
     def needs_arm(self) -> bool:
-        return self.healthy and not self.arming and self.controller_state in (
-            ControllerState.DISARMED,
-            ControllerState.FAILSAFE,
+        return (
+            self.healthy
+            and not self.arming
+            and self.controller_state
+            in (
+                ControllerState.DISARMED,
+                ControllerState.FAILSAFE,
+            )
         )
 
     def send(self, command: DriveCommand) -> DriveCommand | None:

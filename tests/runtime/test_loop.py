@@ -174,7 +174,7 @@ def test_a_stop_request_commands_a_safe_stop_once(rig):
 
 
 def test_an_overrun_skips_releases_instead_of_bursting_and_still_records_them(rig):
-    loop, clock, _, runner, _ = rig
+    loop, _, _, runner, _ = rig
     arm(loop)
     runner.infer_ms = 35.0  # three and a half periods
     run(loop, 1)

@@ -1,0 +1,129 @@
+"""`navrun --profile P` end to end: synthetic camera, bundled model, simulated controller on a real pty."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+NAVRUN = str(Path(sys.executable).with_name("navrun"))
+REPORT_KEYS = [
+    "profile",
+    "rate_hz",
+    "frames",
+    "duration_s",
+    "fps",
+    "provider",
+    "model",
+    "latency_ms",
+    "deadline_misses",
+    "dropped_frames",
+    "stale_frames_rejected",
+    "safe_stops",
+    "link",
+]
+
+
+def drive(tmp_path, *args, timeout=120):
+    report = tmp_path / "r.json"
+    result = subprocess.run(
+        [NAVRUN, *args, "--report", str(report), "--quiet"], capture_output=True, text=True, timeout=timeout
+    )
+    return result, (json.loads(report.read_text()) if report.exists() else None)
+
+
+def test_a_short_run_writes_the_whole_report(tmp_path):
+    result, report = drive(tmp_path, "--profile", "spherical", "--frames", "200")
+    assert result.returncode == 0, result.stderr
+    assert set(REPORT_KEYS) <= set(report)
+    assert set(report["model"]) >= {"path", "sha256", "arch"} and report["model"]["trained"] is False
+    for series in ("end_to_end", "from_release"):
+        assert set(report["latency_ms"][series]) == {"p50", "p99", "p999", "max"}
+    assert set(report["latency_ms"]["stages"]) == {"capture", "preprocess", "infer", "filter", "actuate"}
+    assert set(report["link"]) >= {"commands_sent", "telemetry_received", "crc_errors", "reconnects"}
+    assert report["frames"] == 200 and report["link"]["telemetry_received"] > 0
+    assert report["actions"]["DRIVE"] > 0 and report["safe_stops"] == 0
+    assert "UNTRAINED" in result.stderr
+
+
+def test_a_disconnect_gives_a_safe_stop_a_reconnect_and_a_resumed_drive(tmp_path):
+    result, report = drive(
+        tmp_path, "--profile", "spherical", "--port", "sim://?fault=disconnect=1+0.5", "--duration", "4"
+    )
+    assert result.returncode == 0, result.stderr
+    assert report["safe_stops"] >= 1 and report["link"]["reconnects"] >= 1
+    states = [state for state, _ in report["supervisor"]["transitions"]]
+    assert states[:5] == ["ARMED", "DEGRADED", "FAILSAFE", "STARTING", "ARMED"]
+    assert report["supervisor"]["state"] == "ARMED"
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
+    return [int(p) for p in out.split()]
+
+
+def test_killing_the_simulated_controller_mid_run(tmp_path):
+    report_path = tmp_path / "r.json"
+    proc = subprocess.Popen(
+        [NAVRUN, "--profile", "scooter", "--duration", "6", "--report", str(report_path), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 20
+    while not _children(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(2.0)  # let it arm and drive
+    for child in _children(proc.pid):
+        os.kill(child, signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stderr
+    report = json.loads(report_path.read_text())
+    assert report["port"]["simulator_restarts"] >= 1
+    assert report["safe_stops"] >= 1 and report["link"]["reconnects"] >= 1
+    assert report["supervisor"]["state"] == "ARMED"  # it drove again
+
+
+def test_sigterm_commands_a_safe_stop_before_exit(tmp_path):
+    report_path = tmp_path / "r.json"
+    proc = subprocess.Popen(
+        [NAVRUN, "--profile", "spherical", "--report", str(report_path), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 0, stderr
+    report = json.loads(report_path.read_text())
+    assert report["supervisor"]["state"] == "STOPPED"
+    assert report["actions"]["SAFE_STOP"] == 1 and report["link"]["counters"]["estops_sent"] >= 1
+
+
+def test_an_untrained_model_never_drives_a_real_port(tmp_path):
+    result, report = drive(tmp_path, "--profile", "scooter", "--port", "/dev/ttyUSB9", "--frames", "10")
+    assert result.returncode == 2 and report is None
+    assert "is untrained (its contract says so); refusing to drive /dev/ttyUSB9" in result.stderr
+
+
+def test_an_unknown_profile_is_one_line_listing_the_profiles():
+    result = subprocess.run([NAVRUN, "--profile", "nosuch"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.strip() == "navrun: unknown profile 'nosuch'; available profiles: scooter, spherical"
+
+
+def test_check_passes_on_the_defaults_and_lists_failures():
+    ok = subprocess.run([NAVRUN, "check", "--profile", "spherical"], capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert ok.stdout.count("ok ") == 4
+    bad = subprocess.run(
+        [NAVRUN, "check", "--profile", "scooter", "--camera", "/nonexistent", "--port", "/dev/ttyNOPE"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert bad.returncode == 2
+    assert "FAIL camera" in bad.stdout and "FAIL port" in bad.stdout and "ok  model" in bad.stdout

@@ -1,0 +1,74 @@
+import pytest
+
+from profiles import load_profile
+from runtime.actuate import Actuator
+from runtime.filters import MedianFilter
+from runtime.timing import LatencyRecord, Ratekeeper
+
+from .fakes import MS, FakeClock
+
+
+def test_median_of_three_removes_single_spikes():
+    median = MedianFilter(3)
+    assert [median.update(x) for x in [3, 3, 6, 3, 3, 0, 0, 0]] == [3, 3, 3, 3, 3, 3, 0, 0]
+
+
+def test_median_while_filling_returns_a_predicted_class():
+    median = MedianFilter(5)
+    assert [median.update(x) for x in [4, 1]] == [4, 1]
+
+
+def test_median_reset_forgets():
+    median = MedianFilter(3)
+    for x in (6, 6, 6):
+        median.update(x)
+    median.reset()
+    assert median.update(0) == 0
+
+
+@pytest.mark.parametrize("window", [0, 2, -1])
+def test_median_window_must_be_odd(window):
+    with pytest.raises(ValueError, match="odd"):
+        MedianFilter(window)
+
+
+def test_actuator_maps_classes_to_steering_with_a_slew_limit():
+    profile = load_profile("scooter")  # 20 deg/s at 16 Hz: 1.25 deg per tick
+    actuator = Actuator(profile.steering.classes_deg, profile.actuation, 1 / 16)
+    steps = [actuator.command(10).steer_deg for _ in range(5)]  # class 10 = +5 deg (left)
+    assert steps == pytest.approx([1.25, 2.5, 3.75, 5.0, 5.0])
+    command = actuator.command(10)
+    assert command.speed_mps == profile.actuation.speed_mps and command.ttl_ms == 200
+    hold = actuator.hold()
+    assert (hold.steer_deg, hold.speed_mps) == (0.0, 0.0)
+    assert actuator.command(0).steer_deg == -1.25  # from centre again, toward the right
+
+
+def test_ratekeeper_releases_on_absolute_deadlines_without_drift():
+    clock = FakeClock()
+    keeper = Ratekeeper(10 * MS, clock=clock, sleep=clock.sleep)
+    first, _ = keeper.wait()
+    releases = []
+    for work_ms in [3, 7, 1, 9.9, 0]:
+        clock.advance_ms(work_ms)
+        release, skipped = keeper.wait()
+        releases.append(release - first)
+        assert skipped == []
+    assert releases == [10 * MS, 20 * MS, 30 * MS, 40 * MS, 50 * MS]
+
+
+def test_ratekeeper_aligns_to_a_phase():
+    clock = FakeClock(start_ns=1_000 * MS)
+    keeper = Ratekeeper(10 * MS, clock=clock, sleep=clock.sleep, phase_ns=995_300_000)
+    release, _ = keeper.wait()
+    assert release == 1_005_300_000  # the next phase + k * period after now
+
+
+def test_latency_record_percentiles_and_ring():
+    record = LatencyRecord(("x",), capacity=100)
+    for value in range(1, 201):
+        record.add("x", value * MS)
+    summary = record.summary_ms("x")
+    assert summary["max"] == 200.0 and summary["p50"] == pytest.approx(150.5)
+    assert record.count("x") == 200
+    assert LatencyRecord(("y",), 4).summary_ms("y") == {"p50": None, "p99": None, "p999": None, "max": None}

@@ -1,0 +1,74 @@
+from dataclasses import replace
+
+import numpy as np
+import onnx
+import pytest
+
+from profiles import load_profile
+from profiles.loader import PROFILE_DIR
+from runtime.contract import CONTRACT_KEY
+from runtime.errors import ContractError, ModelError
+from runtime.infer import ModelRunner, check_contract, decide, model_path
+
+
+def test_the_bundled_models_fit_their_profiles_and_run():
+    for name in ("spherical", "scooter"):
+        profile = load_profile(name)
+        runner = ModelRunner(model_path(profile), profile)
+        assert runner.providers[-1] == "CPUExecutionProvider"
+        assert runner.contract.provenance.trained is False  # bundled until trained models exist
+        shape = (1, *runner.contract.input.shape[1:])
+        logits = runner.run(np.zeros(shape, np.float32))
+        assert logits.shape == (1, len(profile.steering.classes_deg))
+
+
+def test_a_profile_and_model_that_do_not_match_give_one_clear_error():
+    spherical = load_profile("spherical")
+    scooter_model = ModelRunner(model_path(load_profile("scooter")), load_profile("scooter")).contract
+    with pytest.raises(ContractError, match="takes depth input, profile spherical gives image"):
+        check_contract(scooter_model, spherical, "scooter.onnx")
+    contract = ModelRunner(model_path(spherical), spherical).contract
+    narrow = replace(spherical, steering=replace(spherical.steering, classes_deg=(-90.0, 0.0, 90.0)))
+    with pytest.raises(ContractError, match=r"does not fit profile spherical: steering: profile \[-90.0, 0.0, 90.0\]"):
+        check_contract(contract, narrow, "spherical.onnx")
+    sized = replace(spherical, preprocess=replace(spherical.preprocess, width=64, mask_radius_px=10))
+    with pytest.raises(ContractError, match=r"preprocess\.width: profile 64, model 101; preprocess\.mask_radius_px"):
+        check_contract(contract, sized, "spherical.onnx")
+
+
+def _without_contract(tmp_path):
+    model = onnx.load(PROFILE_DIR / "spherical.onnx")
+    for entry in list(model.metadata_props):
+        if entry.key == CONTRACT_KEY:
+            model.metadata_props.remove(entry)
+    path = tmp_path / "bare.onnx"
+    onnx.save(model, path)
+    return path
+
+
+def test_a_model_without_a_contract_is_refused(tmp_path):
+    with pytest.raises(ContractError, match="carries no navrun contract"):
+        ModelRunner(_without_contract(tmp_path), load_profile("spherical"))
+
+
+def test_an_explicit_profile_override_runs_a_model_without_a_contract(tmp_path):
+    profile = load_profile("spherical", sets=["model.contract_from_profile=true"])
+    runner = ModelRunner(_without_contract(tmp_path), profile)
+    assert runner.contract.preprocess == profile.preprocess
+    assert runner.contract.output.steering_deg == profile.steering.classes_deg
+
+
+def test_missing_or_broken_model_files(tmp_path):
+    profile = load_profile("spherical")
+    with pytest.raises(ModelError, match="does not exist"):
+        ModelRunner(tmp_path / "none.onnx", profile)
+    (tmp_path / "junk.onnx").write_bytes(b"not a model")
+    with pytest.raises(ModelError, match="cannot be loaded"):
+        ModelRunner(tmp_path / "junk.onnx", profile)
+
+
+def test_decide_takes_argmax_and_flags_non_finite_outputs():
+    decision = decide(np.array([[0.0, 3.0, 1.0]], np.float32))
+    assert decision.class_index == 1 and decision.finite and 0.5 < decision.confidence < 1.0
+    assert not decide(np.array([[0.0, np.nan, 1.0]], np.float32)).finite
+    assert not decide(np.array([[0.0, np.inf, 1.0]], np.float32)).finite
