@@ -124,7 +124,7 @@ def drive(options: DriveOptions) -> int:
             ratekeeper=Ratekeeper(
                 profile.period_ns, spin_ns=SPIN_NS, phase_ns=camera_phase_ns(camera, FIRST_FRAME_TIMEOUT_S)
             ),
-            capacity=max(1, options.frames or 0) if options.frames else 1 << 18,
+            capacity=options.frames or 1 << 18,  # a bounded run keeps every tick
         )
         # On SIGINT/SIGTERM the next tick commands the safe stop; the loop ends after it.
         stack.callback(link.safe_stop, EstopReason.SHUTDOWN)

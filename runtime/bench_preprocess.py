@@ -1,0 +1,52 @@
+"""`navrun bench-preprocess`: what each resize interpolation costs, at several camera sizes.
+
+A benchmark, not a test: it prints medians and 99th percentiles side by side, and asserts nothing.
+INTER_AREA on a large frame can cost as much as the network; this says how much on this machine.
+"""
+
+import argparse
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from profiles import load_profile
+from runtime.drive import DEPTH_UNIT
+from runtime.preprocess import INTERPOLATION, preprocessor_for
+
+HELP = "benchmark preprocessing per interpolation and camera size (prints p50/p99 in ms)"
+SIZES = ((480, 480), (640, 480), (1280, 720), (1920, 1080))
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--profile", default="spherical")
+    parser.add_argument("--iterations", type=int, default=500, help="timed calls per cell (default 500)")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.iterations < 1:
+        raise ValueError("--iterations must be at least 1")
+    profile = load_profile(args.profile)
+    rng = np.random.default_rng(0)
+    print(f"{args.profile}: preprocessing to {profile.preprocess.width}x{profile.preprocess.height}, ms (p50 / p99)")
+    print(f"{'camera':>10s} " + " ".join(f"{name:>15s}" for name in INTERPOLATION))
+    for width, height in SIZES:
+        if profile.camera.format == "bgr8":
+            frame = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
+        else:
+            frame = rng.integers(0, 20000, (height, width)).astype(np.uint16)
+        cells = []
+        for name in INTERPOLATION:
+            spec = replace(profile.preprocess, interpolation=name)
+            preprocess = preprocessor_for(spec, DEPTH_UNIT[profile.camera.format])
+            for _ in range(20):
+                preprocess(frame)
+            samples = np.empty(args.iterations)
+            for i in range(args.iterations):
+                start = time.perf_counter_ns()
+                preprocess(frame)
+                samples[i] = time.perf_counter_ns() - start
+            p50, p99 = np.percentile(samples / 1e6, (50, 99))
+            cells.append(f"{p50:6.3f} / {p99:6.3f}")
+        print(f"{width:>5d}x{height:<4d} " + " ".join(f"{cell:>15s}" for cell in cells))
+    return 0
