@@ -149,7 +149,10 @@ def drive(options: DriveOptions) -> int:
                 "trained": runner.contract.provenance.trained,
             },
             realtime=realtime,
-            extra=_port_report(sim_port, url),
+            extra={
+                **_port_report(sim_port, url),
+                "camera": {"uri": profile.camera.uri, "ended": camera.ended, "error": camera.error},
+            },
         )
     if options.report:
         write_report(report, options.report)

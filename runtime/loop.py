@@ -87,6 +87,7 @@ class ControlLoop:
         self._missed = False
         self.stop_requested = False
         self.last_command: DriveCommand | None = None
+        self.last_confidence = 0.0
         self.last_action = Action.HOLD
 
     def _stage(self, name: str, start: int, end: int) -> None:
@@ -114,6 +115,7 @@ class ControlLoop:
             logits = self.runner.run(tensor)
             t3 = self.clock()
             decision = decide(logits)
+            self.last_confidence = decision.confidence
             if decision.finite:
                 self._filtered = self.median.update(decision.class_index)
                 self._command_frame = frame

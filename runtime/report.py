@@ -88,7 +88,7 @@ class StatusLine:
         p99 = "-" if e2e["p99"] is None else f"{e2e['p99']:.2f}"
         self.stream.write(
             f"\r{elapsed_s:7.1f}s  {fps:6.1f} fps  e2e p50 {p50} p99 {p99} ms  misses {c.deadline_misses}"
-            f"  link {link}  {loop.supervisor.state.value:9s} {steer}   "
+            f"  link {link}  {loop.supervisor.state.value:9s} {steer} conf {loop.last_confidence:.2f}   "
         )
         self.stream.flush()
 

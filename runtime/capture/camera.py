@@ -22,6 +22,8 @@ class Camera(ABC):
     """open(); read_latest() -> the newest frame not yet handed out, or None; close()."""
 
     dropped = 0  # frames captured but never handed out, because a newer one replaced them
+    ended = False  # the source has no more frames (end of a file, or a failed device)
+    error: str | None = None  # why a device failed, for the report
 
     @abstractmethod
     def open(self) -> None: ...
@@ -57,8 +59,6 @@ class GrabberCamera(Camera):
         self._seq = 0
         self._running = False
         self._thread: threading.Thread | None = None
-        self.ended = False
-        self.error: str | None = None
 
     @abstractmethod
     def grab(self) -> np.ndarray | None: ...

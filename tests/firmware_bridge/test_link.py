@@ -11,6 +11,7 @@ from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
 from firmware_bridge.protocol import (
     Arm,
     ControllerState,
+    Disarm,
     Drive,
     Estop,
     Event,
@@ -271,6 +272,11 @@ def test_safe_stop_sends_estop_and_cancels_a_handshake(link, pty):
     assert link.safe_stop()
     assert controller.received() == [Arm(), Estop(1)]
     assert not link.arming and link.stats.estops_sent == 1
+
+
+def test_disarm_sends_disarm(link, pty):
+    assert link.disarm()
+    assert Controller(pty).received() == [Disarm()]
 
 
 def test_unplug_is_detected_and_replug_reconnects_with_backoff(link, pty, clock):

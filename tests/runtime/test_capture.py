@@ -1,0 +1,101 @@
+"""Camera sources: each hands out only its newest frame and counts what it dropped."""
+
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from profiles.schema import Camera as CameraConfig
+from runtime.capture.factory import open_camera
+from runtime.capture.folder import FolderCamera
+from runtime.capture.opencv_source import OpenCVCamera, has_gstreamer
+from runtime.capture.synthetic import SyntheticCamera
+from runtime.errors import CameraError
+
+from .fakes import MS, FakeClock
+
+
+def _wait_frame(camera, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while (frame := camera.read_latest()) is None:
+        assert time.monotonic() < deadline, "no frame"
+        time.sleep(0.005)
+    return frame
+
+
+def test_synthetic_camera_is_a_virtual_camera_on_the_clock():
+    clock = FakeClock()
+    camera = SyntheticCamera("bgr8", 64, 48, fps=100, clock=clock)
+    camera.open()
+    first = camera.read_latest()
+    assert first.pixels.shape == (48, 64, 3) and first.t_capture_ns == clock.now
+    assert camera.read_latest() is None  # nothing new within the same frame period
+    clock.advance_ms(35)
+    frame = camera.read_latest()
+    assert frame.seq == 3 and frame.t_capture_ns == first.t_capture_ns + 30 * MS
+    assert camera.dropped == 2  # frames 1 and 2 were never handed out
+
+
+@pytest.mark.parametrize(("fmt", "dtype"), [("depth16_mm", np.uint16), ("depth32f_m", np.float32)])
+def test_synthetic_depth_has_the_declared_unit(fmt, dtype):
+    camera = SyntheticCamera(fmt, 64, 48, fps=16, clock=FakeClock())
+    camera.open()
+    pixels = camera.read_latest().pixels
+    assert pixels.dtype == dtype and pixels.shape == (48, 64)
+    assert 1.5 < float(np.median(pixels)) / (1000 if fmt == "depth16_mm" else 1) < 3.0
+
+
+def test_an_image_folder_is_replayed_in_order_newest_first(tmp_path):
+    for i in range(5):
+        cv2.imwrite(str(tmp_path / f"{i:03d}.png"), np.full((20, 30, 3), i * 40, np.uint8))
+    camera = FolderCamera(tmp_path, "bgr8", fps=200)
+    with camera:
+        time.sleep(0.2)  # all five have been read by now; only the newest is handed out
+        frame = _wait_frame(camera)
+    assert frame.pixels[0, 0, 0] == 160 and frame.seq == 4
+    assert camera.dropped == 4 and camera.ended
+
+
+def test_a_folder_of_16_bit_depth_pngs_keeps_millimetres(tmp_path):
+    cv2.imwrite(str(tmp_path / "a.png"), np.full((10, 10), 4321, np.uint16))
+    with FolderCamera(tmp_path, "depth16_mm", fps=50) as camera:
+        frame = _wait_frame(camera)
+    assert frame.pixels.dtype == np.uint16 and frame.pixels[0, 0] == 4321
+
+
+def test_an_empty_folder_is_an_error(tmp_path):
+    with pytest.raises(CameraError, match="no images"):
+        FolderCamera(tmp_path, "bgr8", fps=10)
+
+
+def test_a_video_file_is_replayed_at_the_profile_fps(tmp_path):
+    path = tmp_path / "v.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (64, 48))
+    for i in range(10):
+        writer.write(np.full((48, 64, 3), i * 20, np.uint8))
+    writer.release()
+    camera = open_camera(CameraConfig(uri=str(path), format="bgr8", width=64, height=48, fps=100))
+    assert isinstance(camera, OpenCVCamera)
+    with camera:
+        frames = []
+        deadline = time.monotonic() + 5
+        while not camera.ended and time.monotonic() < deadline:
+            if (frame := camera.read_latest()) is not None:
+                frames.append(frame)
+            time.sleep(0.002)
+    assert camera.ended and frames and frames[-1].pixels.shape == (48, 64, 3)
+    assert [f.seq for f in frames] == sorted(f.seq for f in frames)
+
+
+def test_a_missing_device_is_one_clear_error():
+    camera = open_camera(CameraConfig(uri="/dev/video-none"))
+    with pytest.raises(CameraError, match="could not be opened"):
+        camera.open()
+
+
+@pytest.mark.skipif(has_gstreamer(), reason="this OpenCV has GStreamer")
+def test_gstreamer_without_support_says_why():
+    camera = open_camera(CameraConfig(uri="gst:videotestsrc ! appsink"))
+    with pytest.raises(CameraError, match="no GStreamer"):
+        camera.open()
