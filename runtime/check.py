@@ -1,21 +1,19 @@
 """`navrun check --profile P`: validate the profile, model, camera and port without driving."""
 
 import argparse
-import time
 
 from firmware_bridge.link import LinkConfig, MotorLink
 from firmware_bridge.protocol import ControllerState
 from profiles import Profile
+from runtime.capture.camera import first_frame
 from runtime.capture.factory import open_camera
-from runtime.drive import DEPTH_UNIT, DriveOptions, resolve_profile
+from runtime.drive import DEPTH_UNIT, STARTUP_TIMEOUT_S, DriveOptions, resolve_profile
 from runtime.infer import ModelRunner, model_path
 from runtime.options import add_profile_arguments
 from runtime.preprocess import preprocessor_for
 from runtime.sim_port import SimPort, is_sim_url
 
 HELP = "check the profile, model, camera and port without driving; exits 2 with the reasons"
-FRAME_TIMEOUT_S = 3.0
-CONTROLLER_TIMEOUT_S = 3.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,13 +45,8 @@ def _check_model(profile: Profile, options: DriveOptions) -> str:
 
 
 def _check_camera(profile: Profile) -> str:
-    camera = open_camera(profile.camera)
-    with camera:
-        deadline = time.monotonic() + FRAME_TIMEOUT_S
-        while (frame := camera.read_latest()) is None:
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"{profile.camera.uri}: no frame within {FRAME_TIMEOUT_S:g} s")
-            time.sleep(0.005)
+    with open_camera(profile.camera) as camera:
+        frame = first_frame(camera, STARTUP_TIMEOUT_S)
     preprocessor_for(profile.preprocess, DEPTH_UNIT[profile.camera.format])(frame.pixels)
     return f"{profile.camera.uri}: frame {frame.pixels.shape} {frame.pixels.dtype}, preprocesses"
 
@@ -64,7 +57,7 @@ def _check_port(profile: Profile) -> str:
     try:
         port = sim.start() if sim else url
         with MotorLink(LinkConfig.from_profile(profile, port)) as link:
-            telemetry = link.wait_for_controller(CONTROLLER_TIMEOUT_S)
+            telemetry = link.wait_for_controller(STARTUP_TIMEOUT_S)
         state = ControllerState(telemetry.state).name
         return f"{url}: controller answers, state {state}, uptime {telemetry.uptime_ms} ms"
     finally:

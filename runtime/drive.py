@@ -16,9 +16,9 @@ from firmware_bridge.link import LinkConfig, MotorLink
 from firmware_bridge.protocol import EstopReason
 from profiles import Profile, load_profile
 from runtime.actuate import Actuator
-from runtime.capture.camera import Camera
+from runtime.capture.camera import Camera, first_frame
 from runtime.capture.factory import open_camera
-from runtime.errors import CameraError, ContractError
+from runtime.errors import ContractError
 from runtime.filters import MedianFilter
 from runtime.infer import ModelRunner, model_path
 from runtime.loop import ControlLoop
@@ -31,10 +31,9 @@ from runtime.timing import Ratekeeper
 
 log = logging.getLogger("navrun")
 DEPTH_UNIT = {"bgr8": "mm", "depth16_mm": "mm", "depth32f_m": "m"}
-CONTROLLER_TIMEOUT_S = 3.0
 SPIN_NS = 200_000  # busy-wait the last 0.2 ms before each release (see Ratekeeper)
 PHASE_AFTER_FRAME_NS = 300_000  # release ticks this long after the camera's frame times
-FIRST_FRAME_TIMEOUT_S = 3.0
+STARTUP_TIMEOUT_S = 3.0  # how long start-up, and `navrun check`, wait for the first frame and telemetry
 
 
 @dataclass
@@ -75,12 +74,7 @@ def camera_phase_ns(camera: Camera, timeout_s: float) -> int:
     millisecond of its capture; an unaligned one reads it up to a whole period old. A camera whose
     rate drifts against the loop's slowly walks out of phase again: docs/latency.md.
     """
-    deadline = time.monotonic() + timeout_s
-    while (frame := camera.read_latest()) is None:
-        if time.monotonic() > deadline:
-            raise CameraError(f"no frame from the camera within {timeout_s:g} s")
-        time.sleep(0.0005)
-    return frame.t_capture_ns + PHASE_AFTER_FRAME_NS
+    return first_frame(camera, timeout_s).t_capture_ns + PHASE_AFTER_FRAME_NS
 
 
 def drive(options: DriveOptions) -> int:
@@ -108,7 +102,7 @@ def drive(options: DriveOptions) -> int:
         link = MotorLink(LinkConfig.from_profile(profile, url))
         link.open()
         stack.callback(link.close)
-        link.wait_for_controller(CONTROLLER_TIMEOUT_S)
+        link.wait_for_controller(STARTUP_TIMEOUT_S)
         camera.open()
         stack.callback(camera.close)
         loop = ControlLoop(
@@ -122,7 +116,7 @@ def drive(options: DriveOptions) -> int:
             budget=profile.budget,
             deadline=profile.deadline,
             ratekeeper=Ratekeeper(
-                profile.period_ns, spin_ns=SPIN_NS, phase_ns=camera_phase_ns(camera, FIRST_FRAME_TIMEOUT_S)
+                profile.period_ns, spin_ns=SPIN_NS, phase_ns=camera_phase_ns(camera, STARTUP_TIMEOUT_S)
             ),
             capacity=options.frames or 1 << 18,  # a bounded run keeps every tick
         )

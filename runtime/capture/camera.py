@@ -9,6 +9,8 @@ from types import TracebackType
 
 import numpy as np
 
+from runtime.errors import CameraError
+
 
 @dataclass(frozen=True, slots=True)
 class Frame:
@@ -42,6 +44,16 @@ class Camera(ABC):
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
         self.close()
+
+
+def first_frame(camera: Camera, timeout_s: float) -> Frame:
+    """Wait for an opened camera's first frame; raises CameraError after timeout_s."""
+    deadline = time.monotonic() + timeout_s
+    while (frame := camera.read_latest()) is None:
+        if time.monotonic() > deadline:
+            raise CameraError(f"no frame from the camera within {timeout_s:g} s")
+        time.sleep(0.0005)
+    return frame
 
 
 class GrabberCamera(Camera):
