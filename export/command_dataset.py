@@ -9,6 +9,7 @@ import numpy as np
 
 from export.contracts import default_preprocess, steering_table
 from export.data import (
+    Sample,
     balance_small_angles,
     channel_stats,
     depth_unit,
@@ -83,13 +84,13 @@ def run(args: argparse.Namespace) -> int:
     return _preview(args, samples)
 
 
-def _written(out: Path, samples: list, total: int) -> int:
+def _written(out: Path, samples: list[Sample], total: int) -> int:
     count = write_dataset(out, samples)
     print(f"wrote {out / 'labels.csv'}: {count} frames from {total}")
     return 0
 
 
-def _preview(args: argparse.Namespace, samples: list) -> int:
+def _preview(args: argparse.Namespace, samples: list[Sample]) -> int:
     spec = default_preprocess(config_for(args.arch))
     depth = not isinstance(spec, ImagePreprocess)
     preprocessor = preprocessor_for(spec, depth_unit(samples[0].frame))
