@@ -5,6 +5,7 @@ import io
 import logging
 import os
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,7 +43,7 @@ def to_onnx(model: nn.Module, input_shape: tuple[int, ...], contract: ModelContr
     model.eval()
     # A batch of 2 keeps the exporter from specialising the batch axis to 1.
     example = torch.randn(2, *input_shape)
-    with _quiet_exporter():
+    with quiet_tools():
         program = torch.onnx.export(
             model,
             (example,),
@@ -118,14 +119,13 @@ def save_atomically(proto: onnx.ModelProto, out: Path) -> None:
 
 
 @contextlib.contextmanager
-def _quiet_exporter() -> object:
-    """The exporter narrates every step and warns about optional packages; keep the CLI's output ours."""
-    logger = logging.getLogger("torch.onnx")
-    level = logger.level
-    logger.setLevel(logging.ERROR)
+def quiet_tools() -> Iterator[None]:
+    """The exporter, its optimiser and the quantizer narrate every step and warn about optional
+    packages; keep the CLI's output ours. Errors still get through."""
+    logging.disable(logging.WARNING)
     try:
         with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
             warnings.simplefilter("ignore")
-            yield None
+            yield
     finally:
-        logger.setLevel(level)
+        logging.disable(logging.NOTSET)

@@ -6,7 +6,6 @@ of both, measured side by side on this CPU, since INT8 is often no faster for sm
 """
 
 import json
-import logging
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
@@ -20,7 +19,7 @@ from onnxruntime.transformers.float16 import convert_float_to_float16
 
 from export.contracts import INPUT_NAME, OUTPUT_NAME
 from export.data import Sample
-from export.onnx_export import contract_of, cpu_session, save_atomically, set_contract
+from export.onnx_export import contract_of, cpu_session, quiet_tools, save_atomically, set_contract
 from export.train import preprocess_all
 
 MIN_AGREEMENT = 0.99
@@ -143,23 +142,19 @@ def make_variant(
 def _int8(fp32_path: Path, out: Path, calibration: np.ndarray) -> onnx.ModelProto:
     prepared = out.with_name(f".{out.stem}.prepared.onnx")
     staged = out.with_name(f".{out.stem}.int8.onnx")
-    root = logging.getLogger()
-    level = root.level
-    # The quantizer logs a warning for every rank-1 BatchNorm weight it skips per-channel; not ours to show.
-    root.setLevel(logging.ERROR)
     try:
-        quant_pre_process(str(fp32_path), str(prepared), skip_symbolic_shape=True)
-        quantize_static(
-            str(prepared),
-            str(staged),
-            _Calibration(calibration),
-            quant_format=QuantFormat.QDQ,
-            per_channel=True,
-            activation_type=QuantType.QUInt8,
-            weight_type=QuantType.QInt8,
-        )
+        with quiet_tools():
+            quant_pre_process(str(fp32_path), str(prepared), skip_symbolic_shape=True)
+            quantize_static(
+                str(prepared),
+                str(staged),
+                _Calibration(calibration),
+                quant_format=QuantFormat.QDQ,
+                per_channel=True,
+                activation_type=QuantType.QUInt8,
+                weight_type=QuantType.QInt8,
+            )
         return onnx.load(staged)
     finally:
-        root.setLevel(level)
         prepared.unlink(missing_ok=True)
         staged.unlink(missing_ok=True)
