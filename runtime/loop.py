@@ -131,11 +131,12 @@ class ControlLoop:
             c.frames_inferred += 1
         elif self._frame is not None and (frame is not None or t1 - self._frame.t_capture_ns > self._max_age_ns):
             c.stale_frames_rejected += 1
-        # The command in hand is usable only while the frame it came from is young enough.
+        # The command in hand is usable only while the frame it came from is young enough, judged
+        # now, just before it is sent, not when the frame was read.
         fresh = (
             self._filtered is not None
             and self._command_frame is not None
-            and t1 - self._command_frame.t_capture_ns <= self._max_age_ns
+            and after_filter - self._command_frame.t_capture_ns <= self._max_age_ns
         )
         link = self.link
         status = TickStatus(

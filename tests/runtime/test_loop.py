@@ -206,3 +206,12 @@ def test_end_to_end_latency_is_measured_from_capture_and_from_release(rig):
     e2e = loop.latency.summary_ms("end_to_end")
     release = loop.latency.summary_ms("from_release")
     assert e2e["p50"] == pytest.approx(release["p50"] + 2.0, abs=0.01)
+
+
+def test_frame_age_is_judged_when_the_command_is_sent_not_when_the_frame_was_read(rig):
+    loop, _, camera, runner, link = rig
+    arm(loop)
+    camera.age_ms = 29.0  # young enough when read (max 30 ms)...
+    runner.infer_ms = 2.0  # ...but 31 ms old by the time a command could leave
+    run(loop, 1)
+    assert runner.calls > 0 and loop.last_action is Action.HOLD and link.sent[-1].speed_mps == 0.0
