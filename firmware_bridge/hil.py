@@ -17,6 +17,8 @@ from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import simulator_command, spawn_simulator
 from profiles import Profile, load_profile
 
+STARTUP_TIMEOUT_S = 5.0  # a loaded CI machine can be slow to start the simulator's first telemetry
+
 
 def steering_pattern(profile: Profile, tick: int) -> float:
     """A triangle sweep over the profile's classes, a quarter second per class."""
@@ -122,7 +124,7 @@ def run_hil(
             link = MotorLink(LinkConfig.from_profile(profile, url=pty_path))
             host = HostScript(profile, link, faults.host_stall, epoch_ns, progress)
             with link:
-                link.wait_for_controller()
+                link.wait_for_controller(STARTUP_TIMEOUT_S)
                 host.run(duration_s)
                 link.safe_stop(EstopReason.SHUTDOWN)
         history = SimHistory.load(history_path)

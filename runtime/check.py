@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     for name, check in (
         ("model", lambda: _check_model(profile, options)),
         ("camera", lambda: _check_camera(profile)),
-        ("port", lambda: _check_port(profile)),
+        ("port", lambda: _check_port(profile, options)),
     ):
         try:
             print(f"ok  {name}: {check()}")
@@ -51,9 +51,9 @@ def _check_camera(profile: Profile) -> str:
     return f"{profile.camera.uri}: frame {frame.pixels.shape} {frame.pixels.dtype}, preprocesses"
 
 
-def _check_port(profile: Profile) -> str:
+def _check_port(profile: Profile, options: DriveOptions) -> str:
     url = profile.link.url
-    sim = SimPort(url, profile.source) if is_sim_url(url) else None
+    sim = SimPort(url, profile.source, options.configs, options.sets) if is_sim_url(url) else None
     try:
         port = sim.start() if sim else url
         with MotorLink(LinkConfig.from_profile(profile, port)) as link:

@@ -96,7 +96,7 @@ def drive(options: DriveOptions) -> int:
         url = profile.link.url
         sim_port = None
         if sim:
-            sim_port = SimPort(url, profile.source)
+            sim_port = SimPort(url, profile.source, options.configs, options.sets)
             stack.callback(sim_port.close)
             url = sim_port.start()
         link = MotorLink(LinkConfig.from_profile(profile, url))

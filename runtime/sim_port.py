@@ -7,6 +7,7 @@ a symlink that survives restarts, so the link reconnects as it would to a replug
 import shutil
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
@@ -21,7 +22,7 @@ def is_sim_url(url: str) -> bool:
 
 
 class SimPort:
-    def __init__(self, url: str, profile_ref: str) -> None:
+    def __init__(self, url: str, profile_ref: str, configs: Sequence[Path] = (), sets: Sequence[str] = ()) -> None:
         # Split by hand: form decoding would turn the '+' of 'disconnect=3+1' into a space.
         query = dict(part.partition("=")[::2] for part in urlsplit(url).query.split("&") if part)
         unknown = set(query) - {"fault", "seed"}
@@ -33,7 +34,7 @@ class SimPort:
             raise ValueError(f"{url!r}: seed must be an integer") from None
         faults = parse_fault_spec(unquote(query.get("fault", "")))
         self.workdir = Path(tempfile.mkdtemp(prefix="navrun-sim-"))
-        command = simulator_command(profile_ref, self.workdir, faults, seed, time.monotonic_ns())
+        command = simulator_command(profile_ref, self.workdir, faults, seed, time.monotonic_ns(), configs, sets)
         self.process = SimulatorProcess(command, self.workdir)
         self.restarts = 0
         self._dead_since_ns: int | None = None

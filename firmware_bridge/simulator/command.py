@@ -23,10 +23,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--history", type=Path, help="write the timestamped history as JSON on exit")
     parser.add_argument("--duration", type=float, help="exit after this many seconds (default: until SIGTERM)")
     parser.add_argument("--epoch-ns", type=int, help="CLOCK_MONOTONIC time that fault times count from")
+    parser.add_argument("--config", type=Path, action="append", default=[], help="TOML overriding the profile")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one profile key")
 
 
 def run(args: argparse.Namespace) -> int:
-    profile = load_profile(args.profile)
+    profile = load_profile(args.profile, args.config, args.set)
     faults = parse_fault_spec(args.fault)
     with contextlib.ExitStack() as stack:
         if args.link is None:

@@ -5,7 +5,7 @@ import select
 import signal
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from firmware_bridge.errors import SimulatorError
@@ -14,8 +14,19 @@ from firmware_bridge.faults import FaultSpec, format_fault_spec
 START_TIMEOUT_S = 15.0
 
 
-def simulator_command(profile_ref: str, workdir: Path, faults: FaultSpec, seed: int, epoch_ns: int) -> list[str]:
-    """The command line; it writes its history to workdir/history.json when it exits."""
+def simulator_command(
+    profile_ref: str,
+    workdir: Path,
+    faults: FaultSpec,
+    seed: int,
+    epoch_ns: int,
+    configs: Sequence[Path] = (),
+    sets: Sequence[str] = (),
+) -> list[str]:
+    """The command line; it writes its history to workdir/history.json when it exits. The profile's
+    override layers go along, so the simulated plant is the one the host was configured for."""
+    layers = [arg for config in configs for arg in ("--config", str(config))]
+    layers += [arg for assignment in sets for arg in ("--set", assignment)]
     return [
         sys.executable, "-m", "firmware_bridge.simulator",
         "--profile", profile_ref,
@@ -24,6 +35,7 @@ def simulator_command(profile_ref: str, workdir: Path, faults: FaultSpec, seed: 
         "--link", str(workdir / "tty"),
         "--history", str(workdir / "history.json"),
         "--epoch-ns", str(epoch_ns),
+        *layers,
     ]  # fmt: skip
 
 

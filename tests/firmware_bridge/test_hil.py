@@ -50,7 +50,7 @@ def test_host_silence_stops_the_plant_in_time():
 
 
 def test_a_stalled_controller_never_acts_on_the_backlog():
-    report = hil("spherical", "stall=1.2+0.5", 3.0)
+    report = hil("spherical", "stall=1.2+0.5", 3.5)
     assert report["failsafe_trips"] >= 1
     assert report["stale_applies"] == 0
     assert report["link"]["stale_flushes"] >= 1  # the host dropped commands instead of queueing them

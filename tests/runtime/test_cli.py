@@ -7,6 +7,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from firmware_bridge.errors import SimulatorError
+from firmware_bridge.faults import FaultSpec
+from firmware_bridge.simulator.process import SimulatorProcess, simulator_command
+
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
 
 
@@ -121,3 +127,10 @@ def test_dataset_tools_run_from_the_cli(tmp_path):
         "dataset", "preview", "--in", str(tmp_path / "syn"), "--arch", "model2", "--out", str(tmp_path / "p")
     )
     assert preview.returncode == 0 and len(list((tmp_path / "p").glob("*.png"))) == 20
+
+
+def test_the_simulator_gets_the_profile_layers(tmp_path):
+    """A plant override on the command line reaches the simulated controller too."""
+    command = simulator_command("scooter", tmp_path, FaultSpec(), 0, 0, sets=['plant.kind="hovercraft"'])
+    with pytest.raises(SimulatorError, match=r"plant\.kind must be one of"):
+        SimulatorProcess(command, tmp_path).start()
