@@ -92,17 +92,21 @@ def _evaluate(model: nn.Module, x: torch.Tensor, y: torch.Tensor, classes: int) 
 
 def train(samples: list[Sample], options: TrainOptions, out: Path, resume: Path | None = None) -> TrainResult:
     out.mkdir(parents=True, exist_ok=True)
-    config = config_for(options.arch, options.classes)
-    classes = config.classes
-    bad = sorted({s.label for s in samples if not 0 <= s.label < classes})
-    if bad:
-        raise ValueError(f"labels {bad} are outside 0..{classes - 1} for {options.arch} with {classes} classes")
     digest = dataset_sha256(samples)
     state = torch.load(resume, weights_only=False) if resume else None
     if state is not None:
         if state["dataset_sha256"] != digest:
             raise ValueError(f"{resume} was trained on other data (dataset hash differs); cannot resume")
-        options = replace(TrainOptions(**state["options"]), epochs=options.epochs)
+        saved = TrainOptions(**state["options"])
+        if options.arch != saved.arch or options.classes not in (None, saved.classes):
+            raise ValueError(f"{resume} is a {saved.arch} run with classes={saved.classes}; resume it as that")
+        # The run's own options win, so a resumed run is the same run; only the epoch count grows.
+        options = replace(saved, epochs=options.epochs)
+    config = config_for(options.arch, options.classes)
+    classes = config.classes
+    bad = sorted({s.label for s in samples if not 0 <= s.label < classes})
+    if bad:
+        raise ValueError(f"labels {bad} are outside 0..{classes - 1} for {options.arch} with {classes} classes")
     generator = _seed_everything(options.seed)
     train_set, val_set = split_by_sequence(samples, options.val_fraction, options.seed)
 

@@ -40,6 +40,13 @@ def test_resume_continues_the_same_run(fisheye_dataset, tmp_path):
     assert resumed.history[1].lr == 0.01  # options came from the checkpoint
 
 
+def test_resume_refuses_another_architecture(fisheye_dataset, tmp_path):
+    samples = read_dataset(fisheye_dataset)
+    train(samples, TrainOptions(arch="model1", epochs=1, lr=0.01), tmp_path)
+    with pytest.raises(ValueError, match="is a model1 run"):
+        train(samples, TrainOptions(arch="model2", epochs=2), tmp_path, resume=tmp_path / "checkpoint.pt")
+
+
 def test_resume_refuses_other_data(fisheye_dataset, tmp_path):
     train(read_dataset(fisheye_dataset), TrainOptions(arch="model1", epochs=1, lr=0.01), tmp_path / "a")
     other = write_depth_dataset(tmp_path / "depth", sequences=2, frames=4, classes=7)
