@@ -136,11 +136,11 @@ def check_contract(contract: ModelContract, profile: Profile, source: str) -> No
         raise ContractError(
             f"{source}: the model takes {actual.kind} input, profile {profile.name} gives {expected.kind}"
         )
-    ignore = {"mean": expected.__dict__.get("mean"), "std": expected.__dict__.get("std")}
+    from_model = {"mean", "std"}  # measured on the training set: the model's to say
     mismatched = [
         f"preprocess.{key}: profile {value!r}, model {getattr(actual, key)!r}"
         for key, value in expected.__dict__.items()
-        if key not in ignore and getattr(actual, key) != value
+        if key not in from_model and getattr(actual, key) != value
     ]
     if tuple(contract.output.steering_deg) != tuple(profile.steering.classes_deg):
         mismatched.append(
