@@ -106,7 +106,7 @@ def evaluate(
         "commands_applied": len(applies),
         "forged_commands": len(forged),
         "stale_applies": stale_applies,
-        "crc_errors": link_counters["rx_crc_errors"] + link_counters["controller_crc_errors"],
+        "crc_errors": link_counters["crc_errors"],
         "reconnects": link_counters["reconnects"],
         "controller_resets": link_counters["controller_resets"],
         "failsafe_trips": len(trips),

@@ -190,8 +190,17 @@ class MotorLink:
     def decode_stats(self) -> DecodeStats:
         return self._decoder.stats
 
+    @property
+    def crc_errors(self) -> int:
+        """CRC failures on both ends: frames this host discarded plus those the controller reported."""
+        return self._decoder.stats.crc_errors + self.stats.controller_crc_errors
+
     def counters(self) -> dict[str, int]:
-        return {**asdict(self.stats), **{f"rx_{k}": v for k, v in asdict(self._decoder.stats).items()}}
+        return {
+            **asdict(self.stats),
+            **{f"rx_{k}": v for k, v in asdict(self._decoder.stats).items()},
+            "crc_errors": self.crc_errors,
+        }
 
     def wait_for_controller(self, timeout_s: float = 1.0) -> Telemetry:
         """Block until the first telemetry, for start-up only; raises LinkTimeout naming likely causes."""

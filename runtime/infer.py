@@ -76,6 +76,12 @@ class ModelRunner:
         self._output = self.contract.output.name
         self._feed: dict[str, np.ndarray] = {}
         self._state = {s.input: np.zeros(s.shape, np.float32) for s in self.contract.state}
+        # Where each state output sits among the session's outputs, looked up once, not per tick.
+        names = [o.name for o in self.session.get_outputs()]
+        missing = [s.output for s in self.contract.state if s.output not in names]
+        if missing:
+            raise ContractError(f"{path}: the contract names state outputs {missing} that the model does not have")
+        self._state_outputs = [(s.input, names.index(s.output)) for s in self.contract.state]
 
     @staticmethod
     def _contract(metadata: dict[str, str], profile: Profile, path: Path) -> ModelContract:
@@ -102,10 +108,8 @@ class ModelRunner:
         feed[self._input] = tensor
         feed.update(self._state)
         outputs = self.session.run(None, feed)
-        if self._state:
-            names = [o.name for o in self.session.get_outputs()]
-            for spec in self.contract.state:
-                self._state[spec.input] = outputs[names.index(spec.output)]
+        for name, index in self._state_outputs:
+            self._state[name] = outputs[index]
         return outputs[0]
 
     def reset_state(self) -> None:

@@ -72,13 +72,7 @@ class ControlLoop:
         self.clock = clock
         self.counters = LoopCounters()
         self.latency = LatencyRecord((*STAGES, "end_to_end", "from_release"), capacity)
-        self._budget_ns = {
-            "capture": round(budget.capture_ms * MS),
-            "preprocess": round(budget.preprocess_ms * MS),
-            "infer": round(budget.infer_ms * MS),
-            "filter": round(budget.filter_ms * MS),
-            "actuate": round(budget.actuate_ms * MS),
-        }
+        self._budget_ns = {stage: round(getattr(budget, f"{stage}_ms") * MS) for stage in STAGES}
         self._total_ns = round(budget.total_ms * MS)
         self._max_age_ns = round(deadline.max_frame_age_ms * MS)
         self._frame: Frame | None = None  # newest frame seen

@@ -46,7 +46,7 @@ def build_report(
         "link": {
             "commands_sent": stats.commands_sent,
             "telemetry_received": stats.telemetry_received,
-            "crc_errors": loop.link.decode_stats.crc_errors + stats.controller_crc_errors,
+            "crc_errors": loop.link.crc_errors,
             "reconnects": stats.reconnects,
             "counters": loop.link.counters(),
         },
