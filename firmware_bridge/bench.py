@@ -59,8 +59,9 @@ def run(args: argparse.Namespace) -> int:
     command = DriveCommand(steer_deg=12.5, speed_mps=0.5, ttl_ms=profile.actuation.ttl_ms)
     results: dict[str, dict[str, float]] = {}
 
-    frame = encode_frame(Drive(1250, 500, 50), 1)
-    results["encode_drive"] = _summary([_time(lambda: encode_frame(Drive(1250, 500, 50), 1)) for _ in range(20000)])
+    drive = Drive(1250, 500, 50, 1000)
+    frame = encode_frame(drive, 1)
+    results["encode_drive"] = _summary([_time(lambda: encode_frame(drive, 1)) for _ in range(20000)])
     decoder = StreamDecoder()
     results["decode_drive"] = _summary([_time(lambda: decoder.feed(frame)) for _ in range(20000)])
 

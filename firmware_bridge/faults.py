@@ -31,9 +31,11 @@ class FaultSpec:
     drop: float = 0.0  # probability per byte of losing it, both directions
     garbage: float = 0.0  # probability per frame of a burst of random bytes after it
     latency_ms: float = 0.0  # added one-way delay, both directions
+    jitter_ms: float = 0.0  # a further random delay per frame, 0..jitter_ms, both directions, order kept
     disconnect: tuple[Window, ...] = ()  # the serial device vanishes, as on a USB unplug
     reset: tuple[float, ...] = ()  # the controller reboots: state, counters and uptime restart
     stall: tuple[Window, ...] = ()  # the controller stops reading its port
+    burst: tuple[Window, ...] = ()  # the line holds every byte, both directions, then releases them at once
     host_stall: tuple[Window, ...] = ()  # the host stops sending, as if hung
 
     @property
@@ -45,8 +47,9 @@ class FaultSpec:
 
 
 _PROBABILITIES = ("flip", "drop", "garbage")
-_WINDOWS = ("disconnect", "stall", "host_stall")
-_KEYS = (*_PROBABILITIES, "latency", "reset", *_WINDOWS)
+_WINDOWS = ("disconnect", "stall", "burst", "host_stall")
+_DELAYS = ("latency", "jitter")
+_KEYS = (*_PROBABILITIES, *_DELAYS, "reset", *_WINDOWS)
 
 
 def parse_fault_spec(spec: str) -> FaultSpec:
@@ -71,7 +74,7 @@ def parse_fault_spec(spec: str) -> FaultSpec:
             resets.append(_parse_number(key, value, minimum=0.0))
         elif key in scalars:
             raise FaultSpecError(f"fault key {key!r} given twice")
-        elif key == "latency":
+        elif key in _DELAYS:
             scalars[key] = _parse_number(key, value, minimum=0.0)
         else:
             probability = _parse_number(key, value, minimum=0.0)
@@ -83,9 +86,11 @@ def parse_fault_spec(spec: str) -> FaultSpec:
         drop=scalars.get("drop", 0.0),
         garbage=scalars.get("garbage", 0.0),
         latency_ms=scalars.get("latency", 0.0),
+        jitter_ms=scalars.get("jitter", 0.0),
         disconnect=tuple(windows["disconnect"]),
         reset=tuple(resets),
         stall=tuple(windows["stall"]),
+        burst=tuple(windows["burst"]),
         host_stall=tuple(windows["host_stall"]),
     )
 
@@ -93,8 +98,7 @@ def parse_fault_spec(spec: str) -> FaultSpec:
 def format_fault_spec(faults: FaultSpec) -> str:
     """The inverse of parse_fault_spec, so the simulator can be handed the same faults."""
     items = [f"{key}={getattr(faults, key)}" for key in _PROBABILITIES if getattr(faults, key)]
-    if faults.latency_ms:
-        items.append(f"latency={faults.latency_ms}")
+    items += [f"{key}={getattr(faults, f'{key}_ms')}" for key in _DELAYS if getattr(faults, f"{key}_ms")]
     items += [f"reset={t}" for t in faults.reset]
     for key in _WINDOWS:
         items += [f"{key}={w.start_s}+{w.duration_s}" for w in getattr(faults, key)]
@@ -151,18 +155,26 @@ class ByteCorruptor:
 
 
 class DelayLine:
-    """Holds bytes for a fixed delay, preserving order."""
+    """Holds bytes for a fixed delay plus, per frame, a random one of up to jitter_ns.
 
-    def __init__(self, delay_ns: int) -> None:
+    Order is kept, as on a real line: a frame is never released before the one ahead of it.
+    """
+
+    def __init__(self, delay_ns: int, jitter_ns: int = 0, rng: random.Random | None = None) -> None:
         self.delay_ns = delay_ns
+        self.jitter_ns = jitter_ns
+        self._rng = rng or random.Random(0)
         self._queue: deque[tuple[int, bytes]] = deque()
+        self._last_release_ns = 0
 
     def push(self, now_ns: int, data: bytes) -> None:
-        if data:
-            self._queue.append((now_ns + self.delay_ns, data))
+        for piece in _frames(data) if self.jitter_ns else [data] if data else []:
+            release = now_ns + self.delay_ns + (self._rng.randint(0, self.jitter_ns) if self.jitter_ns else 0)
+            self._last_release_ns = max(release, self._last_release_ns)
+            self._queue.append((self._last_release_ns, piece))
 
     def pop_ready(self, now_ns: int) -> bytes:
-        if self.delay_ns == 0 and not self._queue:
+        if not self._queue:
             return b""
         ready = bytearray()
         while self._queue and self._queue[0][0] <= now_ns:
@@ -171,3 +183,15 @@ class DelayLine:
 
     def clear(self) -> None:
         self._queue.clear()
+
+
+def _frames(data: bytes) -> list[bytes]:
+    """data cut after each 0x00 delimiter; a partial frame at the end is a piece of its own."""
+    pieces = []
+    start = 0
+    while start < len(data):
+        stop = data.find(0, start)
+        end = len(data) if stop < 0 else stop + 1
+        pieces.append(data[start:end])
+        start = end
+    return pieces

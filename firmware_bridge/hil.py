@@ -64,7 +64,7 @@ class HostScript:
                 if stalled_since is not None:
                     self.record.stall_windows_ns.append((stalled_since, now))
                     stalled_since = None
-                self._tick(DriveCommand(steering_pattern(self.profile, tick), act.speed_mps, act.ttl_ms), now)
+                self._tick(DriveCommand(steering_pattern(self.profile, tick), act.speed_mps, act.ttl_ms))
             if self.progress and now >= next_progress:
                 next_progress += 1_000_000_000
                 self.progress(self._status(t_s))
@@ -78,17 +78,18 @@ class HostScript:
         if stalled_since is not None:
             self.record.stall_windows_ns.append((stalled_since, time.monotonic_ns()))
 
-    def _tick(self, command: DriveCommand, now_ns: int) -> None:
+    def _tick(self, command: DriveCommand) -> None:
         link = self.link
         link.poll()
         if link.needs_arm:
             link.arm()
             self.record.arm_calls += 1
         sent = link.send(command)
+        self.record.late_cause = link.late_cause() or self.record.late_cause
         if sent is not None:
             self.record.sent.append(
                 SentCommand(
-                    now_ns,
+                    link.last_sent_ns,
                     link.last_sent_seq,
                     round(sent.steer_deg * 100),
                     round(sent.speed_mps * 1000),
@@ -98,7 +99,7 @@ class HostScript:
 
     def _status(self, t_s: float) -> str:
         state = self.link.controller_state
-        link = "up" if self.link.healthy else "DOWN"
+        link = ("up" if self.link.synced else "up, no clock sync") if self.link.healthy else "DOWN"
         controller = state.name if state is not None else "?"
         return (
             f"hil {t_s:5.1f}s  sent {len(self.record.sent):5d}  link {link}"

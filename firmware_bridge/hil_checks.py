@@ -13,6 +13,7 @@ MS = 1_000_000
 # Protocol bound on stopping after the host goes silent: the watchdog plus one telemetry period.
 STOP_LATENCY_LIMIT_MS = (WATCHDOG_NS + TELEMETRY_PERIOD_NS) / MS
 SILENCE_STOPS = ("TTL_EXPIRED", "WATCHDOG")
+FAULT_ENDS = ("reconnect", "reset", "stall_end", "burst_end")
 
 CommandKey = tuple[int, int, int, int]
 
@@ -36,6 +37,7 @@ class HostRecord:
     sent: list[SentCommand] = field(default_factory=list)
     stall_windows_ns: list[tuple[int, int]] = field(default_factory=list)
     arm_calls: int = 0
+    late_cause: str = ""  # the link's last word on why the controller refused commands as late
 
 
 def _applied_key(event: dict[str, Any]) -> CommandKey:
@@ -81,13 +83,21 @@ def evaluate(
 
     trips = [s for s in history.of_kind("state") if s["state"] == "FAILSAFE" and s["reason"] in SILENCE_STOPS]
     limit_ns = round(STOP_LATENCY_LIMIT_MS * MS)
+    late_rejected = link_counters["controller_late_rejected"]
     checks = {
         "no_forged_commands": not forged,
         "no_stale_applies": stale_applies == 0,
         "no_apply_unless_armed": _applies_only_while_armed(history),
         "stop_latency_within_limit": max_stop_latency <= STOP_LATENCY_LIMIT_MS,
-        "drove_after_last_fault": _drove_after(apply_times, history.of_kind("fault"), host.stall_windows_ns),
     }
+    ttl_ms = profile.actuation.ttl_ms
+    # The controller keeps driving only if each command is still valid when the next one arrives.
+    drive_expected = faults.latency_ms + faults.jitter_ms <= ttl_ms - profile.period_ns / MS
+    if faults.latency_ms >= ttl_ms:
+        # Every command is older than its ttl when it arrives: driving at all would be the failure.
+        checks["late_commands_refused"] = late_rejected > 0 and not applies and bool(host.late_cause)
+    elif drive_expected:
+        checks["drove_after_last_fault"] = _drove_after(apply_times, history.of_kind("fault"), host.stall_windows_ns)
     # Checks of how a fault was handled exist only when that fault was injected.
     armed_stalls = [start for start, _ in host.stall_windows_ns if _armed_at(history, start)]
     if armed_stalls:
@@ -106,6 +116,9 @@ def evaluate(
         "commands_applied": len(applies),
         "forged_commands": len(forged),
         "stale_applies": stale_applies,
+        "late_rejected": late_rejected,
+        "late_cause": host.late_cause,
+        "drive_expected": drive_expected,
         "crc_errors": link_counters["crc_errors"],
         "reconnects": link_counters["reconnects"],
         "controller_resets": link_counters["controller_resets"],
@@ -151,5 +164,7 @@ def _armed_at(history: SimHistory, t_ns: int) -> bool:
 
 def _drove_after(apply_times: list[int], faults: list[dict[str, Any]], stalls: list[tuple[int, int]]) -> bool:
     """Recovery: the controller acted on commands again after the last fault ended."""
-    ends = [f["t_ns"] for f in faults if f["fault"] in ("reconnect", "reset", "stall_end")] + [e for _, e in stalls]
+    ends = [f["t_ns"] for f in faults if f["fault"] in ("reconnect", "reset", "stall_end", "burst_end")] + [
+        e for _, e in stalls
+    ]
     return bool(apply_times) and (not ends or apply_times[-1] > max(ends))

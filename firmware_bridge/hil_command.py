@@ -33,11 +33,14 @@ def run(args: argparse.Namespace) -> int:
         args.report.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     print(
         f"hil {report['profile']}: sent {report['commands_sent']}, applied {report['commands_applied']}, "
-        f"forged {report['forged_commands']}, crc errors {report['crc_errors']}, "
+        f"forged {report['forged_commands']}, stale {report['stale_applies']}, late refused {report['late_rejected']}, "
+        f"crc errors {report['crc_errors']}, "
         f"reconnects {report['reconnects']}, failsafe trips {report['failsafe_trips']}, "
         f"max stop latency {report['max_stop_latency_ms']:.1f} ms "
         f"(limit {report['stop_latency_limit_ms']:.0f})"
     )
+    if report["late_cause"]:
+        print(f"hil: the controller refused commands as late: {report['late_cause']}")
     failed = [name for name, ok in report["checks"].items() if not ok]
     if failed:
         print(f"hil: FAILED checks: {', '.join(failed)}", file=sys.stderr)

@@ -2,7 +2,9 @@
 
 Built for a control loop: send() is bounded by the write timeout, poll() never blocks, a port that
 stops draining has its stale commands flushed rather than queued, and a vanished device is reopened
-with backoff from inside send()/poll(), so the process never needs a restart.
+with backoff from inside send()/poll(), so the process never needs a restart. Every DRIVE carries an
+expiry on the controller's clock, estimated from telemetry (clock_sync.py): until there is an
+estimate, send() sends nothing.
 """
 
 import contextlib
@@ -14,10 +16,13 @@ from typing import Any
 
 import serial
 
+from firmware_bridge.clock_sync import ClockSync, SyncSample
 from firmware_bridge.errors import LinkClosed, LinkError, LinkTimeout
 from firmware_bridge.port_io import PortIO
 from firmware_bridge.protocol import (
     MAX_TTL_MS,
+    NO_AGE,
+    PROTOCOL_VERSION,
     Arm,
     ControllerState,
     DecodeStats,
@@ -35,6 +40,7 @@ from firmware_bridge.protocol import (
 from profiles.schema import Profile
 
 MS = 1_000_000
+LATE_MEMORY_NS = 1_000_000_000  # how long a late refusal stays the news in late_cause()
 _NOT_DRIVING = (ControllerState.DISARMED, ControllerState.FAILSAFE)
 _STATES = frozenset(ControllerState)
 
@@ -58,6 +64,9 @@ class LinkConfig:
     reconnect_min_ms: int = 50
     reconnect_max_ms: int = 1000
     arm_retry_ms: int = 100  # resend ARM if telemetry shows no progress after this long
+    # Bound on how far the controller's clock rate may differ from the host's: a crystal is within
+    # 50 ppm; an uncalibrated RC oscillator can be 1 % (10000 ppm) out and needs a larger bound.
+    clock_drift_ppm: float = 1000.0
     max_steer_deg: float = 180.0
     max_speed_mps: float = 10.0
 
@@ -85,6 +94,7 @@ class LinkStats:
     bytes_written: int = 0
     write_timeouts: int = 0
     stale_flushes: int = 0
+    unsynced_commands: int = 0  # DRIVEs not sent because there was no estimate of the controller's clock
     telemetry_received: int = 0
     events_received: int = 0
     telemetry_seq_gaps: int = 0
@@ -99,6 +109,7 @@ class LinkStats:
     controller_crc_errors: int = 0
     controller_seq_gaps: int = 0
     controller_rejected: int = 0
+    controller_late_rejected: int = 0
 
 
 class MotorLink:
@@ -125,7 +136,10 @@ class MotorLink:
         self._flush_hold_until_ns = 0
         self._rx_seq: int | None = None
         self._uptime_ms: int | None = None
-        self._counters: tuple[int, int, int] | None = None
+        self._counters: tuple[int, int, int, int] | None = None
+        self._sync = ClockSync(config.clock_drift_ppm)
+        self._late_seen_ns: int | None = None
+        self._last_ttl_ms = 0
         self._telemetry: Telemetry | None = None
         self._telemetry_ns: int | None = None
         self._handshake = False
@@ -178,6 +192,20 @@ class MotorLink:
         return (self._seq - 1) & 0xFF
 
     @property
+    def last_sent_ns(self) -> int:
+        """When the newest frame was handed to the port: stamped just before the write."""
+        return self._sent_ns[self.last_sent_seq]
+
+    @property
+    def synced(self) -> bool:
+        """There is an estimate of the controller's clock, so DRIVEs can carry an expiry."""
+        return self._sync.synced
+
+    @property
+    def clock_sync(self) -> ClockSync:
+        return self._sync
+
+    @property
     def arming(self) -> bool:
         return self._handshake
 
@@ -195,6 +223,20 @@ class MotorLink:
         """CRC failures on both ends: frames this host discarded plus those the controller reported."""
         return self._decoder.stats.crc_errors + self.stats.controller_crc_errors
 
+    def late_cause(self) -> str:
+        """One line on why the controller has lately refused DRIVEs as late, or '' if it has not."""
+        if self._late_seen_ns is None or self._clock() - self._late_seen_ns > LATE_MEMORY_NS:
+            return ""
+        if not self._sync.synced:
+            return "the controller refuses commands as late, and there is no estimate of its clock"
+        one_way = self._sync.round_trip_ms / 2
+        if one_way >= self._last_ttl_ms:
+            return f"link latency ~{one_way:.0f} ms exceeds ttl {self._last_ttl_ms} ms"
+        return (
+            f"link delay varies: commands arrive after their expiry "
+            f"(best latency ~{one_way:.0f} ms, ttl {self._last_ttl_ms} ms)"
+        )
+
     def counters(self) -> dict[str, int]:
         return {
             **asdict(self.stats),
@@ -210,22 +252,36 @@ class MotorLink:
             if self.healthy and self._telemetry is not None:
                 return self._telemetry
             if time.monotonic() > deadline:
+                foreign = self._decoder.stats.foreign_version
+                if foreign:
+                    raise LinkError(
+                        f"the controller on {self.config.url!r} speaks protocol v{foreign} and this navrun "
+                        f"speaks v{PROTOCOL_VERSION}: they never arm together; update the firmware (docs/protocol.md)"
+                    )
                 raise LinkTimeout(
                     f"no telemetry from a controller on {self.config.url!r} within {timeout_s:g} s "
-                    f"(wrong port, baud {self.config.baud}, or firmware not speaking protocol v1?)"
+                    f"(wrong port, baud {self.config.baud}, or firmware not speaking protocol v{PROTOCOL_VERSION}?)"
                 )
             time.sleep(0.002)
 
     # -- commands ------------------------------------------------------------------------------------
     def send(self, command: DriveCommand) -> DriveCommand | None:
-        """Clip, quantise and send one DRIVE. Returns what went on the wire, or None if nothing did."""
+        """Clip, quantise and send one DRIVE that expires ttl_ms from now on the controller's clock.
+        Returns what went on the wire, or None if nothing did (no clock estimate yet, or no port)."""
+        self._check_open()
+        if not self._sync.synced:
+            self.stats.unsynced_commands += 1
+            return None
         c = self.config
         steer = min(c.max_steer_deg, max(-c.max_steer_deg, command.steer_deg))
         speed = min(c.max_speed_mps, max(-c.max_speed_mps, command.speed_mps))
         ttl = min(MAX_TTL_MS, max(1, command.ttl_ms))
         if (steer, speed, ttl) != (command.steer_deg, command.speed_mps, command.ttl_ms):
             self.stats.commands_clipped += 1
-        drive = Drive(round(steer * 100), round(speed * 1000), ttl)
+        # Rounded down to the controller's millisecond, so quantisation never makes it later.
+        expires_ms = int(self._sync.controller_ns(self._clock()) // MS + ttl) & 0xFFFFFFFF
+        drive = Drive(round(steer * 100), round(speed * 1000), ttl, expires_ms)
+        self._last_ttl_ms = ttl
         if not self._write(drive):
             return None
         self.stats.commands_sent += 1
@@ -266,6 +322,7 @@ class MotorLink:
         except (serial.SerialException, OSError):
             self._lose_port(now)
             return None
+        now = self._clock()  # after the read: telemetry is never stamped earlier than it arrived
         latest = None
         for packet in self._decoder.feed(data):
             telemetry = self._on_packet(packet, now)
@@ -296,14 +353,22 @@ class MotorLink:
             self.stats.events_received += 1
             return None
         self.stats.telemetry_received += 1
-        self._accumulate_counters(message)
+        self._accumulate_counters(message, now_ns)
         self._telemetry = message
         self._telemetry_ns = now_ns
         self._acked_seq = message.last_seq
+        self._sample_clock(message, now_ns)
         if message.state == ControllerState.ARMED:
             # Handshake done. If the controller trips later, re-arming is the caller's decision.
             self._handshake = False
         return message
+
+    def _sample_clock(self, t: Telemetry, now_ns: int) -> None:
+        """A round trip for the clock estimate, if the acknowledged frame is one this link sent lately."""
+        sent_ns = self._sent_ns[t.last_seq]
+        recent = (self._seq - 1 - t.last_seq) & 0xFF < 128  # seq wraps: an older one is ambiguous
+        if t.last_seq_age_ms != NO_AGE and sent_ns and recent:
+            self._sync.add(SyncSample(sent_ns, now_ns, t.uptime_ms, t.last_seq_age_ms))
 
     def _note_uptime(self, uptime_ms: int) -> bool:
         """True when uptime fell: the controller rebooted (a fall of over 2**31 is the u32 wrap)."""
@@ -315,15 +380,20 @@ class MotorLink:
             self._handshake = False
             self._telemetry = None
             self._telemetry_ns = None
+            self._sync.reset()  # a new clock, from zero
         self._uptime_ms = uptime_ms
         return rebooted
 
-    def _accumulate_counters(self, t: Telemetry) -> None:
-        now = (t.crc_errors, t.seq_gaps, t.rejected)
-        before = self._counters or (0, 0, 0)
-        self.stats.controller_crc_errors += (now[0] - before[0]) & 0xFFFF
-        self.stats.controller_seq_gaps += (now[1] - before[1]) & 0xFFFF
-        self.stats.controller_rejected += (now[2] - before[2]) & 0xFFFF
+    def _accumulate_counters(self, t: Telemetry, now_ns: int) -> None:
+        now = (t.crc_errors, t.seq_gaps, t.rejected, t.late_rejected)
+        before = self._counters or (0, 0, 0, 0)
+        crc, gaps, rejected, late = ((a - b) & 0xFFFF for a, b in zip(now, before, strict=True))
+        self.stats.controller_crc_errors += crc
+        self.stats.controller_seq_gaps += gaps
+        self.stats.controller_rejected += rejected
+        self.stats.controller_late_rejected += late
+        if late:
+            self._late_seen_ns = now_ns
         self._counters = now
 
     # -- the port ------------------------------------------------------------------------------------
@@ -334,7 +404,8 @@ class MotorLink:
         self._flush_if_stale(now)
         # The leading 0x00 ends any partial frame that an aborted write left on the wire.
         frame = b"\x00" + encode_frame(message, self._seq)
-        self._sent_ns[self._seq] = now
+        # Stamped last thing before the write, so the frame cannot reach the far end before its stamp.
+        self._sent_ns[self._seq] = self._clock()
         self._seq = (self._seq + 1) & 0xFF
         try:
             self._port.write(frame)
@@ -369,9 +440,12 @@ class MotorLink:
     def _ensure_port(self, now_ns: int) -> bool:
         if self._port is not None:
             return True
+        self._check_open()
+        return now_ns >= self._next_attempt_ns and self._try_open(now_ns)
+
+    def _check_open(self) -> None:
         if self._closed:
             raise LinkClosed(f"link to {self.config.url!r} used after close()")
-        return now_ns >= self._next_attempt_ns and self._try_open(now_ns)
 
     def _try_open(self, now_ns: int) -> bool:
         c = self.config
@@ -388,6 +462,7 @@ class MotorLink:
         self._decoder.reset()
         self._acked_seq = None
         self._rx_seq = None
+        self._sync.reset()  # the device behind the port may be another one now
         if self._ever_connected:
             self.stats.reconnects += 1
         self._ever_connected = True

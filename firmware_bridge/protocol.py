@@ -15,7 +15,7 @@ from firmware_bridge.cobs import cobs_decode, cobs_encode
 from firmware_bridge.crc import crc16_ccitt_false
 from firmware_bridge.errors import FramingError
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 HEADER = struct.Struct("<BBB")
 CRC = struct.Struct("<H")
 DELIMITER = 0x00
@@ -24,6 +24,8 @@ DELIMITER = 0x00
 MAX_TTL_MS = 200
 MAX_STEER_CDEG = 18000
 MAX_SPEED_MM_S = 10000
+# TELEMETRY.last_seq_age_ms before the controller has accepted any host frame; real ages saturate below it.
+NO_AGE = 0xFFFF
 
 
 class ControllerState(IntEnum):
@@ -54,6 +56,7 @@ class RejectReason(IntEnum):
     NOT_ARMED = 1
     OUT_OF_RANGE = 2
     STALE_SEQUENCE = 3
+    LATE = 4  # a DRIVE that arrived at or after its expiry
 
 
 class EstopReason(IntEnum):
@@ -64,13 +67,15 @@ class EstopReason(IntEnum):
 
 @dataclass(frozen=True, slots=True)
 class Drive:
-    """Host to controller: a steering and speed setpoint valid for ttl_ms after it arrives."""
+    """Host to controller: a setpoint acted on until the earliest of expires_ms (the controller's
+    uptime clock, as the host estimates it), ttl_ms after it arrives, and the 200 ms watchdog."""
 
     MSG_ID: ClassVar[int] = 0x01
-    FORMAT: ClassVar[str] = "<hhH"
+    FORMAT: ClassVar[str] = "<hhHI"
     steer_cdeg: int
     speed_mm_s: int
     ttl_ms: int
+    expires_ms: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,13 +106,15 @@ class Telemetry:
     """Controller to host at 50 Hz. Counters are free-running u16 that wrap."""
 
     MSG_ID: ClassVar[int] = 0x81
-    FORMAT: ClassVar[str] = "<BBBHHHhhiiI"
+    FORMAT: ClassVar[str] = "<BBBHHHHHhhiiI"
     state: int
     reason: int
     last_seq: int
+    last_seq_age_ms: int  # how long ago last_seq arrived, for the host's clock estimate; NO_AGE before any
     crc_errors: int
     seq_gaps: int
     rejected: int
+    late_rejected: int
     steer_cdeg: int
     speed_mm_s: int
     enc_left: int
@@ -234,6 +241,7 @@ class DecodeStats:
     bad_lengths: int = 0
     crc_errors: int = 0
     oversize: int = 0
+    foreign_version: int = 0  # the version of the last frame discarded for its version, 0 if none
 
     @property
     def discarded(self) -> int:
@@ -286,10 +294,13 @@ class StreamDecoder:
                 self.stats.oversize += 1
                 self._overflowed = False
             elif self._buf:
-                result = _parse(bytes(self._buf))
+                frame = bytes(self._buf)
                 self._buf.clear()
+                result = _parse(frame)
                 if isinstance(result, str):
                     setattr(self.stats, result, getattr(self.stats, result) + 1)
+                    if result == VERSION:  # the peer may speak another protocol version: say which
+                        self.stats.foreign_version = cobs_decode(frame)[0] >> 4
                 else:
                     self.stats.frames += 1
                     packets.append(result)

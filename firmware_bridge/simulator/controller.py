@@ -5,7 +5,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from firmware_bridge.faults import ByteCorruptor, DelayLine, FaultSpec
+from firmware_bridge.faults import ByteCorruptor, DelayLine, FaultSpec, Window
 from firmware_bridge.simulator.firmware import MS, ControllerFirmware
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import plant_for
@@ -36,13 +36,14 @@ class SimulatedController:
         f = self.faults
         self.rx_noise = ByteCorruptor(f.flip, f.drop, f.garbage, random.Random(rng.getrandbits(64)))
         self.tx_noise = ByteCorruptor(f.flip, f.drop, f.garbage, random.Random(rng.getrandbits(64)))
-        self.rx_delay = DelayLine(round(f.latency_ms * MS))
-        self.tx_delay = DelayLine(round(f.latency_ms * MS))
+        jitter_ns = round(f.jitter_ms * MS)
+        self.rx_delay = DelayLine(round(f.latency_ms * MS), jitter_ns, random.Random(rng.getrandbits(64)))
+        self.tx_delay = DelayLine(round(f.latency_ms * MS), jitter_ns, random.Random(rng.getrandbits(64)))
         self.firmware: ControllerFirmware | None = ControllerFirmware(self.plant, self.history, self.clock())
         self._boot_at_ns = 0
         self._pending_resets = sorted(f.reset)
         self._stopping = False
-        self._was_stalled = False
+        self._active_windows: set[str] = set()  # the stall and burst windows in force
 
     @property
     def link_path(self) -> Path:
@@ -66,32 +67,43 @@ class SimulatedController:
         next_tick = self.clock()
         end_ns = None if duration_s is None else self.epoch_ns + round(duration_s * 1e9)
         while not self._stopping and (end_ns is None or next_tick < end_ns):
-            self.step(self.clock())
+            self.step()
             next_tick += TICK_NS
             now = self.clock()
             if next_tick < now:
                 next_tick = now  # overran: start again from now instead of bursting
             time.sleep((next_tick - now) / 1e9)
 
-    def step(self, now_ns: int) -> None:
-        t_s = (now_ns - self.epoch_ns) / 1e9
-        self._apply_schedule(now_ns, t_s)
-        if self.port.is_open and not self._stalled(now_ns):
-            self.rx_delay.push(now_ns, self.rx_noise.apply(self.port.read_available()))
-        incoming = self.rx_delay.pop_ready(now_ns)
+    def step(self) -> None:
+        """One tick. What is read is stamped with a time taken after the read returned, so nothing
+        the host wrote can be recorded as arriving before the host's own (pre-write) send time."""
+        scheduled_ns = self.clock()
+        self._apply_schedule(scheduled_ns, (scheduled_ns - self.epoch_ns) / 1e9)
+        received = b""
+        if self.port.is_open and not self._stalled(scheduled_ns):
+            received = self.port.read_available()
+        now_ns = self.clock()
+        # In a burst the line holds everything, both ways, and lets it all go when the burst ends.
+        holding = self._in(self.faults.burst, now_ns)
+        self.rx_delay.push(now_ns, self.rx_noise.apply(received))
+        incoming = b"" if holding else self.rx_delay.pop_ready(now_ns)
         if self.firmware is None and now_ns >= self._boot_at_ns:
             self.firmware = ControllerFirmware(self.plant, self.history, now_ns)
         if self.firmware is not None:
             self.firmware.feed(incoming, now_ns)
             self.tx_delay.push(now_ns, self.tx_noise.apply(self.firmware.tick(now_ns)))
-        self.port.write(self.tx_delay.pop_ready(now_ns))
+        if not holding:
+            self.port.write(self.tx_delay.pop_ready(now_ns))
 
     def _stalled(self, now_ns: int) -> bool:
+        return self._in(self.faults.stall, now_ns)
+
+    def _in(self, windows: tuple[Window, ...], now_ns: int) -> bool:
         t_s = (now_ns - self.epoch_ns) / 1e9
-        return any(window.contains(t_s) for window in self.faults.stall)
+        return any(window.contains(t_s) for window in windows)
 
     def _apply_schedule(self, now_ns: int, t_s: float) -> None:
-        unplugged = any(window.contains(t_s) for window in self.faults.disconnect)
+        unplugged = self._in(self.faults.disconnect, now_ns)
         if unplugged and self.port.is_open:
             self.port.close()
             self.rx_delay.clear()
@@ -107,7 +119,8 @@ class SimulatedController:
             self.history.record("fault", now_ns, fault="reset")
             self.firmware = None
             self._boot_at_ns = now_ns + BOOT_DELAY_NS
-        stalled = self._stalled(now_ns)
-        if stalled != self._was_stalled:
-            self.history.record("fault", now_ns, fault="stall" if stalled else "stall_end")
-            self._was_stalled = stalled
+        for kind in ("stall", "burst"):
+            active = self._in(getattr(self.faults, kind), now_ns)
+            if active != (kind in self._active_windows):
+                self.history.record("fault", now_ns, fault=kind if active else f"{kind}_end")
+                self._active_windows ^= {kind}

@@ -1,8 +1,10 @@
 """The controller firmware of docs/protocol.md, as a pure state machine: bytes and time in, bytes out.
 
 Safety rules it implements:
-- DRIVE is acted on only while ARMED; each expires ttl_ms after it arrives, and 200 ms after the last
-  valid DRIVE at the latest. Expiry, in ARMING or ARMED, zeroes the outputs and latches FAILSAFE.
+- DRIVE is acted on only while ARMED. A DRIVE that arrives at or after its expiry (expires_ms, on this
+  controller's uptime clock) is refused as LATE. An accepted one is acted on until the earliest of its
+  expiry, ttl_ms after it arrived, and the 200 ms watchdog; then the outputs are zeroed and FAILSAFE
+  latches, in ARMING or ARMED.
 - Leaving DISARMED or FAILSAFE takes ARM and then at least 0.5 s of valid DRIVE stream.
 """
 
@@ -10,6 +12,7 @@ from firmware_bridge.protocol import (
     MAX_SPEED_MM_S,
     MAX_STEER_CDEG,
     MAX_TTL_MS,
+    NO_AGE,
     Arm,
     ControllerState,
     Disarm,
@@ -44,10 +47,13 @@ class ControllerFirmware:
         self.reason = StopReason.POWER_ON
         self.seq_gaps = 0
         self.commands_rejected = 0
+        self.late_rejected = 0
         self._tx_seq = 0
         self._rx_seq: int | None = None
+        self._rx_ns = boot_ns  # when the frame _rx_seq names arrived
         self._target = (0.0, 0.0)
         self._expires_ns = 0
+        self._expiry_reason = StopReason.WATCHDOG  # what a stop at _expires_ns is reported as
         self._last_valid_ns = boot_ns
         self._stream_start_ns: int | None = None
         self._last_tick_ns = boot_ns
@@ -65,12 +71,13 @@ class ControllerFirmware:
     def _handle(self, packet: Packet, now_ns: int) -> None:
         message = packet.message
         if isinstance(message, Arm):
-            self._rx_seq = packet.seq
+            self._rx_seq, self._rx_ns = packet.seq, now_ns
             self._arm(now_ns)
             return
         if not self._sequence_ok(packet.seq):
             self._reject(RejectReason.STALE_SEQUENCE, now_ns, packet.seq)
             return
+        self._rx_ns = now_ns
         if isinstance(message, Drive):
             self._drive(message, packet.seq, now_ns)
         elif isinstance(message, Estop):
@@ -94,6 +101,7 @@ class ControllerFirmware:
             self._stream_start_ns = None
             self._last_valid_ns = now_ns
             self._expires_ns = now_ns + WATCHDOG_NS
+            self._expiry_reason = StopReason.WATCHDOG
             self._set_state(ControllerState.ARMING, StopReason.NONE, now_ns)
 
     def _drive(self, drive: Drive, seq: int, now_ns: int) -> None:
@@ -104,11 +112,19 @@ class ControllerFirmware:
         ):
             self._reject(RejectReason.OUT_OF_RANGE, now_ns, seq)
             return
+        expiry_ns = self._expiry_ns(drive.expires_ms, now_ns)
+        if now_ns >= expiry_ns:
+            # Counted without an event: on a slow link every command is late, and events would crowd
+            # out the telemetry that lets the host see why.
+            self.late_rejected += 1
+            self.history.record("reject", now_ns, reason=RejectReason.LATE.name, seq=seq)
+            return
         if self.state not in (ControllerState.ARMING, ControllerState.ARMED):
             self.commands_rejected += 1  # routine while disarmed, so counted without an event
             return
         self._last_valid_ns = now_ns
-        self._expires_ns = now_ns + min(drive.ttl_ms * MS, WATCHDOG_NS)
+        self._expires_ns = min(now_ns + min(drive.ttl_ms * MS, WATCHDOG_NS), expiry_ns)
+        self._expiry_reason = StopReason.WATCHDOG if drive.ttl_ms * MS >= WATCHDOG_NS else StopReason.TTL_EXPIRED
         if self.state is ControllerState.ARMING:
             if self._stream_start_ns is None:
                 self._stream_start_ns = now_ns
@@ -125,6 +141,12 @@ class ControllerFirmware:
             ttl_ms=drive.ttl_ms,
         )
 
+    def _expiry_ns(self, expires_ms: int, now_ns: int) -> int:
+        """expires_ms on this clock, as a time; the u32 wraps, so it counts as at most 2**31 ms away."""
+        uptime_ms = (now_ns - self.boot_ns) // MS
+        ahead_ms = (expires_ms - uptime_ms + 2**31) % 2**32 - 2**31
+        return self.boot_ns + (uptime_ms + ahead_ms) * MS
+
     def _reject(self, reason: RejectReason, now_ns: int, seq: int) -> None:
         self.commands_rejected += 1
         self._emit(Event(EventCode.COMMAND_REJECTED, self.state, reason, self.uptime_ms(now_ns)))
@@ -134,9 +156,7 @@ class ControllerFirmware:
     def tick(self, now_ns: int) -> bytes:
         """Advance to now_ns; returns the bytes to transmit (events and telemetry that fell due)."""
         if self.state in (ControllerState.ARMING, ControllerState.ARMED) and now_ns >= self._expires_ns:
-            capped = self._expires_ns - self._last_valid_ns >= WATCHDOG_NS
-            reason = StopReason.WATCHDOG if capped else StopReason.TTL_EXPIRED
-            self._stop(reason, now_ns, ControllerState.FAILSAFE)
+            self._stop(self._expiry_reason, now_ns, ControllerState.FAILSAFE)
         dt_s = max(0, now_ns - self._last_tick_ns) / 1e9
         self._last_tick_ns = now_ns
         self.plant.step(*self._target, dt_s)
@@ -183,13 +203,16 @@ class ControllerFirmware:
     def telemetry(self, now_ns: int) -> Telemetry:
         left, right = self.plant.encoder_counts
         stats = self.decoder.stats
+        age_ms = NO_AGE if self._rx_seq is None else min(NO_AGE - 1, (now_ns - self._rx_ns) // MS)
         return Telemetry(
             state=self.state,
             reason=self.reason,
             last_seq=self._rx_seq or 0,
+            last_seq_age_ms=age_ms,
             crc_errors=stats.crc_errors & 0xFFFF,
             seq_gaps=self.seq_gaps & 0xFFFF,
             rejected=(stats.discarded - stats.crc_errors + self.commands_rejected) & 0xFFFF,
+            late_rejected=self.late_rejected & 0xFFFF,
             steer_cdeg=round(self.plant.steer_deg * 100),
             speed_mm_s=round(self.plant.speed_mps * 1000),
             enc_left=_wrap_i32(left - self._encoder_base[0]),

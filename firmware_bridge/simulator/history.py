@@ -11,7 +11,7 @@ class SimHistory:
     """Events are dicts with t_ns (CLOCK_MONOTONIC, shared by every process on the machine) and kind.
 
     Kinds: boot, apply (a DRIVE the firmware acted on), stop (outputs zeroed, with reason), state,
-    fault (disconnect, reconnect, stall, stall_end, reset).
+    fault (disconnect, reconnect, stall, stall_end, burst, burst_end, reset).
     """
 
     events: list[dict[str, Any]] = field(default_factory=list)

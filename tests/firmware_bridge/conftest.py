@@ -1,5 +1,8 @@
+from dataclasses import replace
+
 import pytest
 
+from firmware_bridge.protocol import Drive, encode_frame
 from firmware_bridge.simulator.firmware import ControllerFirmware
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import plant_for
@@ -19,9 +22,15 @@ class FirmwareHarness:
         self.seq = 0
         self.out = bytearray()
 
-    def send(self, message, seq: int | None = None) -> None:
-        from firmware_bridge.protocol import encode_frame
+    @property
+    def uptime_ms(self) -> int:
+        return (self.now - self.fw.boot_ns) // MS
 
+    def send(self, message, seq: int | None = None, stamp: bool = True) -> None:
+        """A DRIVE is stamped to expire ttl_ms from now on the firmware's clock, as a synced host
+        would, unless stamp=False keeps the expiry it was given."""
+        if stamp and isinstance(message, Drive):
+            message = replace(message, expires_ms=self.uptime_ms + message.ttl_ms)
         if seq is None:
             seq, self.seq = self.seq, (self.seq + 1) & 0xFF
         self.fw.feed(encode_frame(message, seq), self.now)

@@ -16,15 +16,17 @@ ISSUE_SPEC = "flip=0.01,drop=0.01,garbage=0.01,disconnect=2+1,reset=5,host_stall
 
 
 def test_parses_every_key():
-    spec = parse_fault_spec(ISSUE_SPEC + ",latency=5,stall=3+0.5")
+    spec = parse_fault_spec(ISSUE_SPEC + ",latency=5,jitter=20,stall=3+0.5,burst=4+0.25")
     assert spec == FaultSpec(
         flip=0.01,
         drop=0.01,
         garbage=0.01,
         latency_ms=5.0,
+        jitter_ms=20.0,
         disconnect=(Window(2.0, 1.0),),
         reset=(5.0,),
         stall=(Window(3.0, 0.5),),
+        burst=(Window(4.0, 0.25),),
         host_stall=(Window(7.0, 1.0),),
     )
 
@@ -41,7 +43,7 @@ def test_empty_spec_is_no_faults():
 
 
 def test_format_round_trips():
-    spec = parse_fault_spec(ISSUE_SPEC + ",latency=2.5,stall=1+2")
+    spec = parse_fault_spec(ISSUE_SPEC + ",latency=2.5,jitter=4,stall=1+2,burst=3+0.5")
     assert parse_fault_spec(format_fault_spec(spec)) == spec
 
 
@@ -57,7 +59,7 @@ def test_format_round_trips():
         ("disconnect=2", r"expected T\+D"),
         ("stall=1+0", "duration must be positive"),
         ("flip=0.1,flip=0.2", "given twice"),
-        ("bogus=1", "valid keys"),
+        ("qqq=1", "valid keys"),
     ],
 )
 def test_bad_specs_give_one_clear_line(spec, message):
@@ -109,3 +111,25 @@ def test_zero_delay_passes_straight_through():
     line = DelayLine(delay_ns=0)
     line.push(3, b"x")
     assert line.pop_ready(3) == b"x"
+
+
+def test_jitter_delays_each_frame_by_up_to_its_bound_and_keeps_their_order():
+    line = DelayLine(delay_ns=100, jitter_ns=50, rng=random.Random(4))
+    frames = [bytes([1, n, 0]) for n in range(1, 200)]
+    for n, frame in enumerate(frames):
+        line.push(n * 10, frame)
+    released = []
+    for now in range(0, 3000):
+        out = line.pop_ready(now)
+        released += [(now, out[i : i + 3]) for i in range(0, len(out), 3)]
+    assert [frame for _, frame in released] == frames  # none lost, none overtaken
+    delays = [now - n * 10 for n, (now, _) in enumerate(released)]
+    assert min(delays) >= 100 and max(delays) <= 150
+    assert len(set(delays)) > 10  # per frame, not one delay for all
+
+
+def test_jitter_keeps_a_partial_frame_apart_from_the_next():
+    line = DelayLine(delay_ns=0, jitter_ns=5, rng=random.Random(1))
+    line.push(0, b"\x01\x00\x02")
+    line.push(1, b"\x03\x00")
+    assert line.pop_ready(100) == b"\x01\x00\x02\x03\x00"

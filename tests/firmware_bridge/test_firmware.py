@@ -1,6 +1,8 @@
 """The controller state machine of docs/protocol.md section 7, on an injected clock."""
 
+from firmware_bridge.cobs import cobs_decode, cobs_encode
 from firmware_bridge.protocol import (
+    NO_AGE,
     Arm,
     ControllerState,
     Disarm,
@@ -12,12 +14,13 @@ from firmware_bridge.protocol import (
     StopReason,
     StreamDecoder,
     Telemetry,
+    encode_frame,
 )
-from firmware_bridge.simulator.firmware import TELEMETRY_PERIOD_NS
+from firmware_bridge.simulator.firmware import TELEMETRY_PERIOD_NS, ControllerFirmware
 
 from .conftest import MS
 
-DRIVE = Drive(steer_cdeg=300, speed_mm_s=1500, ttl_ms=150)
+DRIVE = Drive(steer_cdeg=300, speed_mm_s=1500, ttl_ms=150, expires_ms=0)  # stamped on sending
 
 
 def _decoded(harness):
@@ -57,7 +60,7 @@ def _armed(harness):
 
 def test_ttl_expiry_stops_within_a_tick_and_latches_failsafe(harness):
     _armed(harness)
-    harness.send(Drive(500, 1500, 150))
+    harness.send(Drive(500, 1500, 150, 0))
     sent_at = harness.now
     harness.advance(149)
     assert harness.fw.state is ControllerState.ARMED
@@ -75,7 +78,7 @@ def test_ttl_expiry_stops_within_a_tick_and_latches_failsafe(harness):
 
 def test_watchdog_caps_a_200ms_ttl(harness):
     _armed(harness)
-    harness.send(Drive(0, 1000, 200))
+    harness.send(Drive(0, 1000, 200, 0))
     harness.advance(200)
     assert (harness.fw.state, harness.fw.reason) == (ControllerState.FAILSAFE, StopReason.WATCHDOG)
 
@@ -122,8 +125,8 @@ def test_out_of_range_drive_is_rejected_with_an_event(harness):
     _armed(harness)
     before = len(harness.applies())
     harness.out.clear()
-    for bad in (Drive(0, 0, 0), Drive(0, 0, 201), Drive(18001, 0, 50), Drive(0, -10001, 50)):
-        harness.send(bad)
+    for bad in (Drive(0, 0, 0, 0), Drive(0, 0, 201, 0), Drive(18001, 0, 50, 0), Drive(0, -10001, 50, 0)):
+        harness.send(bad, stamp=False)
     harness.advance(1)
     assert len(harness.applies()) == before
     events = [m for m in _decoded(harness) if isinstance(m, Event) and m.code == EventCode.COMMAND_REJECTED]
@@ -132,24 +135,24 @@ def test_out_of_range_drive_is_rejected_with_an_event(harness):
 
 def test_repeated_or_old_sequence_numbers_are_rejected(harness):
     _armed(harness)
-    harness.send(Drive(100, 0, 150), seq=100)
-    harness.send(Drive(200, 0, 150), seq=100)  # duplicate
-    harness.send(Drive(300, 0, 150), seq=90)  # older
+    harness.send(Drive(100, 0, 150, 0), seq=100)
+    harness.send(Drive(200, 0, 150, 0), seq=100)  # duplicate
+    harness.send(Drive(300, 0, 150, 0), seq=90)  # older
     assert [a["steer_cdeg"] for a in harness.applies()][-1] == 100
     assert harness.history.of_kind("reject")[-1]["reason"] == "STALE_SEQUENCE"
 
 
 def test_sequence_gaps_are_counted(harness):
-    harness.send(Drive(0, 0, 50), seq=10)
-    harness.send(Drive(0, 0, 50), seq=14)
+    harness.send(Drive(0, 0, 50, 0), seq=10)
+    harness.send(Drive(0, 0, 50, 0), seq=14)
     assert harness.fw.seq_gaps == 3
 
 
 def test_arm_accepts_any_sequence_number(harness):
-    harness.send(Drive(0, 0, 50), seq=200)
+    harness.send(Drive(0, 0, 50, 0), seq=200)
     harness.send(Arm(), seq=3)  # a restarted host
     assert harness.fw.state is ControllerState.ARMING
-    harness.send(Drive(0, 0, 50), seq=4)
+    harness.send(Drive(0, 0, 50, 0), seq=4)
     assert harness.history.of_kind("reject") == []
 
 
@@ -176,7 +179,7 @@ def test_telemetry_is_sent_at_50hz_on_an_absolute_schedule(harness):
 
 def test_telemetry_reports_state_seq_counters_and_measurements(harness):
     _armed(harness)
-    harness.send(Drive(300, 1500, 150), seq=harness.seq + 1)  # skips one
+    harness.send(Drive(300, 1500, 150, 0), seq=harness.seq + 1)  # skips one
     harness.fw.feed(b"\x05\x10\x01\x02\x03\x00", harness.now)  # a corrupt frame
     harness.advance(100)
     t = harness.fw.telemetry(harness.now)
@@ -192,5 +195,67 @@ def test_telemetry_reports_state_seq_counters_and_measurements(harness):
 
 def test_steering_is_clipped_to_the_plant_travel(harness):
     _armed(harness)
-    harness.stream(Drive(900, 1000, 150), 1000, 62.5)
+    harness.stream(Drive(900, 1000, 150, 0), 1000, 62.5)
     assert harness.fw.plant.steer_deg == 5.0
+
+
+def test_a_drive_that_arrives_after_its_expiry_is_refused_as_late(harness):
+    _armed(harness)
+    applied = len(harness.applies())
+    harness.send(Drive(400, 1500, 150, harness.uptime_ms), stamp=False)  # expires the moment it lands
+    harness.send(Drive(400, 1500, 150, harness.uptime_ms - 30), stamp=False)  # sat 30 ms too long on the way
+    assert len(harness.applies()) == applied
+    assert harness.fw.late_rejected == 2
+    assert harness.fw.telemetry(harness.now).late_rejected == 2
+    assert harness.history.of_kind("reject")[-1]["reason"] == "LATE"
+
+
+def test_a_late_drive_is_refused_even_before_arming(harness):
+    harness.advance(10)
+    harness.send(Drive(0, 0, 50, harness.uptime_ms - 1), stamp=False)
+    assert (harness.fw.late_rejected, harness.fw.commands_rejected) == (1, 0)
+
+
+def test_an_accepted_drive_stops_at_its_expiry_when_that_comes_before_its_ttl(harness):
+    _armed(harness)
+    harness.send(Drive(500, 1500, 150, harness.uptime_ms + 40), stamp=False)  # 110 ms already spent on the way
+    sent_at = harness.now
+    harness.advance(39)
+    assert harness.fw.state is ControllerState.ARMED
+    harness.advance(1)
+    assert (harness.fw.state, harness.fw.reason) == (ControllerState.FAILSAFE, StopReason.TTL_EXPIRED)
+    assert harness.history.of_kind("stop")[-1]["t_ns"] - sent_at == 40 * MS
+
+
+def test_the_ttl_still_caps_an_expiry_far_in_the_future(harness):
+    _armed(harness)
+    harness.send(Drive(500, 1500, 150, harness.uptime_ms + 10_000), stamp=False)  # a host clock gone wrong
+    harness.advance(150)
+    assert (harness.fw.state, harness.fw.reason) == (ControllerState.FAILSAFE, StopReason.TTL_EXPIRED)
+
+
+def test_the_expiry_compares_across_the_uptime_wrap(harness):
+    # A firmware 5 ms short of its 49-day uptime wrap: expiries just past the wrap are in the future.
+    harness.fw = ControllerFirmware(harness.fw.plant, harness.history, harness.now - (2**32 - 5) * MS)
+    harness.send(Arm())
+    assert harness.uptime_ms % 2**32 == 2**32 - 5
+    harness.send(Drive(0, 0, 150, (harness.uptime_ms + 20) % 2**32), stamp=False)
+    harness.send(Drive(0, 0, 150, (harness.uptime_ms - 1) % 2**32), stamp=False)
+    assert harness.fw.late_rejected == 1
+    assert harness.history.of_kind("reject")[-1]["seq"] == 2
+
+
+def test_telemetry_says_how_long_ago_the_acknowledged_frame_arrived(harness):
+    assert harness.fw.telemetry(harness.now).last_seq_age_ms == NO_AGE
+    harness.send(Arm())
+    harness.advance(7)
+    t = harness.fw.telemetry(harness.now)
+    assert (t.last_seq, t.last_seq_age_ms) == (0, 7)
+
+
+def test_frames_of_another_protocol_version_never_arm(harness):
+    body = bytearray(cobs_decode(encode_frame(Arm(), 0)[:-1]))
+    body[0] = 0x10  # version 1
+    harness.fw.feed(cobs_encode(bytes(body)) + b"\x00", harness.now)
+    assert harness.fw.state is ControllerState.DISARMED
+    assert harness.fw.decoder.stats.bad_version == 1

@@ -1,5 +1,7 @@
 """Hardware-in-the-loop: a real MotorLink against the simulated controller process over a real pty."""
 
+import re
+
 import pytest
 
 from firmware_bridge.faults import parse_fault_spec
@@ -70,7 +72,22 @@ def test_added_latency_within_the_ttl_is_tolerated():
     assert report["commands_applied"] > 0
 
 
-def test_latency_beyond_the_ttl_fails_a_safety_check():
-    report = run_hil("spherical", parse_fault_spec("latency=80"), 2.0)
-    assert not report["checks"]["no_stale_applies"]
-    assert not report["ok"]
+def test_latency_inside_the_spherical_ttl_still_drives():
+    # 20 ms each way leaves a 50 ms command about 30 ms at the controller: three 10 ms periods.
+    report = hil("spherical", "latency=20", 3.0)
+    assert report["stale_applies"] == 0 and report["late_rejected"] == 0
+    assert report["checks"]["drove_after_last_fault"]
+
+
+def test_latency_beyond_the_ttl_is_refused_as_late_and_explained():
+    report = hil("spherical", "latency=80", 3.0)
+    assert report["commands_applied"] == 0 and report["stale_applies"] == 0
+    assert report["late_rejected"] > 0
+    assert re.fullmatch(r"link latency ~8\d ms exceeds ttl 50 ms", report["late_cause"])
+
+
+def test_jitter_and_a_burst_never_get_a_late_command_acted_on():
+    report = hil("scooter", "jitter=150,burst=1.5+0.5", 3.5)
+    assert report["stale_applies"] == 0
+    assert report["late_rejected"] > 0  # the commands the burst held past their expiry
+    assert not report["drive_expected"]  # 150 ms of jitter can outlast 200 ms less one 62.5 ms period

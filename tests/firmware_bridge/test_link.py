@@ -6,9 +6,12 @@ import time
 import pytest
 import serial
 
+from firmware_bridge.clock_sync import SyncSample
+from firmware_bridge.cobs import cobs_decode, cobs_encode
 from firmware_bridge.errors import LinkClosed, LinkError, LinkTimeout
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
 from firmware_bridge.protocol import (
+    NO_AGE,
     Arm,
     ControllerState,
     Disarm,
@@ -67,9 +70,23 @@ def delivered(link, controller):
     return newest
 
 
-def telemetry(state=ControllerState.ARMED, last_seq=0, uptime_ms=1000, crc=0, gaps=0, rejected=0):
+def telemetry(state=ControllerState.ARMED, last_seq=0, uptime_ms=1000, crc=0, gaps=0, rejected=0, age=NO_AGE, late=0):
     reason = StopReason.NONE if state == ControllerState.ARMED else StopReason.WATCHDOG
-    return Telemetry(state, reason, last_seq, crc, gaps, rejected, 0, 0, 0, 0, uptime_ms)
+    return Telemetry(state, reason, last_seq, age, crc, gaps, rejected, late, 0, 0, 0, 0, uptime_ms)
+
+
+def sync(link, controller, uptime_ms=1000, age=0):
+    """One round trip: the link writes a frame, the controller acknowledges it in telemetry."""
+    link.disarm()
+    controller.received()
+    controller.say(telemetry(last_seq=link.last_sent_seq, uptime_ms=uptime_ms, age=age))
+    delivered(link, controller)
+    assert link.synced
+
+
+def setpoints(messages):
+    """DRIVEs without their expiry, which depends on the clock estimate."""
+    return [(m.steer_cdeg, m.speed_mm_s, m.ttl_ms) for m in messages if isinstance(m, Drive)]
 
 
 @pytest.fixture
@@ -93,20 +110,44 @@ def link(pty, clock):
 
 
 def test_send_puts_one_drive_on_the_wire_and_returns_it(link, pty):
+    controller = Controller(pty)
+    sync(link, controller)
     sent = link.send(DriveCommand(steer_deg=-3.5, speed_mps=1.5, ttl_ms=150))
     assert sent == DriveCommand(-3.5, 1.5, 150)
-    assert Controller(pty).received() == [Drive(-350, 1500, 150)]
+    assert setpoints(controller.received()) == [(-350, 1500, 150)]
     assert link.stats.commands_sent == 1 and link.stats.commands_clipped == 0
 
 
+def test_nothing_is_sent_before_there_is_a_clock_estimate(link, pty):
+    controller = Controller(pty)
+    controller.say(telemetry())  # telemetry, but acknowledging nothing this link sent
+    delivered(link, controller)
+    assert link.healthy and not link.synced
+    assert link.send(DriveCommand(1.0, 1.0, 50)) is None
+    assert controller.received() == [] and link.stats.unsynced_commands == 1
+
+
+def test_a_drive_expires_ttl_ms_from_now_on_the_controllers_clock(link, pty, clock):
+    controller = Controller(pty)
+    sync(link, controller, uptime_ms=5000)  # the controller's clock is 5000 ms when ours is 10000
+    clock.advance(30)
+    link.send(DriveCommand(0.0, 1.0, 150))
+    (drive,) = controller.received()
+    # 5030 ms now, give or take the 0.5 ms of rounding the round trip leaves; rounded down.
+    assert drive.expires_ms in (5030 + 150, 5029 + 150)
+
+
 def test_send_clips_to_the_limits_and_says_so(link, pty):
+    controller = Controller(pty)
+    sync(link, controller)
     sent = link.send(DriveCommand(steer_deg=12.0, speed_mps=-9.0, ttl_ms=900))
     assert sent == DriveCommand(5.0, -2.0, 200)
-    assert Controller(pty).received() == [Drive(500, -2000, 200)]
+    assert setpoints(controller.received()) == [(500, -2000, 200)]
     assert link.stats.commands_clipped == 1
 
 
-def test_send_quantises_to_wire_units(link):
+def test_send_quantises_to_wire_units(link, pty):
+    sync(link, Controller(pty))
     assert link.send(DriveCommand(1.234, 0.5556, 50)) == DriveCommand(1.23, 0.556, 50)
 
 
@@ -179,6 +220,30 @@ def test_controller_reset_is_detected_from_an_uptime_drop(link, pty):
     assert link.needs_arm
 
 
+def test_a_reboot_forgets_the_clock_estimate(link, pty):
+    controller = Controller(pty)
+    sync(link, controller, uptime_ms=50_000)
+    controller.say(telemetry(ControllerState.DISARMED, uptime_ms=20))
+    delivered(link, controller)
+    assert not link.synced and link.send(DriveCommand(0, 0, 50)) is None
+
+
+def test_late_refusals_are_explained_in_one_line(link, pty, clock):
+    controller = Controller(pty)
+    link.disarm()
+    clock.advance(160)  # an 80 ms link each way
+    controller.received()
+    controller.say(telemetry(last_seq=link.last_sent_seq, age=0))
+    delivered(link, controller)
+    link.send(DriveCommand(0, 0, 50))
+    controller.say(telemetry(uptime_ms=1020, late=3))
+    delivered(link, controller)
+    assert link.stats.controller_late_rejected == 3
+    assert link.late_cause() == "link latency ~80 ms exceeds ttl 50 ms"
+    clock.advance(1001)
+    assert link.late_cause() == ""  # old news
+
+
 def test_uptime_wrap_is_not_a_reset(link, pty):
     controller = Controller(pty)
     controller.say(telemetry(uptime_ms=2**32 - 10))
@@ -241,8 +306,7 @@ def test_unacknowledged_commands_are_flushed_not_queued(pty, clock):
 
     controller = Controller(pty)
     with MotorLink(LinkConfig(url=str(pty.link_path)), clock=clock, opener=opener) as link:
-        controller.say(telemetry(last_seq=0))
-        delivered(link, controller)
+        sync(link, controller)
         for _ in range(5):
             link.send(DriveCommand(0.0, 0.0, 50))
             clock.advance(10)
@@ -257,6 +321,7 @@ def test_unacknowledged_commands_are_flushed_not_queued(pty, clock):
 
 def test_acknowledged_commands_are_not_flushed(link, pty, clock):
     controller = Controller(pty)
+    sync(link, controller)
     for _ in range(30):
         link.send(DriveCommand(0.0, 0.0, 50))
         controller.received()
@@ -281,8 +346,7 @@ def test_disarm_sends_disarm(link, pty):
 
 def test_unplug_is_detected_and_replug_reconnects_with_backoff(link, pty, clock):
     controller = Controller(pty)
-    controller.say(telemetry())
-    delivered(link, controller)
+    sync(link, controller)
     pty.close()
     assert link.poll() is None
     assert not link.connected and link.stats.disconnects == 1
@@ -297,8 +361,10 @@ def test_unplug_is_detected_and_replug_reconnects_with_backoff(link, pty, clock)
     clock.advance(1)
     link.poll()
     assert link.connected and link.stats.reconnects == 1
+    assert not link.synced  # the device behind the port may be another controller now
+    sync(link, controller)
     assert link.send(DriveCommand(1.0, 0.0, 50)) is not None
-    assert Controller(pty).received() == [Drive(100, 0, 50)]
+    assert setpoints(controller.received()) == [(100, 0, 50)]
 
 
 def test_backoff_is_capped(link, pty, clock):
@@ -337,6 +403,7 @@ class _StuckPort:
 def test_a_write_timeout_drops_the_frame_and_flushes(clock):
     port = _StuckPort()
     with MotorLink(LinkConfig(url="stuck://"), clock=clock, opener=lambda url, **kw: port) as link:
+        link.clock_sync.add(SyncSample(clock.now, clock.now, 1000, 0))
         assert link.send(DriveCommand(0, 0, 50)) is None
         assert link.stats.write_timeouts == 1 and port.flushes == 1
         assert link.connected
@@ -348,6 +415,16 @@ def test_wait_for_controller_times_out_with_a_hint(link):
     assert "\n" not in str(info.value)
 
 
+def test_a_controller_of_another_protocol_version_is_named_in_one_line(link, pty):
+    for uptime in (1000, 1020):
+        body = bytearray(cobs_decode(encode_frame(telemetry(uptime_ms=uptime), 0)[:-1]))
+        body[0] = 0x10  # a version 1 controller
+        pty.write(cobs_encode(bytes(body)) + b"\x00")
+    with pytest.raises(LinkError, match="speaks protocol v1 and this navrun speaks v2") as info:
+        link.wait_for_controller(timeout_s=0.2)
+    assert "\n" not in str(info.value)
+
+
 def test_wait_for_controller_returns_the_first_telemetry(link, pty):
     Controller(pty).say(telemetry(uptime_ms=1234))
     assert link.wait_for_controller().uptime_ms == 1234
@@ -355,7 +432,7 @@ def test_wait_for_controller_returns_the_first_telemetry(link, pty):
 
 def test_an_unknown_state_from_newer_firmware_is_discarded(link, pty):
     controller = Controller(pty)
-    controller.say(Telemetry(9, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1000))
+    controller.say(Telemetry(9, 0, 0, NO_AGE, 0, 0, 0, 0, 0, 0, 0, 0, 1000))
     controller.say(telemetry(uptime_ms=1020))
     delivered(link, controller)
     assert link.stats.invalid_states == 1
@@ -378,6 +455,7 @@ def test_use_after_close_is_an_error(pty):
 
 def test_loop_url_works_too(clock):
     with MotorLink(LinkConfig(url="loop://"), clock=clock) as link:
+        link.clock_sync.add(SyncSample(clock.now, clock.now, 1000, 0))
         assert link.send(DriveCommand(0.5, 0.2, 50)) is not None
         assert link.poll() is None  # our own DRIVE comes back and is ignored
         assert link.decode_stats.frames == 1
@@ -390,12 +468,15 @@ def test_socket_url_works_too():
         with MotorLink(LinkConfig(url=f"socket://127.0.0.1:{port}")) as link:
             peer, _ = server.accept()
             with peer:
-                peer.sendall(encode_frame(telemetry(uptime_ms=777), 0))
+                link.disarm()
+                peer.sendall(encode_frame(telemetry(uptime_ms=777, last_seq=link.last_sent_seq, age=0), 0))
                 assert link.wait_for_controller().uptime_ms == 777
                 assert link.send(DriveCommand(1.5, 0.25, 100)) is not None
                 peer.settimeout(2.0)
-                frames = StreamDecoder().feed(peer.recv(100))
-                assert [p.message for p in frames] == [Drive(150, 250, 100)]
+                received = b""
+                while len(StreamDecoder().feed(received)) < 2:
+                    received += peer.recv(100)
+                assert setpoints(p.message for p in StreamDecoder().feed(received)) == [(150, 250, 100)]
 
 
 def test_errors_mix_in_builtins():

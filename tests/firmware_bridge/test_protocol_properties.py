@@ -19,10 +19,10 @@ u8, u16, u32 = st.integers(0, 255), st.integers(0, 0xFFFF), st.integers(0, 0xFFF
 i16, i32 = st.integers(-0x8000, 0x7FFF), st.integers(-(2**31), 2**31 - 1)
 
 messages = st.one_of(
-    st.builds(Drive, i16, i16, u16),
+    st.builds(Drive, i16, i16, u16, u32),
     st.just(Arm()),
     st.builds(Estop, u8),
-    st.builds(Telemetry, u8, u8, u8, u16, u16, u16, i16, i16, i32, i32, u32),
+    st.builds(Telemetry, u8, u8, u8, u16, u16, u16, u16, u16, i16, i16, i32, i32, u32),
     st.builds(Event, u8, u8, u16, u32),
 )
 packets = st.lists(st.builds(Packet, u8, messages), min_size=1, max_size=12)

@@ -60,9 +60,9 @@ def test_schema_table_in_the_doc_matches_the_code():
 
 
 def test_worked_example_in_the_doc():
-    body = bytes.fromhex("10 01 07 a2 fe dc 05 96 00")
-    assert crc16_ccitt_false(body + bytes([0x39])) == 0x8008
-    assert "crc                0x8008" in DOC.read_text(encoding="utf-8")
+    body = bytes.fromhex("20 01 07 a2 fe dc 05 96 00 40 e2 01 00")
+    assert crc16_ccitt_false(body + bytes([0xFA])) == 0x8ABC
+    assert "crc                0x8abc" in DOC.read_text(encoding="utf-8")
 
 
 def test_crc_check_value():
@@ -99,7 +99,7 @@ def test_cobs_rejects_a_code_past_the_end():
 
 def test_a_schema_mismatch_fails_the_crc():
     """A peer with another DRIVE layout computes another CRC, so the frame is rejected, not misread."""
-    good = encode_frame(Drive(100, 200, 50), 1)
+    good = encode_frame(Drive(100, 200, 50, 0), 1)
     body = bytearray(cobs_decode(good[:-1]))
     wrong_schema = (schema_byte(Drive) + 1) & 0xFF
     crc = crc16_ccitt_false(bytes(body[:-2]) + bytes([wrong_schema]))
@@ -112,24 +112,31 @@ def test_a_schema_mismatch_fails_the_crc():
 @pytest.mark.parametrize(
     ("mutate", "counter"),
     [
-        (lambda b: bytes([0x20]) + b[1:], "bad_version"),
-        (lambda b: bytes([0x11]) + b[1:], "unknown_flags"),
+        (lambda b: bytes([0x10]) + b[1:], "bad_version"),
+        (lambda b: bytes([0x21]) + b[1:], "unknown_flags"),
         (lambda b: b[:1] + b"\x7f" + b[2:], "unknown_ids"),
         (lambda b: b + b"\x55", "bad_lengths"),
         (lambda b: b[:3], "short_frames"),
     ],
 )
 def test_each_discard_reason_is_counted(mutate, counter):
-    body = cobs_decode(encode_frame(Drive(1, 2, 3), 4)[:-1])
+    body = cobs_decode(encode_frame(Drive(1, 2, 3, 5), 4)[:-1])
     decoder = StreamDecoder()
     assert decoder.feed(cobs_encode(mutate(body)) + b"\x00") == []
     assert getattr(decoder.stats, counter) == 1
     assert decoder.stats.discarded == 1
 
 
+def test_a_frame_of_another_version_is_discarded_and_its_version_noted():
+    body = cobs_decode(encode_frame(Drive(1, 2, 3, 5), 4)[:-1])
+    decoder = StreamDecoder()
+    assert decoder.feed(cobs_encode(bytes([0x10]) + body[1:]) + b"\x00") == []
+    assert (decoder.stats.bad_version, decoder.stats.foreign_version) == (1, 1)
+
+
 def test_field_out_of_wire_range_is_a_framing_error():
     with pytest.raises(FramingError, match="wire range"):
-        encode_frame(Drive(40000, 0, 10), 0)
+        encode_frame(Drive(40000, 0, 10, 0), 0)
 
 
 def test_every_message_field_is_an_int_on_the_wire():

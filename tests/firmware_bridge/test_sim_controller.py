@@ -14,6 +14,14 @@ MS = 1_000_000
 EPOCH = 5_000 * MS
 
 
+class Clock:
+    def __init__(self) -> None:
+        self.now = EPOCH
+
+    def __call__(self) -> int:
+        return self.now
+
+
 @pytest.fixture
 def make(tmp_path):
     made = []
@@ -21,7 +29,7 @@ def make(tmp_path):
     def build(spec: str) -> SimulatedController:
         faults = parse_fault_spec(spec)
         profile = load_profile("scooter")
-        sim = SimulatedController(profile, tmp_path / "tty", faults, epoch_ns=EPOCH, clock=lambda: EPOCH)
+        sim = SimulatedController(profile, tmp_path / "tty", faults, epoch_ns=EPOCH, clock=Clock())
         sim.start()
         made.append(sim)
         return sim
@@ -34,7 +42,8 @@ def make(tmp_path):
 def run(sim: SimulatedController, until_ms: float, start_ms: float = 0.0) -> None:
     t = start_ms
     while t <= until_ms:
-        sim.step(EPOCH + round(t * MS))
+        sim.clock.now = EPOCH + round(t * MS)
+        sim.step()
         t += 1.0
 
 
@@ -79,3 +88,20 @@ def test_a_stalled_controller_does_not_read_but_keeps_talking(make, tmp_path):
     finally:
         os.close(host)
     assert [e["fault"] for e in sim.history.of_kind("fault")] == ["stall", "stall_end"]
+
+
+def test_what_is_read_is_stamped_after_the_read(make):
+    """The HIL check compares the controller's stamps with the host's pre-write stamps. A stamp taken
+    before the read would let a frame the host wrote in between look older than its send."""
+    sim = make("")
+    host = os.open(sim.link_path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    try:
+        os.write(host, encode_frame(Arm(), 0))
+        time.sleep(0.05)  # the kernel moves pty bytes asynchronously; this is not a timing assertion
+        stamps = iter([EPOCH + 1 * MS, EPOCH + 2 * MS])  # before the read, then after it
+        sim.clock = lambda: next(stamps)
+        sim.step()
+    finally:
+        os.close(host)
+    arming = [e for e in sim.history.of_kind("state") if e["state"] == "ARMING"]
+    assert [e["t_ns"] for e in arming] == [EPOCH + 2 * MS]

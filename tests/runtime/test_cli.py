@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -88,10 +89,17 @@ def test_the_issue_scenario_passes_every_safety_check(tmp_path):
         assert key in report
 
 
-def test_a_failed_safety_check_exits_1(tmp_path):
-    result = navrun("hil", "--profile", "spherical", "--fault", "latency=80", "--duration", "2", "--quiet")
+def test_a_failed_check_exits_1(tmp_path):
+    # The port vanishes for good, so the link never reconnects: the recovery check fails.
+    result = navrun("hil", "--profile", "spherical", "--fault", "disconnect=0.8+60", "--duration", "2", "--quiet")
     assert result.returncode == 1
-    assert "FAILED checks: no_stale_applies" in result.stderr
+    assert "FAILED checks: reconnected_after_disconnect" in result.stderr
+
+
+def test_latency_beyond_the_ttl_passes_with_its_cause_in_one_line():
+    result = navrun("hil", "--profile", "spherical", "--fault", "latency=80", "--duration", "2", "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert re.search(r"late: link latency ~8\d ms exceeds ttl 50 ms\n", result.stdout)
 
 
 def test_a_command_whose_extra_is_missing_names_the_extra(monkeypatch, capsys):
