@@ -160,6 +160,9 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         "deadline.miss_limit and deadline.recover_ticks must be at least 1"
         if deadline.miss_limit < 1 or deadline.recover_ticks < 1
         else None,
+        "deadline.max_rearms must be at least 0 and deadline.rearm_window_s positive"
+        if deadline.max_rearms < 0 or deadline.rearm_window_s <= 0
+        else None,
         f"preprocess.kind {profile.preprocess.kind!r} does not fit camera.format {profile.camera.format!r}"
         if depth_camera != isinstance(profile.preprocess, DepthPreprocess)
         else None,

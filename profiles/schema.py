@@ -95,6 +95,10 @@ class Deadline:
     max_frame_age_ms: float  # no command is ever computed from an older frame
     miss_limit: int = 3  # consecutive deadline misses, or ticks without a fresh frame, before a safe stop
     recover_ticks: int = 50  # healthy ticks in FAILSAFE before re-arming
+    # Automatic re-arms allowed per window; past that navrun stays stopped: a fault that keeps
+    # coming back needs a person, not another try.
+    max_rearms: int = 3
+    rearm_window_s: float = 60.0
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,8 @@ from profiles.schema import Actuation
 
 class Actuator:
     """Steering follows ROS REP 103 (positive turns left). Steering changes at most
-    max_steer_rate_dps per second; a hold is speed 0 with steering centred."""
+    max_steer_rate_dps per second, on the way back to centre too: a hold is speed 0 with the
+    steering ramped towards centre, so one stale tick never snaps the handlebar."""
 
     def __init__(self, steering_deg: tuple[float, ...], actuation: Actuation, period_s: float) -> None:
         self.steering_deg = steering_deg
@@ -17,9 +18,15 @@ class Actuator:
     def command(self, class_index: int) -> DriveCommand:
         a = self.actuation
         target = max(-a.max_steer_deg, min(a.max_steer_deg, self.steering_deg[class_index]))
-        self._steer += max(-self._max_step, min(self._max_step, target - self._steer))
-        return DriveCommand(self._steer, min(a.speed_mps, a.max_speed_mps), a.ttl_ms)
+        return DriveCommand(self._slew_to(target), min(a.speed_mps, a.max_speed_mps), a.ttl_ms)
 
     def hold(self) -> DriveCommand:
+        return DriveCommand(self._slew_to(0.0), 0.0, self.actuation.ttl_ms)
+
+    def reset(self) -> None:
+        """The controller zeroed its outputs (an ESTOP): the steering is centred already."""
         self._steer = 0.0
-        return DriveCommand(0.0, 0.0, self.actuation.ttl_ms)
+
+    def _slew_to(self, target_deg: float) -> float:
+        self._steer += max(-self._max_step, min(self._max_step, target_deg - self._steer))
+        return self._steer

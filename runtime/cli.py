@@ -38,6 +38,7 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, help="stop after this many seconds")
     parser.add_argument("--report", type=Path, help="write the JSON run report here")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.add_argument("--loop", action="store_true", help="replay a video file or image folder round and round")
     parser.add_argument("--list-profiles", action="store_true", help="list the bundled platform profiles")
     parser.add_argument("--version", action="version", version=f"navrun {package_version('navrun')}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -79,6 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         duration_s=options.duration,
         report=options.report,
         quiet=options.quiet,
+        replay=options.loop,
     )
     return _guarded("navrun", lambda: drive(drive_options), debug)
 

@@ -48,6 +48,7 @@ class DriveOptions:
     duration_s: float | None = None
     report: Path | None = None
     quiet: bool = False
+    replay: bool = False  # start a file or folder camera again at its end
 
 
 def resolve_profile(options: DriveOptions) -> Profile:
@@ -90,7 +91,7 @@ def drive(options: DriveOptions) -> int:
         log.warning("model %s is UNTRAINED (its contract says so): its steering means nothing", runner.path.name)
     preprocess = preprocessor_for(runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
     runner.warm_up(preprocess(_zero_frame(profile)).copy(), profile.model.warmup_runs)
-    camera = open_camera(profile.camera)
+    camera = open_camera(profile.camera, replay=options.replay)
 
     with contextlib.ExitStack() as stack:
         url = profile.link.url
@@ -112,7 +113,7 @@ def drive(options: DriveOptions) -> int:
             median=MedianFilter(profile.filter.window),
             actuator=Actuator(profile.steering.classes_deg, profile.actuation, 1.0 / profile.rate_hz),
             link=link,
-            supervisor=Supervisor(profile.deadline.miss_limit, profile.deadline.recover_ticks),
+            supervisor=Supervisor(profile.deadline),
             budget=profile.budget,
             deadline=profile.deadline,
             ratekeeper=Ratekeeper(
@@ -145,12 +146,20 @@ def drive(options: DriveOptions) -> int:
             realtime=realtime,
             extra={
                 **_port_report(sim_port, url),
-                "camera": {"uri": profile.camera.uri, "ended": camera.ended, "error": camera.error},
+                "camera": {
+                    "uri": profile.camera.uri,
+                    "ended": camera.ended,
+                    "error": camera.error,
+                    "reopens": getattr(camera, "reopens", 0),
+                },
             },
         )
     if options.report:
         write_report(report, options.report)
     _summary(report)
+    if camera.ended and camera.error:  # a recording that broke, rather than one that ran to its end
+        print(f"navrun: the camera failed: {camera.error}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -159,12 +168,16 @@ def _run(loop: ControlLoop, options: DriveOptions, sim_port: SimPort | None) -> 
     start = time.monotonic_ns()
     end = None if options.duration_s is None else start + round(options.duration_s * 1e9)
     next_status = start + 1_000_000_000
+    announced = False
     try:
         while True:
             loop.tick()
             now = time.monotonic_ns()
-            if loop.stop_requested and loop.supervisor.state.value == "STOPPED":
+            if loop.supervisor.finished:
                 break
+            if loop.supervisor.stopped_because and not announced:
+                log.error("stopped, holding: %s", loop.supervisor.stopped_because)
+                announced = True
             if options.frames is not None and loop.counters.ticks >= options.frames:
                 break
             if end is not None and now >= end:

@@ -82,6 +82,10 @@ class ModelRunner:
         if missing:
             raise ContractError(f"{path}: the contract names state outputs {missing} that the model does not have")
         self._state_outputs = [(s.input, names.index(s.output)) for s in self.contract.state]
+        width = self.session.get_outputs()[0].shape[-1]
+        if isinstance(width, int):  # a symbolic width is checked on the first warm-up run instead
+            self._check_output_width(width, profile)
+        self._profile = profile
 
     @staticmethod
     def _contract(metadata: dict[str, str], profile: Profile, path: Path) -> ModelContract:
@@ -117,9 +121,19 @@ class ModelRunner:
             self._state[name][...] = 0.0
 
     def warm_up(self, tensor: np.ndarray, runs: int) -> None:
-        for _ in range(runs):
-            self.run(tensor)
+        """At least one run, which also checks the output width the model really gives."""
+        for _ in range(max(1, runs)):
+            logits = self.run(tensor)
+        self._check_output_width(logits.shape[-1], self._profile)
         self.reset_state()
+
+    def _check_output_width(self, width: int, profile: Profile) -> None:
+        classes = len(profile.steering.classes_deg)
+        if width != classes:
+            raise ContractError(
+                f"{self.path} gives {width} class scores, but profile {profile.name} steers with "
+                f"{classes} (steering.classes_deg)"
+            )
 
 
 def decide(logits: np.ndarray) -> Decision:

@@ -14,7 +14,7 @@ from typing import Protocol
 import numpy as np
 
 from firmware_bridge.link import DriveCommand, MotorLink
-from firmware_bridge.protocol import ControllerState
+from firmware_bridge.protocol import ControllerState, StopReason
 from profiles.schema import Budget, Deadline
 from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, Frame
@@ -133,14 +133,19 @@ class ControlLoop:
             and after_filter - self._command_frame.t_capture_ns <= self._max_age_ns
         )
         link = self.link
+        telemetry = link.telemetry
         status = TickStatus(
+            now_ns=after_filter,
             link_healthy=link.healthy,
             controller_armed=link.controller_state is ControllerState.ARMED,
+            controller_reason=None if telemetry is None else StopReason(telemetry.reason),
             needs_arm=link.needs_arm,
             frame_fresh=fresh,
             outputs_finite=finite,
-            deadline_missed=self._missed,
+            # A release that never ran is a deadline missed too: a hang of k periods is k misses.
+            misses=self._missed + len(skipped),
             stop_requested=self.stop_requested,
+            source_ended=self.camera.ended and frame is None,
         )
         action = self.supervisor.decide(status)
         self._act(action)
@@ -168,7 +173,8 @@ class ControlLoop:
             link.safe_stop()
             self.median.reset()
             self._filtered = None
-            self.last_command = self.actuator.hold()
+            self.actuator.reset()  # the controller centres the steering itself on an ESTOP
+            self.last_command = None
             return
         if action is Action.ARM:
             link.arm()

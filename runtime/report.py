@@ -48,6 +48,8 @@ def build_report(
             "telemetry_received": stats.telemetry_received,
             "crc_errors": loop.link.crc_errors,
             "reconnects": stats.reconnects,
+            "late_rejected": stats.controller_late_rejected,
+            "late_cause": loop.link.late_cause(),
             "counters": loop.link.counters(),
         },
         "frames_inferred": c.frames_inferred,
@@ -56,7 +58,11 @@ def build_report(
         "nonfinite_outputs": c.nonfinite_outputs,
         "stage_overruns": c.stage_overruns,
         "actions": c.actions,
-        "supervisor": {"state": loop.supervisor.state.value, "transitions": list(loop.supervisor.transitions)},
+        "supervisor": {
+            "state": loop.supervisor.state.value,
+            "stopped_because": loop.supervisor.stopped_because,
+            "transitions": list(loop.supervisor.transitions),
+        },
         "realtime": realtime,
         **extra,
     }
@@ -83,15 +89,33 @@ class StatusLine:
         e2e = loop.latency.summary_ms("end_to_end")
         command = loop.last_command
         steer = f"{command.steer_deg:+.1f} deg {command.speed_mps:.2f} m/s" if command else "-"
-        link = "up" if loop.link.healthy else "DOWN"
+        link = _link_status(loop)
         p50 = "-" if e2e["p50"] is None else f"{e2e['p50']:.2f}"
         p99 = "-" if e2e["p99"] is None else f"{e2e['p99']:.2f}"
         self.stream.write(
             f"\r{elapsed_s:7.1f}s  {fps:6.1f} fps  e2e p50 {p50} p99 {p99} ms  misses {c.deadline_misses}"
-            f"  link {link}  {loop.supervisor.state.value:9s} {steer} conf {loop.last_confidence:.2f}   "
+            f"  link {link}  {_state(loop)} {steer} conf {loop.last_confidence:.2f}   "
         )
         self.stream.flush()
 
     def close(self) -> None:
         if self.enabled:
             self.stream.write("\n")
+
+
+def _state(loop: ControlLoop) -> str:
+    supervisor = loop.supervisor
+    if supervisor.stopped_because and not supervisor.finished:
+        return f"STOPPED ({supervisor.stopped_because})"
+    return f"{supervisor.state.value:9s}"
+
+
+def _link_status(loop: ControlLoop) -> str:
+    """What the link lets the loop do: up, DOWN, waiting for a clock estimate, or why commands are late."""
+    link = loop.link
+    if not link.healthy:
+        return "DOWN"
+    if not link.synced:
+        return "up, no time sync yet (not driving)"
+    late = link.late_cause()
+    return f"up, LATE: {late}" if late else "up"

@@ -4,15 +4,25 @@ STARTING  link up, arming the controller; holds (speed 0) until the controller r
 ARMED     drives from fresh frames; holds for a single stale frame
 DEGRADED  a fault was seen and a safe stop (ESTOP) was commanded this tick
 FAILSAFE  holds; after recover_ticks healthy ticks in a row it re-arms (back to STARTING)
-STOPPED   shutdown was requested; safe stop, nothing more
+STOPPED   holds for good: a shutdown was requested, the camera source ended, or re-arming is not
+          navrun's to do (the re-arm cap was reached, or the controller was stopped by an ESTOP or
+          DISARM that navrun did not send)
 
-Faults: a non-finite model output (at once), miss_limit consecutive deadline misses or ticks without
-a fresh frame, the link going unhealthy, or the controller leaving ARMED by itself.
+Faults: a non-finite model output (at once), miss_limit deadline misses in a row (a release that
+was skipped because a tick overran is a miss too, so one long hang is enough), miss_limit ticks
+without a fresh frame, the link going unhealthy, or the controller leaving ARMED by itself.
 """
 
 from collections import deque
 from dataclasses import dataclass
 from enum import Enum
+
+from firmware_bridge.protocol import StopReason
+from profiles.schema import Deadline
+
+# Stops that someone asked the controller for: its own e-stop input, an operator's DISARM, or an
+# ESTOP from another host. navrun never re-arms those by itself.
+_REQUESTED_STOPS = (StopReason.ESTOP, StopReason.DISARM)
 
 
 class State(Enum):
@@ -25,43 +35,58 @@ class State(Enum):
 
 class Action(Enum):
     DRIVE = "DRIVE"  # send the network's filtered command
-    HOLD = "HOLD"  # send speed 0, steering centred: keeps the controller's stream valid
-    SAFE_STOP = "SAFE_STOP"  # ESTOP: the controller latches FAILSAFE
+    HOLD = "HOLD"  # speed 0, steering ramped to centre: keeps the controller's stream valid
+    SAFE_STOP = "SAFE_STOP"  # ESTOP: the controller zeroes its outputs at once and latches FAILSAFE
     ARM = "ARM"  # start the arm handshake, and hold
 
 
 @dataclass(frozen=True)
 class TickStatus:
+    now_ns: int
     link_healthy: bool
     controller_armed: bool
+    controller_reason: StopReason | None  # why the controller is not driving, from its telemetry
     needs_arm: bool  # healthy, controller DISARMED/FAILSAFE, no handshake running
     frame_fresh: bool  # this tick has a frame no older than max_frame_age
     outputs_finite: bool
-    deadline_missed: bool  # the previous tick ended past its deadline
+    misses: int  # deadline misses since the last tick: the previous tick's, plus releases skipped
     stop_requested: bool = False
+    source_ended: bool = False  # a file or folder camera has no more frames
 
 
 class Supervisor:
-    def __init__(self, miss_limit: int, recover_ticks: int) -> None:
-        self.miss_limit = miss_limit
-        self.recover_ticks = recover_ticks
+    def __init__(self, policy: Deadline) -> None:
+        self.miss_limit = policy.miss_limit
+        self.recover_ticks = policy.recover_ticks
+        self.max_rearms = policy.max_rearms
+        self.rearm_window_ns = round(policy.rearm_window_s * 1e9)
         self.state = State.STARTING
         self.safe_stops = 0
         self.last_fault = ""
+        self.stopped_because = ""  # why STOPPED, once it is
+        self.finished = False  # STOPPED because the run is over (shutdown or end of the source)
         self.transitions: deque[tuple[str, str]] = deque(maxlen=200)  # (state, reason), for the report
         self._misses = 0
         self._stale = 0
         self._healthy = 0
+        self._rearms: deque[int] = deque()
+        self._own_estop = False  # the controller's ESTOP, if it reports one, is the one navrun sent
 
     def decide(self, s: TickStatus) -> Action:
-        self._misses = self._misses + 1 if s.deadline_missed else 0
+        self._misses = self._misses + s.misses if s.misses else 0
         self._stale = 0 if s.frame_fresh else self._stale + 1
-        if s.stop_requested:
-            if self.state is State.STOPPED:
+        if s.stop_requested or s.source_ended:
+            already_stopped = self.state is State.STOPPED
+            self.finished = True
+            if already_stopped:
                 return Action.HOLD
-            return self._safe_stop(State.STOPPED, "shutdown requested")
+            return self._stop_for_good("shutdown requested" if s.stop_requested else "the camera source ended")
+        if self.state is State.STOPPED:
+            return Action.HOLD
         fault = self._fault(s)
         if self.state is State.ARMED:
+            if fault and self._requested_stop(s):
+                return self._stop_for_good(self._requested_stop_text(s))
             if fault:
                 return self._safe_stop(State.DEGRADED, fault)
             return Action.DRIVE if s.frame_fresh else Action.HOLD
@@ -69,20 +94,47 @@ class Supervisor:
             if not s.outputs_finite:
                 return self._safe_stop(State.DEGRADED, fault)
             if s.controller_armed and s.link_healthy:
+                self._own_estop = False
                 self._enter(State.ARMED, "controller armed")
                 return Action.DRIVE if s.frame_fresh else Action.HOLD
             return Action.ARM if s.needs_arm else Action.HOLD
         if self.state is State.DEGRADED:
             self._enter(State.FAILSAFE, self.last_fault)
-        # FAILSAFE (and STOPPED, which never leaves): hold, and re-arm only after a healthy run.
-        if self.state is State.FAILSAFE:
-            healthy = not fault and s.link_healthy and s.frame_fresh
-            self._healthy = self._healthy + 1 if healthy else 0
-            if self._healthy >= self.recover_ticks and s.needs_arm:
-                self._healthy = 0
-                self._enter(State.STARTING, f"{self.recover_ticks} healthy ticks")
-                return Action.ARM
+        # FAILSAFE: hold, and re-arm only after a healthy run, if the policy allows.
+        healthy = not fault and s.link_healthy and s.frame_fresh
+        self._healthy = self._healthy + 1 if healthy else 0
+        if self._healthy >= self.recover_ticks and s.needs_arm:
+            return self._rearm(s)
         return Action.HOLD
+
+    def _rearm(self, s: TickStatus) -> Action:
+        self._healthy = 0
+        if self._requested_stop(s):
+            return self._stop_for_good(self._requested_stop_text(s))
+        while self._rearms and s.now_ns - self._rearms[0] >= self.rearm_window_ns:
+            self._rearms.popleft()
+        if len(self._rearms) >= self.max_rearms:
+            window_s = self.rearm_window_ns / 1e9
+            return self._stop_for_good(
+                f"{self.max_rearms} re-arms within {window_s:g} s and it failed again ({self.last_fault}): "
+                "staying stopped; restart navrun once the cause is fixed"
+            )
+        self._rearms.append(s.now_ns)
+        self._enter(State.STARTING, f"{self.recover_ticks} healthy ticks")
+        return Action.ARM
+
+    def _requested_stop(self, s: TickStatus) -> bool:
+        if s.controller_reason not in _REQUESTED_STOPS or s.controller_armed:
+            return False
+        return not (s.controller_reason is StopReason.ESTOP and self._own_estop)
+
+    @staticmethod
+    def _requested_stop_text(s: TickStatus) -> str:
+        assert s.controller_reason is not None
+        return (
+            f"the controller reports {s.controller_reason.name}, which navrun did not send: "
+            "it re-arms only when restarted"
+        )
 
     def _fault(self, s: TickStatus) -> str:
         if not s.outputs_finite:
@@ -101,8 +153,13 @@ class Supervisor:
         self.safe_stops += 1
         self.last_fault = reason
         self._healthy = 0
+        self._own_estop = True
         self._enter(state, reason)
         return Action.SAFE_STOP
+
+    def _stop_for_good(self, reason: str) -> Action:
+        self.stopped_because = reason
+        return self._safe_stop(State.STOPPED, reason)
 
     def _enter(self, state: State, reason: str) -> None:
         self.state = state

@@ -11,6 +11,9 @@ import numpy as np
 
 from runtime.errors import CameraError
 
+REOPEN_MIN_S = 0.05
+REOPEN_MAX_S = 1.0
+
 
 @dataclass(frozen=True, slots=True)
 class Frame:
@@ -59,13 +62,26 @@ def first_frame(camera: Camera, timeout_s: float) -> Frame:
 class GrabberCamera(Camera):
     """A thread reads frames as fast as the source gives them and keeps only the newest.
 
-    grab() blocks in the driver (which releases the GIL) and returns the pixels, or None at the end
-    of the stream; the control thread never waits on the device.
+    Subclasses connect() to the device, grab() from it, and disconnect(). grab() blocks in the driver
+    (which releases the GIL) and returns the pixels, or None when the stream ends; the control thread
+    never waits on the device. A live source (a camera) that fails is reopened with backoff, like the
+    serial link; a finite one (a file, a folder) ends, or starts again from the top when `replay`.
     """
 
-    def __init__(self, name: str, clock: Callable[[], int] = time.monotonic_ns) -> None:
+    live = False  # a device that may come back, rather than a recording that has an end
+
+    def __init__(
+        self,
+        name: str,
+        clock: Callable[[], int] = time.monotonic_ns,
+        replay: bool = False,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         self.name = name
+        self.replay = replay
+        self.reopens = 0  # times the source was opened again after a failure
         self._clock = clock
+        self._sleep = sleep
         self._lock = threading.Lock()
         self._latest: Frame | None = None
         self._seq = 0
@@ -73,36 +89,67 @@ class GrabberCamera(Camera):
         self._thread: threading.Thread | None = None
 
     @abstractmethod
+    def connect(self) -> None:
+        """Open the device or file; raises CameraError."""
+
+    @abstractmethod
     def grab(self) -> np.ndarray | None: ...
 
-    def start_grabbing(self) -> None:
+    @abstractmethod
+    def disconnect(self) -> None: ...
+
+    def open(self) -> None:
+        self.connect()
         self._running = True
         self._thread = threading.Thread(target=self._grab_loop, name=f"grab-{self.name}", daemon=True)
         self._thread.start()
 
+    def close(self) -> None:
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=REOPEN_MAX_S + 1.0)
+        self.disconnect()
+
     def _grab_loop(self) -> None:
-        try:
-            while self._running:
+        while self._running:
+            try:
                 pixels = self.grab()
-                if pixels is None:
+                if pixels is None and self.replay and not self.live:
+                    self.disconnect()
+                    self.connect()
+                    continue
+            except Exception as exc:  # reported through error; a dead grabber would mean stale frames
+                self.error = f"{type(exc).__name__}: {exc}"
+                pixels = None
+            if pixels is None:
+                if not self.live:
                     self.ended = True
                     return
-                frame = Frame(pixels, self._clock(), self._seq, self.name)
-                self._seq += 1
-                with self._lock:
-                    if self._latest is not None:
-                        self.dropped += 1
-                    self._latest = frame
-        except Exception as exc:  # the control thread reports it; a dead grabber means stale frames
-            self.error = f"{type(exc).__name__}: {exc}"
-            self.ended = True
+                self._reopen()
+                continue
+            frame = Frame(pixels, self._clock(), self._seq, self.name)
+            self._seq += 1
+            with self._lock:
+                if self._latest is not None:
+                    self.dropped += 1
+                self._latest = frame
+
+    def _reopen(self) -> None:
+        """Close and reopen a failed device, waiting 50 ms, then twice as long each time up to 1 s."""
+        backoff_s = REOPEN_MIN_S
+        while self._running:
+            self.disconnect()
+            self._sleep(backoff_s)
+            try:
+                self.connect()
+            except CameraError as exc:
+                self.error = str(exc)
+                backoff_s = min(2 * backoff_s, REOPEN_MAX_S)
+                continue
+            self.reopens += 1
+            return
 
     def read_latest(self) -> Frame | None:
         with self._lock:
             frame, self._latest = self._latest, None
         return frame
-
-    def stop_grabbing(self) -> None:
-        self._running = False
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)

@@ -11,11 +11,11 @@ from runtime.capture.opencv_source import OpenCVCamera
 from runtime.capture.synthetic import SyntheticCamera
 
 
-def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_ns) -> Camera:
-    """Build (not open) the source for config.uri."""
+def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_ns, replay: bool = False) -> Camera:
+    """Build (not open) the source for config.uri; replay starts a file or folder again at its end."""
     uri = config.uri
     if uri.startswith("synthetic://"):
         return SyntheticCamera(config.format, config.width, config.height, config.fps, clock)
     if Path(uri).is_dir():
-        return FolderCamera(Path(uri), config.format, config.fps, clock)
-    return OpenCVCamera(uri, config.format, config.width, config.height, config.fps, clock)
+        return FolderCamera(Path(uri), config.format, config.fps, clock, replay)
+    return OpenCVCamera(uri, config.format, config.width, config.height, config.fps, clock, replay)

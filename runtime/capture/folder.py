@@ -14,8 +14,10 @@ SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".npy")
 
 
 class FolderCamera(GrabberCamera):
-    def __init__(self, folder: Path, fmt: str, fps: float, clock: Callable[[], int] = time.monotonic_ns) -> None:
-        super().__init__(str(folder), clock)
+    def __init__(
+        self, folder: Path, fmt: str, fps: float, clock: Callable[[], int] = time.monotonic_ns, replay: bool = False
+    ) -> None:
+        super().__init__(str(folder), clock, replay)
         self.files = sorted(p for p in folder.iterdir() if p.suffix.lower() in SUFFIXES)
         if not self.files:
             raise CameraError(f"{folder}: no images ({', '.join(SUFFIXES)})")
@@ -24,9 +26,9 @@ class FolderCamera(GrabberCamera):
         self._index = 0
         self._next_ns = 0
 
-    def open(self) -> None:
+    def connect(self) -> None:
+        self._index = 0
         self._next_ns = self._clock()
-        self.start_grabbing()
 
     def grab(self) -> np.ndarray | None:
         if self._index >= len(self.files):
@@ -45,5 +47,5 @@ class FolderCamera(GrabberCamera):
             raise CameraError(f"{path}: OpenCV cannot read this image")
         return pixels
 
-    def close(self) -> None:
-        self.stop_grabbing()
+    def disconnect(self) -> None:
+        pass

@@ -22,19 +22,27 @@ def has_gstreamer() -> bool:
 
 class OpenCVCamera(GrabberCamera):
     def __init__(
-        self, uri: str, fmt: str, width: int, height: int, fps: float, clock: Callable[[], int] = time.monotonic_ns
+        self,
+        uri: str,
+        fmt: str,
+        width: int,
+        height: int,
+        fps: float,
+        clock: Callable[[], int] = time.monotonic_ns,
+        replay: bool = False,
     ) -> None:
-        super().__init__(uri, clock)
+        super().__init__(uri, clock, replay)
         self.uri = uri
         self.fmt = fmt
         self.size = (width, height)
         self.fps = fps
         self.is_file = Path(uri).is_file()
+        self.live = not self.is_file
         self._capture: cv2.VideoCapture | None = None
         self._pace_ns = round(1e9 / fps) if self.is_file else 0
         self._next_ns = 0
 
-    def open(self) -> None:
+    def connect(self) -> None:
         if self.uri.startswith("gst:"):
             if not has_gstreamer():
                 raise CameraError(
@@ -58,7 +66,6 @@ class OpenCVCamera(GrabberCamera):
                 capture.set(cv2.CAP_PROP_CONVERT_RGB, 0)  # depth nodes deliver 16-bit values, not colour
         self._capture = capture
         self._next_ns = self._clock()
-        self.start_grabbing()
 
     def grab(self) -> np.ndarray | None:
         assert self._capture is not None
@@ -75,7 +82,7 @@ class OpenCVCamera(GrabberCamera):
             raise CameraError(f"{self.uri!r} delivered {pixels.dtype} frames, not 16-bit depth")
         return pixels
 
-    def close(self) -> None:
-        self.stop_grabbing()
+    def disconnect(self) -> None:
         if self._capture is not None:
             self._capture.release()
+            self._capture = None

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firmware_bridge.link import DriveCommand, LinkStats
-from firmware_bridge.protocol import ControllerState, DecodeStats
+from firmware_bridge.protocol import NO_AGE, ControllerState, DecodeStats, StopReason, Telemetry
 from runtime.capture.camera import Camera, Frame
 
 MS = 1_000_000
@@ -74,6 +74,8 @@ class FakeLink:
 
     healthy: bool = True
     controller_state: ControllerState | None = ControllerState.DISARMED
+    reason: StopReason = StopReason.POWER_ON  # why the controller is not driving
+    synced: bool = True
     arming: bool = False
     sent: list[DriveCommand] = field(default_factory=list)
     calls: list[str] = field(default_factory=list)
@@ -93,6 +95,16 @@ class FakeLink:
             )
         )
 
+    @property
+    def telemetry(self) -> Telemetry | None:
+        if self.controller_state is None:
+            return None
+        reason = StopReason.NONE if self.controller_state is ControllerState.ARMED else self.reason
+        return Telemetry(self.controller_state, reason, 0, NO_AGE, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    def late_cause(self) -> str:
+        return ""
+
     def send(self, command: DriveCommand) -> DriveCommand | None:
         self.calls.append("send")
         self.sent.append(command)
@@ -102,6 +114,7 @@ class FakeLink:
     def safe_stop(self, reason: int = 1) -> bool:
         self.calls.append("safe_stop")
         self.controller_state = ControllerState.FAILSAFE
+        self.reason = StopReason.ESTOP
         return True
 
     def arm(self) -> None:

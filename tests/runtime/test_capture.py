@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from profiles.schema import Camera as CameraConfig
+from runtime.capture.camera import GrabberCamera
 from runtime.capture.factory import open_camera
 from runtime.capture.folder import FolderCamera
 from runtime.capture.opencv_source import OpenCVCamera, has_gstreamer
@@ -99,3 +100,59 @@ def test_gstreamer_without_support_says_why():
     camera = open_camera(CameraConfig(uri="gst:videotestsrc ! appsink"))
     with pytest.raises(CameraError, match="no GStreamer"):
         camera.open()
+
+
+class _FlakyDevice(GrabberCamera):
+    """A live device that fails after two frames and then refuses to open twice before it comes back."""
+
+    live = True
+
+    def __init__(self) -> None:
+        self.sleeps: list[float] = []
+        super().__init__("flaky", sleep=self.sleeps.append)
+        self.frames_left = 2
+        self.refusals = 2
+        self.connects = 0
+
+    def connect(self) -> None:
+        if self.connects and self.refusals:
+            self.refusals -= 1
+            raise CameraError("no such device")
+        self.connects += 1
+        self.frames_left = 2 if self.connects == 1 else 10**9
+
+    def grab(self):
+        time.sleep(0.001)
+        if self.frames_left == 0:
+            return None  # the read failed, as when a USB camera drops off the bus
+        self.frames_left -= 1
+        return np.zeros((2, 2, 3), np.uint8)
+
+    def disconnect(self) -> None:
+        pass
+
+
+def test_a_failed_live_camera_is_reopened_with_backoff():
+    camera = _FlakyDevice()
+    with camera:
+        deadline = time.monotonic() + 5
+        while camera.reopens == 0 and time.monotonic() < deadline:
+            time.sleep(0.005)
+        frame = _wait_frame(camera)
+    assert camera.sleeps == [0.05, 0.1, 0.2]  # two refusals, then it opened: doubling from 50 ms
+    assert camera.reopens == 1 and not camera.ended
+    assert camera.error == "no such device"
+    assert frame.seq >= 2  # frames flow again after the reopen
+
+
+def test_a_folder_replays_from_the_top_when_asked(tmp_path):
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"{i:03d}.png"), np.full((4, 4, 3), i * 40, np.uint8))
+    seen = []
+    with FolderCamera(tmp_path, "bgr8", fps=200, replay=True) as camera:
+        deadline = time.monotonic() + 5
+        while len(seen) < 8 and time.monotonic() < deadline:
+            if (frame := camera.read_latest()) is not None:
+                seen.append(frame.seq)
+            time.sleep(0.001)
+    assert len(seen) == 8 and not camera.ended  # more frames than the folder holds

@@ -127,3 +127,32 @@ def test_check_passes_on_the_defaults_and_lists_failures():
     )
     assert bad.returncode == 2
     assert "FAIL camera" in bad.stdout and "FAIL port" in bad.stdout and "ok  model" in bad.stdout
+
+
+def _folder(tmp_path, frames: int) -> Path:
+    import cv2
+    import numpy as np
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i in range(frames):
+        cv2.imwrite(str(folder / f"{i:04d}.png"), np.full((120, 120, 3), (i * 7) % 255, np.uint8))
+    return folder
+
+
+def test_the_end_of_a_recording_ends_the_run_with_a_safe_stop_and_the_report(tmp_path):
+    folder = _folder(tmp_path, 80)  # 0.8 s at the profile's 100 fps
+    result, report = drive(tmp_path, "--profile", "spherical", "--camera", str(folder), "--duration", "30")
+    assert result.returncode == 0, result.stderr
+    assert report["supervisor"]["state"] == "STOPPED"
+    assert report["supervisor"]["stopped_because"] == "the camera source ended"
+    assert report["camera"]["ended"] is True and report["safe_stops"] == 1
+    assert report["duration_s"] < 15  # it did not wait for --duration
+
+
+def test_loop_replays_a_recording_round_and_round(tmp_path):
+    folder = _folder(tmp_path, 20)  # 0.2 s at 100 fps; the run is 1.5 s
+    result, report = drive(tmp_path, "--profile", "spherical", "--camera", str(folder), "--loop", "--frames", "150")
+    assert result.returncode == 0, result.stderr
+    assert report["frames"] == 150 and report["camera"]["ended"] is False
+    assert report["frames_inferred"] > 20  # more frames than the folder holds

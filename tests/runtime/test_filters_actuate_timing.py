@@ -39,9 +39,13 @@ def test_actuator_maps_classes_to_steering_with_a_slew_limit():
     assert steps == pytest.approx([1.25, 2.5, 3.75, 5.0, 5.0])
     command = actuator.command(10)
     assert command.speed_mps == profile.actuation.speed_mps and command.ttl_ms == 200
-    hold = actuator.hold()
-    assert (hold.steer_deg, hold.speed_mps) == (0.0, 0.0)
+    holds = [actuator.hold() for _ in range(5)]  # speed 0 at once; the handlebar back at the slew rate
+    assert [h.speed_mps for h in holds] == [0.0] * 5
+    assert [h.steer_deg for h in holds] == pytest.approx([3.75, 2.5, 1.25, 0.0, 0.0])
     assert actuator.command(0).steer_deg == -1.25  # from centre again, toward the right
+    actuator.command(0)
+    actuator.reset()  # an ESTOP: the controller centred the steering itself
+    assert actuator.hold().steer_deg == 0.0
 
 
 def test_ratekeeper_releases_on_absolute_deadlines_without_drift():

@@ -72,3 +72,12 @@ def test_decide_takes_argmax_and_flags_non_finite_outputs():
     assert decision.class_index == 1 and decision.finite and 0.5 < decision.confidence < 1.0
     assert not decide(np.array([[0.0, np.nan, 1.0]], np.float32)).finite
     assert not decide(np.array([[0.0, np.inf, 1.0]], np.float32)).finite
+
+
+def test_a_model_whose_output_width_differs_from_the_steering_table_is_refused_at_start(tmp_path):
+    profile = load_profile(
+        "spherical", sets=["model.contract_from_profile=true", "steering.classes_deg=[-60, -30, 0, 30, 60]"]
+    )
+    with pytest.raises(ContractError, match=r"gives 7 class scores, but profile spherical steers with 5") as info:
+        ModelRunner(_without_contract(tmp_path), profile)
+    assert "\n" not in str(info.value)

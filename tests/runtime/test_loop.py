@@ -1,8 +1,10 @@
 """Every path of the budget policy, on an injected clock with fake stages. No wall-clock timing."""
 
+from dataclasses import replace
+
 import pytest
 
-from firmware_bridge.protocol import ControllerState
+from firmware_bridge.protocol import ControllerState, StopReason
 from profiles import load_profile
 from runtime.actuate import Actuator
 from runtime.filters import MedianFilter
@@ -26,7 +28,9 @@ def rig():
         median=MedianFilter(3),
         actuator=Actuator(PROFILE.steering.classes_deg, PROFILE.actuation, 0.01),
         link=link,
-        supervisor=Supervisor(miss_limit=3, recover_ticks=5),
+        supervisor=Supervisor(
+            replace(PROFILE.deadline, miss_limit=3, recover_ticks=5, max_rearms=2, rearm_window_s=10)
+        ),
         budget=PROFILE.budget,
         deadline=PROFILE.deadline,
         ratekeeper=Ratekeeper(PROFILE.period_ns, clock=clock, sleep=clock.sleep),
@@ -215,3 +219,109 @@ def test_frame_age_is_judged_when_the_command_is_sent_not_when_the_frame_was_rea
     runner.infer_ms = 2.0  # ...but 31 ms old by the time a command could leave
     run(loop, 1)
     assert runner.calls > 0 and loop.last_action is Action.HOLD and link.sent[-1].speed_mps == 0.0
+
+
+def test_one_hang_over_miss_limit_periods_is_a_safe_stop(rig):
+    loop, _, _, runner, link = rig
+    arm(loop)
+    runner.infer_ms = 45.0  # one tick that covers four and a half releases
+    run(loop, 1)
+    runner.infer_ms = 1.0
+    run(loop, 1)  # the next tick sees its own late start: 1 miss plus 3 skipped releases
+    assert loop.supervisor.state is State.DEGRADED
+    assert loop.supervisor.last_fault == "4 consecutive deadline misses"
+    assert link.calls.count("safe_stop") == 1
+
+
+def test_a_hold_ramps_the_steering_to_centre_within_the_slew_limit(rig):
+    loop, _, camera, runner, link = rig
+    slow = Actuator(PROFILE.steering.classes_deg, replace(PROFILE.actuation, max_steer_rate_dps=500), 0.01)
+    loop.actuator = slow  # 5 degrees a tick
+    arm(loop)
+    runner.cls = 6  # hard left, 90 degrees
+    run(loop, 6)
+    assert (
+        link.sent[-1].steer_deg == 25.0
+    )  # slewing up 5 degrees a tick since the median let the class through, at tick 2
+    camera.deliver = False  # the camera stops: two ticks repeat the young command, then it holds
+    run(loop, 2)
+    before = link.sent[-1].steer_deg
+    run(loop, 2)
+    held = link.sent[-2:]
+    assert [c.speed_mps for c in held] == [0.0, 0.0]
+    assert [c.steer_deg for c in held] == [before - 5.0, before - 10.0]  # ramped, not snapped
+
+
+def test_a_safe_stop_leaves_the_steering_centred_as_the_controller_does(rig):
+    loop, _, _, runner, link = rig
+    arm(loop)
+    runner.cls = 6
+    run(loop, 3)
+    assert link.sent[-1].steer_deg > 0
+    runner.nan = True
+    run(loop, 1)  # ESTOP: the controller zeroes its outputs at once
+    runner.nan = False
+    run(loop, 1)
+    assert loop.last_action is Action.HOLD and link.sent[-1].steer_deg == 0.0
+
+
+def _trip_and_recover(loop, runner, ticks=10):
+    runner.nan = True
+    run(loop, 1)
+    runner.nan = False
+    run(loop, ticks)
+
+
+def test_rearming_is_capped_per_window_and_then_it_stays_stopped_saying_why(rig):
+    loop, _, _, runner, link = rig
+    arm(loop)
+    for _ in range(2):  # max_rearms = 2 within 10 s
+        _trip_and_recover(loop, runner)
+        assert loop.supervisor.state is State.ARMED
+    _trip_and_recover(loop, runner, ticks=30)
+    assert loop.supervisor.state is State.STOPPED and not loop.supervisor.finished
+    assert "2 re-arms within 10 s" in loop.supervisor.stopped_because
+    assert "model output not finite" in loop.supervisor.stopped_because
+    assert link.calls.count("arm") == 3  # the first arming and the two re-arms, nothing after
+    run(loop, 200)
+    assert link.calls.count("arm") == 3
+
+
+def test_rearms_older_than_the_window_do_not_count(rig):
+    loop, clock, _, runner, _ = rig
+    arm(loop)
+    for _ in range(2):
+        _trip_and_recover(loop, runner)
+    clock.advance_ms(10_000)
+    _trip_and_recover(loop, runner)
+    assert loop.supervisor.state is State.ARMED
+
+
+@pytest.mark.parametrize("reason", [StopReason.ESTOP, StopReason.DISARM])
+def test_a_stop_navrun_did_not_send_is_never_rearmed(rig, reason):
+    loop, _, _, _, link = rig
+    arm(loop)
+    link.controller_state, link.reason = ControllerState.FAILSAFE, reason  # an e-stop button, an operator
+    run(loop, 1)
+    assert loop.supervisor.state is State.STOPPED
+    assert f"reports {reason.name}, which navrun did not send" in loop.supervisor.stopped_because
+    run(loop, 200)
+    assert link.calls.count("arm") == 1
+
+
+def test_the_estop_navrun_sent_itself_is_rearmed_after_a_healthy_run(rig):
+    loop, _, _, runner, link = rig
+    arm(loop)
+    _trip_and_recover(loop, runner)  # navrun's own ESTOP: the controller reports ESTOP
+    assert loop.supervisor.state is State.ARMED and link.calls.count("arm") == 2
+
+
+def test_the_end_of_the_camera_source_stops_the_run(rig):
+    loop, _, camera, _, link = rig
+    arm(loop)
+    camera.deliver = False
+    camera.ended = True
+    run(loop, 1)
+    assert loop.supervisor.state is State.STOPPED and loop.supervisor.finished
+    assert loop.supervisor.stopped_because == "the camera source ended"
+    assert link.calls.count("safe_stop") == 1
