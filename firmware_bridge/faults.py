@@ -168,9 +168,9 @@ class DelayLine:
         self._last_release_ns = 0
 
     def push(self, now_ns: int, data: bytes) -> None:
-        for piece in _frames(data) if self.jitter_ns else [data] if data else []:
-            release = now_ns + self.delay_ns + (self._rng.randint(0, self.jitter_ns) if self.jitter_ns else 0)
-            self._last_release_ns = max(release, self._last_release_ns)
+        for piece in _frames(data):
+            jitter_ns = self._rng.randint(0, self.jitter_ns) if self.jitter_ns else 0
+            self._last_release_ns = max(now_ns + self.delay_ns + jitter_ns, self._last_release_ns)
             self._queue.append((self._last_release_ns, piece))
 
     def pop_ready(self, now_ns: int) -> bytes:

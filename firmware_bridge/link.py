@@ -33,6 +33,7 @@ from firmware_bridge.protocol import (
     Event,
     Message,
     Packet,
+    StopReason,
     StreamDecoder,
     Telemetry,
     encode_frame,
@@ -43,6 +44,7 @@ MS = 1_000_000
 LATE_MEMORY_NS = 1_000_000_000  # how long a late refusal stays the news in late_cause()
 _NOT_DRIVING = (ControllerState.DISARMED, ControllerState.FAILSAFE)
 _STATES = frozenset(ControllerState)
+_REASONS = frozenset(StopReason)
 
 
 @dataclass(frozen=True, slots=True)
@@ -339,7 +341,7 @@ class MotorLink:
         message = packet.message
         if not isinstance(message, Telemetry | Event):
             return None  # host-to-controller messages, e.g. our own on loop://
-        if message.state not in _STATES:
+        if message.state not in _STATES or (isinstance(message, Telemetry) and message.reason not in _REASONS):
             self.stats.invalid_states += 1  # a well-formed frame from firmware newer than this host
             return None
         if self._note_uptime(message.uptime_ms):

@@ -150,7 +150,7 @@ def drive(options: DriveOptions) -> int:
                     "uri": profile.camera.uri,
                     "ended": camera.ended,
                     "error": camera.error,
-                    "reopens": getattr(camera, "reopens", 0),
+                    "reopens": camera.reopens,
                 },
             },
         )
@@ -169,6 +169,7 @@ def _run(loop: ControlLoop, options: DriveOptions, sim_port: SimPort | None) -> 
     end = None if options.duration_s is None else start + round(options.duration_s * 1e9)
     next_status = start + 1_000_000_000
     announced = False
+    late_announced = ""
     try:
         while True:
             loop.tick()
@@ -187,6 +188,10 @@ def _run(loop: ControlLoop, options: DriveOptions, sim_port: SimPort | None) -> 
             if now >= next_status:
                 status.show(loop, (now - start) / 1e9, 1.0)
                 next_status += 1_000_000_000
+                late = loop.link.late_cause()
+                if late and late != late_announced:
+                    log.warning("the controller refuses commands as late: %s", late)
+                late_announced = late
     finally:
         status.close()
     return (time.monotonic_ns() - start) / 1e9

@@ -29,6 +29,7 @@ class Camera(ABC):
     dropped = 0  # frames captured but never handed out, because a newer one replaced them
     ended = False  # the source has no more frames (end of a file, or a failed device)
     error: str | None = None  # why a device failed, for the report
+    reopens = 0  # times a failed device was opened again
 
     @abstractmethod
     def open(self) -> None: ...
@@ -79,7 +80,6 @@ class GrabberCamera(Camera):
     ) -> None:
         self.name = name
         self.replay = replay
-        self.reopens = 0  # times the source was opened again after a failure
         self._clock = clock
         self._sleep = sleep
         self._lock = threading.Lock()

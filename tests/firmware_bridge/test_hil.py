@@ -22,9 +22,11 @@ def hil(profile: str, spec: str, duration: float, seed: int = 0) -> dict:
 def test_clean_link_drives(profile):
     report = hil(profile, "", 2.0)
     assert report["commands_applied"] > 0
+    # A trip needs the host or the simulator to stall for its whole command lifetime, about 40 ms on
+    # spherical (ttl 50 ms less one period and the round trip), 130 ms on the scooter.
     assert report["failsafe_trips"] == 0
     assert report["crc_errors"] == 0
-    # Only the 0.5 s arming stream and the ticks before the first telemetry are not acted on.
+    # Only the 0.5 s arming stream is sent and not acted on, give or take 3 ticks of phase.
     assert report["commands_sent"] - report["commands_applied"] <= report["rate_hz"] * 0.5 + 3
 
 
@@ -47,7 +49,8 @@ def test_host_silence_stops_the_plant_in_time():
     assert report["checks"]["host_stall_stopped_the_plant"]
     stall_stops = [t for t in report["stop_trials"] if 1.2 <= t["t_s"] <= 1.2 + STOP_LATENCY_LIMIT_MS / 1000]
     assert len(stall_stops) == 1
-    # The spherical TTL is 50 ms, so the stop comes well inside the 220 ms bound.
+    # The spherical TTL is 50 ms, so the stop comes well inside the 220 ms bound; the 20 ms margin is
+    # for the simulator's 1 ms tick running late on a loaded machine.
     assert stall_stops[0]["latency_ms"] <= 50 + 20
 
 

@@ -433,9 +433,10 @@ def test_wait_for_controller_returns_the_first_telemetry(link, pty):
 def test_an_unknown_state_from_newer_firmware_is_discarded(link, pty):
     controller = Controller(pty)
     controller.say(Telemetry(9, 0, 0, NO_AGE, 0, 0, 0, 0, 0, 0, 0, 0, 1000))
+    controller.say(Telemetry(3, 42, 0, NO_AGE, 0, 0, 0, 0, 0, 0, 0, 0, 1010))  # a stop reason unknown here
     controller.say(telemetry(uptime_ms=1020))
     delivered(link, controller)
-    assert link.stats.invalid_states == 1
+    assert link.stats.invalid_states == 2
     assert link.telemetry.uptime_ms == 1020
 
 

@@ -52,8 +52,10 @@ def test_an_image_folder_is_replayed_in_order_newest_first(tmp_path):
         cv2.imwrite(str(tmp_path / f"{i:03d}.png"), np.full((20, 30, 3), i * 40, np.uint8))
     camera = FolderCamera(tmp_path, "bgr8", fps=200)
     with camera:
-        time.sleep(0.2)  # all five have been read by now; only the newest is handed out
-        frame = _wait_frame(camera)
+        deadline = time.monotonic() + 5  # the five frames take 25 ms at 200 fps: 200x margin for a loaded CI
+        while not camera.ended and time.monotonic() < deadline:
+            time.sleep(0.005)
+        frame = _wait_frame(camera)  # all five have been read; only the newest is handed out
     assert frame.pixels[0, 0, 0] == 160 and frame.seq == 4
     assert camera.dropped == 4 and camera.ended
 

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -67,7 +68,7 @@ def _children(pid: int) -> list[int]:
 def test_killing_the_simulated_controller_mid_run(tmp_path):
     report_path = tmp_path / "r.json"
     proc = subprocess.Popen(
-        [NAVRUN, "--profile", "scooter", "--duration", "6", "--report", str(report_path), "--quiet"],
+        [NAVRUN, "--profile", "scooter", "--duration", "9", "--report", str(report_path), "--quiet"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -75,7 +76,10 @@ def test_killing_the_simulated_controller_mid_run(tmp_path):
     deadline = time.monotonic() + 20
     while not _children(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.1)
-    time.sleep(2.0)  # let it arm and drive
+    # Margins: from the simulator's start, arming takes about 1 s on an idle machine (3 s allowed);
+    # after the kill, restart 0.5 s + reconnect + 1 s of healthy ticks + 0.5 s arming is about 2.5 s,
+    # and the run has 6 s left.
+    time.sleep(3.0)
     for child in _children(proc.pid):
         os.kill(child, signal.SIGKILL)
     _, stderr = proc.communicate(timeout=60)
@@ -94,7 +98,7 @@ def test_sigterm_commands_a_safe_stop_before_exit(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(4.0)
+    time.sleep(4.0)  # start-up to a driving loop is about 1 s on an idle machine: 4x margin
     proc.send_signal(signal.SIGTERM)
     _, stderr = proc.communicate(timeout=30)
     assert proc.returncode == 0, stderr
@@ -156,3 +160,11 @@ def test_loop_replays_a_recording_round_and_round(tmp_path):
     assert result.returncode == 0, result.stderr
     assert report["frames"] == 150 and report["camera"]["ended"] is False
     assert report["frames_inferred"] > 20  # more frames than the folder holds
+
+
+def test_a_link_slower_than_the_ttl_never_drives_and_says_why(tmp_path):
+    result, report = drive(tmp_path, "--profile", "spherical", "--port", "sim://?fault=latency=80", "--duration", "2.5")
+    assert result.returncode == 0, result.stderr
+    assert report["link"]["late_rejected"] > 0 and report["supervisor"]["state"] == "STARTING"
+    assert re.search(r"refuses commands as late: link latency ~8\d ms exceeds ttl 50 ms", result.stderr)
+    assert report["link"]["late_cause"].startswith("link latency ~8")
