@@ -79,6 +79,14 @@ class ClockSync:
         """The best round trip seen, with the 1 ms of quantisation taken out."""
         return max(0.0, 2 * self._require().half_ns / MS - 1.0)
 
+    def summary(self) -> dict[str, float | int | None]:
+        """For the run and HIL reports."""
+        return {
+            "round_trip_ms": round(self.round_trip_ms, 3) if self.synced else None,
+            "samples": self.samples,
+            "rejected_samples": self.rejected_samples,
+        }
+
     def _require(self) -> _Interval:
         if self._best is None:
             raise RuntimeError("no clock sample yet: check synced first")

@@ -130,5 +130,5 @@ def run_hil(
                 link.safe_stop(EstopReason.SHUTDOWN)
         history = SimHistory.load(history_path)
     report = evaluate(profile, faults, host.record, history, link.counters())
-    report.update(duration_s=duration_s, seed=seed)
+    report.update(duration_s=duration_s, seed=seed, clock_sync=link.clock_sync.summary())
     return report

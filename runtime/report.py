@@ -50,6 +50,7 @@ def build_report(
             "reconnects": stats.reconnects,
             "late_rejected": stats.controller_late_rejected,
             "late_cause": loop.link.late_cause(),
+            "clock_sync": loop.link.clock_sync.summary(),
             "counters": loop.link.counters(),
         },
         "frames_inferred": c.frames_inferred,

@@ -28,6 +28,9 @@ def test_clean_link_drives(profile):
     assert report["crc_errors"] == 0
     # Only the 0.5 s arming stream is sent and not acted on, give or take 3 ticks of phase.
     assert report["commands_sent"] - report["commands_applied"] <= report["rate_hz"] * 0.5 + 3
+    # Over a pty the best round trip is the host's poll phase (under one period) plus the simulator's
+    # 1 ms tick and 1 ms of rounding; 10 ms of margin for a loaded machine.
+    assert report["clock_sync"]["round_trip_ms"] <= 1000 / report["rate_hz"] + 10
 
 
 def test_reconnects_after_a_disconnect():

@@ -4,6 +4,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from firmware_bridge.clock_sync import ClockSync
 from firmware_bridge.link import DriveCommand, LinkStats
 from firmware_bridge.protocol import NO_AGE, ControllerState, DecodeStats, StopReason, Telemetry
 from runtime.capture.camera import Camera, Frame
@@ -104,6 +105,10 @@ class FakeLink:
 
     def late_cause(self) -> str:
         return ""
+
+    @property
+    def clock_sync(self) -> ClockSync:
+        return ClockSync(drift_ppm=0)
 
     def send(self, command: DriveCommand) -> DriveCommand | None:
         self.calls.append("send")
