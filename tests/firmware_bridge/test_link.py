@@ -420,8 +420,12 @@ def test_a_controller_of_another_protocol_version_is_named_in_one_line(link, pty
         body = bytearray(cobs_decode(encode_frame(telemetry(uptime_ms=uptime), 0)[:-1]))
         body[0] = 0x10  # a version 1 controller
         pty.write(cobs_encode(bytes(body)) + b"\x00")
+    deadline = time.monotonic() + 2.0  # the pty moves bytes asynchronously: wait until both are read
+    while link.decode_stats.bad_version < 2 and time.monotonic() < deadline:
+        link.poll()
+        time.sleep(0.0005)
     with pytest.raises(LinkError, match="speaks protocol v1 and this navrun speaks v2") as info:
-        link.wait_for_controller(timeout_s=0.2)
+        link.wait_for_controller(timeout_s=0.05)
     assert "\n" not in str(info.value)
 
 

@@ -1,5 +1,6 @@
 """The simulated controller's fault schedule, stepped by hand on an injected clock over a real pty."""
 
+import itertools
 import os
 import time
 
@@ -94,14 +95,17 @@ def test_what_is_read_is_stamped_after_the_read(make):
     """The HIL check compares the controller's stamps with the host's pre-write stamps. A stamp taken
     before the read would let a frame the host wrote in between look older than its send."""
     sim = make("")
+    calls = itertools.count()
+    sim.clock = lambda: EPOCH + next(calls) * MS  # each step asks twice: before its read, then after
     host = os.open(sim.link_path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
     try:
         os.write(host, encode_frame(Arm(), 0))
-        time.sleep(0.05)  # the kernel moves pty bytes asynchronously; this is not a timing assertion
-        stamps = iter([EPOCH + 1 * MS, EPOCH + 2 * MS])  # before the read, then after it
-        sim.clock = lambda: next(stamps)
-        sim.step()
+        deadline = time.monotonic() + 5  # the kernel moves pty bytes asynchronously: wait for them
+        while not sim.history.of_kind("state") and time.monotonic() < deadline:
+            sim.step()
+            time.sleep(0.001)
     finally:
         os.close(host)
-    arming = [e for e in sim.history.of_kind("state") if e["state"] == "ARMING"]
-    assert [e["t_ns"] for e in arming] == [EPOCH + 2 * MS]
+    (arming,) = sim.history.of_kind("state")
+    assert arming["state"] == "ARMING"
+    assert (arming["t_ns"] - EPOCH) // MS % 2 == 1  # the second stamp of its step: after the read

@@ -137,14 +137,17 @@ class _FlakyDevice(GrabberCamera):
 def test_a_failed_live_camera_is_reopened_with_backoff():
     camera = _FlakyDevice()
     with camera:
+        # Frames 0 and 1 come before the failure; the first after the reopen is frame 2. One of the
+        # first two may still be waiting unread, so read until a later one comes (5 s: the fake
+        # device delivers one every millisecond).
         deadline = time.monotonic() + 5
-        while camera.reopens == 0 and time.monotonic() < deadline:
-            time.sleep(0.005)
-        frame = _wait_frame(camera)
+        seq = -1
+        while seq < 2 and time.monotonic() < deadline:
+            seq = _wait_frame(camera).seq
+    assert seq >= 2  # frames flow again after the reopen
     assert camera.sleeps == [0.05, 0.1, 0.2]  # two refusals, then it opened: doubling from 50 ms
     assert camera.reopens == 1 and not camera.ended
     assert camera.error == "no such device"
-    assert frame.seq >= 2  # frames flow again after the reopen
 
 
 def test_a_folder_replays_from_the_top_when_asked(tmp_path):

@@ -159,10 +159,11 @@ def test_loop_replays_a_recording_round_and_round(tmp_path):
     result, report = drive(tmp_path, "--profile", "spherical", "--camera", str(folder), "--loop", "--frames", "150")
     assert result.returncode == 0, result.stderr
     assert report["frames"] == 150 and report["camera"]["ended"] is False
-    assert report["frames_inferred"] > 20  # more frames than the folder holds
+    assert report["frames_inferred"] > 20  # more frames than the folder holds; 150 ticks leave 7x margin
 
 
 def test_a_link_slower_than_the_ttl_never_drives_and_says_why(tmp_path):
+    # The first refusal reaches the host about 0.4 s in; the log line is checked at 1 s and 2 s.
     result, report = drive(tmp_path, "--profile", "spherical", "--port", "sim://?fault=latency=80", "--duration", "2.5")
     assert result.returncode == 0, result.stderr
     assert report["link"]["late_rejected"] > 0 and report["supervisor"]["state"] == "STARTING"
