@@ -142,7 +142,7 @@ class GrabberCamera(Camera):
             self._sleep(backoff_s)
             try:
                 self.connect()
-            except CameraError as exc:
+            except Exception as exc:  # OpenCV raises its own errors too; keep trying either way
                 self.error = str(exc)
                 backoff_s = min(2 * backoff_s, REOPEN_MAX_S)
                 continue
