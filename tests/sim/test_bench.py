@@ -1,0 +1,19 @@
+"""`navrun bench-render` runs from the console script and prints its numbers (it asserts no speed)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+NAVRUN = str(Path(sys.executable).with_name("navrun"))
+
+
+def test_bench_render_prints_the_cost_per_frame():
+    result = subprocess.run([NAVRUN, "bench-render", "--frames", "3"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("depth 640x480: p50 ") and "per frame (budget 5 ms)" in result.stdout
+
+
+def test_bench_render_refuses_a_bad_frame_count_in_one_line():
+    result = subprocess.run([NAVRUN, "bench-render", "--frames", "0"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.strip() == "navrun bench-render: --frames must be at least 1, got 0"
