@@ -68,12 +68,12 @@ class FisheyeRenderer:
         self._ground_index = np.flatnonzero(ground)
         bin_width = 2 * np.pi / model.azimuth_bins
         self._bin_width = bin_width
-        self._bin_angles = (np.arange(model.azimuth_bins) + 0.5) * bin_width
+        bin_angles = (np.arange(model.azimuth_bins) + 0.5) * bin_width
+        self._bin_directions = np.stack([np.cos(bin_angles), np.sin(bin_angles)], axis=1)  # (B, 2)
         g_psi = psi.ravel()[self._ground_index]
         # float32 halves the memory traffic per frame; it resolves 0.1 mm at 1 km.
-        self._ground_d = (model.mount_height_m / np.tan(theta.ravel()[self._ground_index] - np.pi / 2)).astype(
-            np.float32
-        )
+        depression = theta.ravel()[self._ground_index] - np.pi / 2
+        self._ground_d = (model.mount_height_m / np.tan(depression)).astype(np.float32)
         self._ground_cos, self._ground_sin = np.cos(g_psi).astype(np.float32), np.sin(g_psi).astype(np.float32)
         self._ground_bin = np.floor(np.mod(g_psi, 2 * np.pi) / bin_width).astype(np.int32)
         horizon = np.array(look.sky_horizon, np.float32)
@@ -105,9 +105,8 @@ class FisheyeRenderer:
         bins = self.model.azimuth_bins
         if not len(objects):
             return np.full(bins, np.inf), np.full(bins, -np.inf), np.zeros(bins, np.int64)
-        direction = np.stack([np.cos(self._bin_angles), np.sin(self._bin_angles)], axis=1)  # (B, 2)
         offset = objects[:, :2] - np.array([x, y])  # (K, 2)
-        along = direction @ offset.T  # (B, K)
+        along = self._bin_directions @ offset.T  # (B, K)
         miss2 = (offset**2).sum(axis=1)[None, :] - along**2
         radius2 = objects[:, 2][None, :] ** 2
         with np.errstate(invalid="ignore"):

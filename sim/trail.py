@@ -67,8 +67,7 @@ def distance_to(centreline: np.ndarray, points: np.ndarray) -> np.ndarray:
 def _objects(rng: np.random.Generator, centreline: np.ndarray, width: float) -> np.ndarray:
     length = SAMPLE_M * (len(centreline) - 1)
     rows = []
-    for kind, (name, radius, height, offset, per_100m) in enumerate(KINDS):
-        del name
+    for kind, (_, radius, height, offset, per_100m) in enumerate(KINDS):
         count = round(per_100m * length / 100)
         placed = 0
         for _ in range(50 * count):
