@@ -164,7 +164,5 @@ def _armed_at(history: SimHistory, t_ns: int) -> bool:
 
 def _drove_after(apply_times: list[int], faults: list[dict[str, Any]], stalls: list[tuple[int, int]]) -> bool:
     """Recovery: the controller acted on commands again after the last fault ended."""
-    ends = [f["t_ns"] for f in faults if f["fault"] in ("reconnect", "reset", "stall_end", "burst_end")] + [
-        e for _, e in stalls
-    ]
+    ends = [f["t_ns"] for f in faults if f["fault"] in FAULT_ENDS] + [end for _, end in stalls]
     return bool(apply_times) and (not ends or apply_times[-1] > max(ends))

@@ -85,8 +85,9 @@ class Supervisor:
             return Action.HOLD
         fault = self._fault(s)
         if self.state is State.ARMED:
-            if fault and self._requested_stop(s):
-                return self._stop_for_good(self._requested_stop_text(s))
+            requested = self._requested_stop(s) if fault else ""
+            if requested:
+                return self._stop_for_good(requested)
             if fault:
                 return self._safe_stop(State.DEGRADED, fault)
             return Action.DRIVE if s.frame_fresh else Action.HOLD
@@ -109,8 +110,9 @@ class Supervisor:
 
     def _rearm(self, s: TickStatus) -> Action:
         self._healthy = 0
-        if self._requested_stop(s):
-            return self._stop_for_good(self._requested_stop_text(s))
+        requested = self._requested_stop(s)
+        if requested:
+            return self._stop_for_good(requested)
         while self._rearms and s.now_ns - self._rearms[0] >= self.rearm_window_ns:
             self._rearms.popleft()
         if len(self._rearms) >= self.max_rearms:
@@ -123,18 +125,13 @@ class Supervisor:
         self._enter(State.STARTING, f"{self.recover_ticks} healthy ticks")
         return Action.ARM
 
-    def _requested_stop(self, s: TickStatus) -> bool:
-        if s.controller_reason not in _REQUESTED_STOPS or s.controller_armed:
-            return False
-        return not (s.controller_reason is StopReason.ESTOP and self._own_estop)
-
-    @staticmethod
-    def _requested_stop_text(s: TickStatus) -> str:
-        assert s.controller_reason is not None
-        return (
-            f"the controller reports {s.controller_reason.name}, which navrun did not send: "
-            "it re-arms only when restarted"
-        )
+    def _requested_stop(self, s: TickStatus) -> str:
+        """Why navrun must not re-arm: the controller reports a stop navrun did not send; or ''."""
+        reason = s.controller_reason
+        if reason not in _REQUESTED_STOPS or s.controller_armed or (reason is StopReason.ESTOP and self._own_estop):
+            return ""
+        assert reason is not None
+        return f"the controller reports {reason.name}, which navrun did not send: it re-arms only when restarted"
 
     def _fault(self, s: TickStatus) -> str:
         if not s.outputs_finite:
