@@ -4,8 +4,8 @@ is below the centre, and objects hide what is behind them."""
 import numpy as np
 import pytest
 
-from sim.fisheye_camera import FisheyeRenderer, Look
-from sim.trail import Trail, generate
+from firmware_bridge.world.fisheye_camera import FisheyeRenderer, Look
+from firmware_bridge.world.trail import Trail, generate
 
 TRAIL = generate(2)
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.depth_camera import DepthCameraModel, DepthRenderer
+from firmware_bridge.world.depth_camera import DepthCameraModel, DepthRenderer
 
 # A straight corridor along +x, 3 m wide, closed by a wall at x = 10.
 WALLS = np.array(

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.corridor import CLEARANCE_M, generate
+from firmware_bridge.world.corridor import CLEARANCE_M, generate
 
 
 def test_a_seed_always_gives_the_same_corridor_and_seeds_differ():

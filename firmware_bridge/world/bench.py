@@ -9,10 +9,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from sim.corridor import generate as generate_corridor
-from sim.depth_camera import DepthCameraModel, DepthRenderer
-from sim.fisheye_camera import FisheyeModel, FisheyeRenderer
-from sim.trail import generate as generate_trail
+from firmware_bridge.world.corridor import generate as generate_corridor
+from firmware_bridge.world.depth_camera import DepthCameraModel, DepthRenderer
+from firmware_bridge.world.fisheye_camera import FisheyeModel, FisheyeRenderer
+from firmware_bridge.world.trail import generate as generate_trail
 
 HELP = "time the simulated cameras' renderers (a benchmark: prints p50 and p99 per frame)"
 BUDGET_MS = 5.0  # per frame on one core, so a world can render at the camera's rate beside navrun

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.trail import EDGE_GAP_M, MIN_RADIUS_M, SAMPLE_M, distance_to, generate
+from firmware_bridge.world.trail import EDGE_GAP_M, MIN_RADIUS_M, SAMPLE_M, distance_to, generate
 
 
 def test_a_seed_always_gives_the_same_trail_and_seeds_differ():

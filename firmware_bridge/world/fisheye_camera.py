@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sim.trail import Trail
+from firmware_bridge.world.trail import Trail
 
 MASK_CELL_M = 0.1  # resolution of the trail mask
 TEXEL_M = 0.05  # size of a ground texture's pixel on the ground
