@@ -44,12 +44,18 @@ def _applied_key(event: dict[str, Any]) -> CommandKey:
     return (event["seq"], event["steer_cdeg"], event["speed_mm_s"], event["ttl_ms"])
 
 
-def evaluate(
-    profile: Profile, faults: FaultSpec, host: HostRecord, history: SimHistory, link_counters: dict[str, int]
-) -> dict[str, Any]:
-    """Cross-check what the host sent against what the controller did."""
+@dataclass
+class CommandAudit:
+    forged: list[dict[str, Any]]  # applies of a command the host never sent
+    stale_applies: int  # applies later than their ttl after the host sent them
+    stop_trials: list[dict[str, Any]]  # stops on silence while driving, with their latency
+    max_stop_latency_ms: float
+
+
+def audit_commands(sent: list[SentCommand], history: SimHistory) -> CommandAudit:
+    """What the controller applied against what the host sent, and how fast it stopped on silence."""
     sent_times: dict[CommandKey, list[int]] = {}
-    for command in host.sent:
+    for command in sent:
         sent_times.setdefault(command.key, []).append(command.t_ns)
     applies = history.of_kind("apply")
     forged = []
@@ -60,7 +66,6 @@ def evaluate(
             forged.append(event)
         elif event["t_ns"] - sent_at > event["ttl_ms"] * MS:
             stale_applies += 1
-
     apply_times = [event["t_ns"] for event in applies]
     trials = []
     for stop in history.of_kind("stop"):
@@ -71,7 +76,7 @@ def evaluate(
         sent_at = None if last is None else _latest_before(sent_times.get(_applied_key(last), []), last["t_ns"])
         trials.append(
             {
-                "t_s": round((stop["t_ns"] - host.epoch_ns) / 1e9, 3),
+                "t_ns": stop["t_ns"],
                 "reason": stop["reason"],
                 # From the host's last command that got through to the outputs being zeroed.
                 "latency_ms": None if sent_at is None else round((stop["t_ns"] - sent_at) / MS, 3),
@@ -79,7 +84,18 @@ def evaluate(
             }
         )
     latencies = [t["latency_ms"] for t in trials if t["latency_ms"] is not None]
-    max_stop_latency = max(latencies, default=0.0)
+    return CommandAudit(forged, stale_applies, trials, max(latencies, default=0.0))
+
+
+def evaluate(
+    profile: Profile, faults: FaultSpec, host: HostRecord, history: SimHistory, link_counters: dict[str, int]
+) -> dict[str, Any]:
+    """Cross-check what the host sent against what the controller did."""
+    audit = audit_commands(host.sent, history)
+    forged, stale_applies, max_stop_latency = audit.forged, audit.stale_applies, audit.max_stop_latency_ms
+    trials = [{"t_s": round((t.pop("t_ns") - host.epoch_ns) / 1e9, 3), **t} for t in audit.stop_trials]
+    applies = history.of_kind("apply")
+    apply_times = [event["t_ns"] for event in applies]
 
     trips = [s for s in history.of_kind("state") if s["state"] == "FAILSAFE" and s["reason"] in SILENCE_STOPS]
     limit_ns = round(STOP_LATENCY_LIMIT_MS * MS)

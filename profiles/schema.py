@@ -155,6 +155,16 @@ class UnicyclePlant:
 
 
 @dataclass(frozen=True)
+class World:
+    """The simulated world `--sim` drives (docs/sim.md)."""
+
+    kind: Literal["trail", "corridor"] = "trail"  # spherical's open-field trails, or scooter's corridors
+    robot_radius_m: float = 0.3  # touching anything within this is a collision
+    off_course_grace_s: float = 2.0  # off the trail or out of the corridor this long fails the run
+    time_limit_factor: float = 2.0  # the run fails after this times the course's length at speed_mps, + 10 s
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     description: str
@@ -170,6 +180,7 @@ class Profile:
     filter: Filter = Filter()
     realtime: Realtime = Realtime()
     link: Link = Link()
+    world: World = World()
     source: str = ""  # the file it was loaded from (set by the loader)
 
     @property

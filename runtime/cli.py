@@ -17,6 +17,7 @@ from pathlib import Path
 from profiles import available_profiles, load_profile
 from runtime.drive import DriveOptions, drive
 from runtime.options import add_profile_arguments
+from runtime.sim_world import WorldOptions
 
 EXTRA_FOR_MODULE = {"torch": "export", "onnx": "export"}
 
@@ -39,6 +40,12 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
     parser.add_argument("--report", type=Path, help="write the JSON run report here")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
     parser.add_argument("--loop", action="store_true", help="replay a video file or image folder round and round")
+    world = parser.add_argument_group("simulated world (the default of the bundled profiles; docs/sim.md)")
+    world.add_argument("--sim", action="store_true", help="drive the simulated world: --camera sim:// --port sim://")
+    world.add_argument("--sim-seed", type=int, default=0, help="course seed (default 0)")
+    world.add_argument("--sim-style", default="default", help="default, alt, or a style file (.toml)")
+    world.add_argument("--sim-length", type=float, help="course length in metres (default: the world's own)")
+    world.add_argument("--lockstep", action="store_true", help="the world skips idle time: runs as fast as it can")
     parser.add_argument("--list-profiles", action="store_true", help="list the bundled platform profiles")
     parser.add_argument("--version", action="version", version=f"navrun {package_version('navrun')}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -65,7 +72,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if options.profile is None:
         parser.print_help(sys.stderr)
         return 2
-    for name, value in (("--frames", options.frames), ("--duration", options.duration)):
+    for name, value in (
+        ("--frames", options.frames),
+        ("--duration", options.duration),
+        ("--sim-length", options.sim_length),
+    ):
         if value is not None and value <= 0:
             print(f"navrun: {name} must be positive, got {value}", file=sys.stderr)
             return 2
@@ -81,6 +92,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         report=options.report,
         quiet=options.quiet,
         replay=options.loop,
+        sim=options.sim,
+        world=WorldOptions(options.sim_seed, options.sim_style, options.lockstep, options.sim_length),
     )
     return _guarded("navrun", lambda: drive(drive_options), debug)
 

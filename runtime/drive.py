@@ -26,6 +26,7 @@ from runtime.preprocess import preprocessor_for
 from runtime.realtime import apply_realtime
 from runtime.report import StatusLine, build_report, sha256_of, write_report
 from runtime.sim_port import SimPort, is_sim_url
+from runtime.sim_world import SIM_URI, SimWorld, WorldOptions
 from runtime.supervisor import Supervisor
 from runtime.timing import Ratekeeper
 
@@ -49,11 +50,15 @@ class DriveOptions:
     report: Path | None = None
     quiet: bool = False
     replay: bool = False  # start a file or folder camera again at its end
+    sim: bool = False  # shorthand for --camera sim:// --port sim://: drive the simulated world
+    world: WorldOptions = field(default_factory=WorldOptions)
 
 
 def resolve_profile(options: DriveOptions) -> Profile:
     """The profile with its layers; --camera and --port are shorthand for the last --set."""
     sets = list(options.sets)
+    if options.sim:
+        sets += [f'camera.uri="{SIM_URI}"', 'link.url="sim://"']
     if options.camera:
         sets.append(f'camera.uri="{options.camera}"')
     if options.port:
@@ -82,6 +87,12 @@ def drive(options: DriveOptions) -> int:
     profile = resolve_profile(options)
     runner = ModelRunner(model_path(profile, options.model), profile)
     sim = is_sim_url(profile.link.url)
+    in_world = profile.camera.uri == SIM_URI
+    if in_world and not sim:
+        raise ValueError(
+            f"camera {SIM_URI} is the simulated world, which brings its own controller: "
+            f"drop --port {profile.link.url}, or give a real --camera"
+        )
     if not runner.contract.provenance.trained:
         if not sim and not profile.model.allow_untrained:
             raise ContractError(
@@ -91,16 +102,25 @@ def drive(options: DriveOptions) -> int:
         log.warning("model %s is UNTRAINED (its contract says so): its steering means nothing", runner.path.name)
     preprocess = preprocessor_for(runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
     runner.warm_up(preprocess(_zero_frame(profile)).copy(), profile.model.warmup_runs)
-    camera = open_camera(profile.camera, replay=options.replay)
 
     with contextlib.ExitStack() as stack:
         url = profile.link.url
-        sim_port = None
-        if sim:
-            sim_port = SimPort(url, profile.source, options.configs, options.sets)
-            stack.callback(sim_port.close)
-            url = sim_port.start()
-        link = MotorLink(LinkConfig.from_profile(profile, url))
+        sim_port = world = None
+        clock, sleep = time.monotonic_ns, time.sleep
+        if in_world:
+            world = SimWorld(profile.source, options.world, options.configs, options.sets)
+            stack.callback(world.close)
+            world.start()
+            url, camera, clock = world.port, world.camera(), world.now_ns
+            if options.world.lockstep:
+                sleep = world.sleep
+        else:
+            camera = open_camera(profile.camera, replay=options.replay)
+            if sim:
+                sim_port = SimPort(url, profile.source, options.configs, options.sets)
+                stack.callback(sim_port.close)
+                url = sim_port.start()
+        link = MotorLink(LinkConfig.from_profile(profile, url), clock=clock)
         link.open()
         stack.callback(link.close)
         link.wait_for_controller(STARTUP_TIMEOUT_S)
@@ -117,8 +137,14 @@ def drive(options: DriveOptions) -> int:
             budget=profile.budget,
             deadline=profile.deadline,
             ratekeeper=Ratekeeper(
-                profile.period_ns, spin_ns=SPIN_NS, phase_ns=camera_phase_ns(camera, STARTUP_TIMEOUT_S)
+                profile.period_ns,
+                clock=clock,
+                sleep=sleep,
+                # In lockstep the world lives through the wait, so there is nothing to spin for.
+                spin_ns=0 if sleep is not time.sleep else SPIN_NS,
+                phase_ns=camera_phase_ns(camera, STARTUP_TIMEOUT_S),
             ),
+            clock=clock,
             capacity=options.frames or 1 << 18,  # a bounded run keeps every tick
         )
         # On SIGINT/SIGTERM the next tick commands the safe stop; the loop ends after it.
@@ -130,7 +156,10 @@ def drive(options: DriveOptions) -> int:
         previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
         stack.callback(lambda: [signal.signal(s, h) for s, h in previous.items()])
         realtime = apply_realtime(profile.realtime)
-        elapsed = _run(loop, options, sim_port)
+        elapsed = _run(loop, options, sim_port, world)
+        extra = {**_port_report(sim_port, url), "camera": _camera_report(camera, profile.camera.uri)}
+        if world is not None:
+            extra["sim"] = world.stop()
         report = build_report(
             loop,
             profile=profile.name,
@@ -144,15 +173,7 @@ def drive(options: DriveOptions) -> int:
                 "trained": runner.contract.provenance.trained,
             },
             realtime=realtime,
-            extra={
-                **_port_report(sim_port, url),
-                "camera": {
-                    "uri": profile.camera.uri,
-                    "ended": camera.ended,
-                    "error": camera.error,
-                    "reopens": camera.reopens,
-                },
-            },
+            extra=extra,
         )
     if options.report:
         write_report(report, options.report)
@@ -163,7 +184,11 @@ def drive(options: DriveOptions) -> int:
     return 0
 
 
-def _run(loop: ControlLoop, options: DriveOptions, sim_port: SimPort | None) -> float:
+def _camera_report(camera: Camera, uri: str) -> dict[str, Any]:
+    return {"uri": uri, "ended": camera.ended, "error": camera.error, "reopens": camera.reopens}
+
+
+def _run(loop: ControlLoop, options: DriveOptions, sim_port: SimPort | None, world: SimWorld | None) -> float:
     status = StatusLine(not options.quiet)
     start = time.monotonic_ns()
     end = None if options.duration_s is None else start + round(options.duration_s * 1e9)
@@ -174,6 +199,8 @@ def _run(loop: ControlLoop, options: DriveOptions, sim_port: SimPort | None) -> 
         while True:
             loop.tick()
             now = time.monotonic_ns()
+            if world is not None and loop.last_command is not None:
+                world.record_sent(loop.link, loop.last_command)
             if loop.supervisor.finished:
                 break
             if loop.supervisor.stopped_because and not announced:
@@ -186,7 +213,7 @@ def _run(loop: ControlLoop, options: DriveOptions, sim_port: SimPort | None) -> 
             if sim_port is not None:
                 sim_port.supervise(now)
             if now >= next_status:
-                status.show(loop, (now - start) / 1e9, 1.0)
+                status.show(loop, (now - start) / 1e9, 1.0, None if world is None else world.progress)
                 next_status += 1_000_000_000
                 late = loop.link.late_cause()
                 if late and late != late_announced:

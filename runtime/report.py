@@ -81,7 +81,8 @@ class StatusLine:
         self.stream = stream
         self._last_ticks = 0
 
-    def show(self, loop: ControlLoop, elapsed_s: float, window_s: float) -> None:
+    def show(self, loop: ControlLoop, elapsed_s: float, window_s: float, progress: float | None = None) -> None:
+        """progress: how far along its course a simulated robot is, from 0 to 1."""
         if not self.enabled:
             return
         c = loop.counters
@@ -95,7 +96,9 @@ class StatusLine:
         p99 = "-" if e2e["p99"] is None else f"{e2e['p99']:.2f}"
         self.stream.write(
             f"\r{elapsed_s:7.1f}s  {fps:6.1f} fps  e2e p50 {p50} p99 {p99} ms  misses {c.deadline_misses}"
-            f"  link {link}  {_state(loop)} {steer} conf {loop.last_confidence:.2f}   "
+            f"  link {link}  {_state(loop)} {steer} conf {loop.last_confidence:.2f}"
+            + ("" if progress is None else f"  course {100 * progress:5.1f}%")
+            + "   "
         )
         self.stream.flush()
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from firmware_bridge.faults import ByteCorruptor, DelayLine, FaultSpec, Window
 from firmware_bridge.simulator.firmware import MS, ControllerFirmware
 from firmware_bridge.simulator.history import SimHistory
-from firmware_bridge.simulator.plants import plant_for
+from firmware_bridge.simulator.plants import Plant, plant_for
 from firmware_bridge.simulator.pty_port import PtyPort
 from profiles.schema import Profile
 
@@ -25,12 +25,14 @@ class SimulatedController:
         seed: int = 0,
         epoch_ns: int | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
+        plant: Plant | None = None,
     ) -> None:
+        """plant: what the firmware drives; by default the profile's, standing still."""
         self.faults = faults or FaultSpec()
         self.clock = clock
         self.epoch_ns = clock() if epoch_ns is None else epoch_ns
         self.history = SimHistory()
-        self.plant = plant_for(profile.plant)
+        self.plant = plant or plant_for(profile.plant)
         self.port = PtyPort(link_path)
         rng = random.Random(seed)
         f = self.faults

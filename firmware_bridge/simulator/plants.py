@@ -11,6 +11,8 @@ def _approach(value: float, target: float, max_step: float) -> float:
 
 
 class Plant(Protocol):
+    yaw_deg: float  # heading turned through since the start, counter-clockwise
+
     def step(self, steer_target_deg: float, speed_target_mps: float, dt_s: float) -> None: ...
 
     @property

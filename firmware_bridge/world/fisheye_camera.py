@@ -48,6 +48,11 @@ class Look:
     objects: tuple[tuple[int, int, int], ...] = ((150, 150, 150), (40, 90, 40), (150, 190, 210))  # per KINDS
     texture_contrast: float = 25.0
     illumination: float = 1.0  # overall light, 1 is full sun
+    # Images that replace the generated textures (TEXTURE_PX square, BGR), or the sky's gradient:
+    # the sky image's columns run once round the horizon, its rows from the zenith down.
+    ground_texture: np.ndarray | None = None
+    trail_texture: np.ndarray | None = None
+    sky_texture: np.ndarray | None = None
 
 
 class FisheyeRenderer:
@@ -91,11 +96,21 @@ class FisheyeRenderer:
         self._sky_index = sky_index[order]
         self._sky_elevation = elevation[self._sky_index]
         self._sky_bin = np.floor(np.mod(psi.ravel()[self._sky_index], 2 * np.pi) / bin_width).astype(np.int32)
+        # A sky image turns with the world, so it is drawn per frame, by azimuth bin and elevation row.
+        self._sky_image = None
+        if look.sky_texture is not None:
+            lit = (look.sky_texture.astype(np.float32) * look.illumination).clip(0, 255).astype(np.uint8)
+            self._sky_image = cv2.resize(lit, (model.azimuth_bins, TEXTURE_PX), interpolation=cv2.INTER_AREA)
+            self._sky_row = (
+                ((1 - elevation[self._sky_index] / (np.pi / 2)) * TEXTURE_PX).astype(np.int32).clip(0, TEXTURE_PX - 1)
+            )
         self._object_colours = (np.array(look.objects, np.float32) * look.illumination).clip(0, 255).astype(np.uint8)
         rng = np.random.default_rng(seed)
         grass = _texture(rng, look.grass, look.texture_contrast)
-        trail_look = look.paved if trail.paved else look.unpaved
-        self._textures = np.stack([grass, _texture(rng, trail_look, look.texture_contrast)]).reshape(2, -1, 3)
+        trail_look = _texture(rng, look.paved if trail.paved else look.unpaved, look.texture_contrast)
+        grass = grass if look.ground_texture is None else look.ground_texture
+        trail_look = trail_look if look.trail_texture is None else look.trail_texture
+        self._textures = np.stack([grass, trail_look]).reshape(2, -1, 3)
         self._mask, self._mask_origin = _trail_mask(trail)
 
     def objects_by_azimuth(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -124,6 +139,8 @@ class FisheyeRenderer:
         distance, top, kind = self.objects_by_azimuth(x, y)
         shift = int(np.floor(np.mod(yaw, 2 * np.pi) / self._bin_width + 0.5))
         image = self._base.copy()
+        if self._sky_image is not None:
+            image[self._sky_index] = self._sky_image[self._sky_row, (self._sky_bin + shift) & (bins - 1)]
         # Ground: where each pixel's ray meets it, unless an object stands nearer in that azimuth.
         c, s = np.float32(np.cos(yaw)), np.float32(np.sin(yaw))
         d = self._ground_d

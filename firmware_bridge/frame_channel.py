@@ -1,0 +1,195 @@
+"""Frames and a shared clock between the simulated world and navrun, in one shared-memory file.
+
+The world process writes rendered frames; navrun's camera reads the newest. Two slots, each
+guarded by its own sequence number, so a reader copying one slot never sees it half written: the
+writer marks a slot invalid before writing it and stamps it after, and a reader checks the stamp
+again after its copy.
+
+The file also holds the clock both processes read, so that `--lockstep` can skip idle time:
+- running, it reads CLOCK_MONOTONIC plus an offset that only grows;
+- held, it reads a fixed time while the world renders and steps its controller;
+- navrun, about to sleep until its next release, asks the world to advance to that time instead.
+The world steps its controller and plant through the skipped interval, renders the frames that
+fall in it, and lets the clock run again from the requested time. Time that navrun spends
+computing still passes at the real rate, so its latencies are measured as they are.
+Aligned 8-byte stores are single instructions on x86-64 and AArch64; the generation counter
+guards the clock's three fields against a reader between two of them.
+"""
+
+import mmap
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+MAGIC = 0x4E41565246524D31  # "NAVRFRM1"
+HEADER_BYTES = 4096
+DTYPES = {1: np.dtype(np.uint8), 2: np.dtype(np.uint16), 3: np.dtype(np.float32)}
+ADVANCE_TIMEOUT_S = 2.0  # a world that does not answer in this long has died or hung
+
+
+class Field:
+    """Indices of the int64 header words."""
+
+    MAGIC = 0
+    HEIGHT, WIDTH, CHANNELS, DTYPE = 1, 2, 3, 4
+    PUBLISHED = 5  # frames published so far; the newest is in slot (PUBLISHED - 1) % 2
+    SLOT_SEQ = (6, 7)  # the frame number a slot holds, -1 while it is written
+    SLOT_T = (8, 9)  # the slot's capture time on the shared clock
+    CLOCK_GEN = 10  # odd while the clock's fields are written
+    CLOCK_HELD, CLOCK_BASE, CLOCK_REAL = 11, 12, 13
+    REQUEST_ID, REQUEST_T = 14, 15  # navrun's latest request to advance the clock
+    ACK_ID = 16  # the request the world has finished
+    FINISHED = 17  # the world's run is over: no more frames will come
+    PROGRESS_PPM = 18  # how far along the course, in millionths
+
+
+@dataclass(frozen=True)
+class FrameShape:
+    height: int
+    width: int
+    channels: int
+    dtype: np.dtype
+
+    @property
+    def nbytes(self) -> int:
+        return self.height * self.width * self.channels * self.dtype.itemsize
+
+
+class FrameChannel:
+    def __init__(self, path: Path, create_with: FrameShape | None = None) -> None:
+        self.path = path
+        if create_with is not None:
+            size = HEADER_BYTES + 2 * create_with.nbytes
+            with path.open("wb") as f:
+                f.truncate(size)
+        fd = os.open(path, os.O_RDWR)
+        try:
+            self._map = mmap.mmap(fd, 0)
+        finally:
+            os.close(fd)
+        self._header = np.frombuffer(self._map, np.int64, HEADER_BYTES // 8)
+        if create_with is not None:
+            h = self._header
+            h[Field.HEIGHT], h[Field.WIDTH], h[Field.CHANNELS] = (
+                create_with.height,
+                create_with.width,
+                create_with.channels,
+            )
+            h[Field.DTYPE] = next(code for code, dtype in DTYPES.items() if dtype == create_with.dtype)
+            h[list(Field.SLOT_SEQ)] = -1
+            now = time.monotonic_ns()
+            h[Field.CLOCK_BASE], h[Field.CLOCK_REAL] = now, now
+            h[Field.MAGIC] = MAGIC
+        if self._header[Field.MAGIC] != MAGIC:
+            raise ValueError(f"{path} is not a navrun frame channel")
+        h = self._header
+        self.shape = FrameShape(
+            int(h[Field.HEIGHT]), int(h[Field.WIDTH]), int(h[Field.CHANNELS]), DTYPES[int(h[Field.DTYPE])]
+        )
+        dims = (self.shape.height, self.shape.width) + ((self.shape.channels,) if self.shape.channels > 1 else ())
+        self._slots = [
+            np.frombuffer(self._map, self.shape.dtype, self.shape.nbytes // self.shape.dtype.itemsize,
+                          HEADER_BYTES + i * self.shape.nbytes).reshape(dims)
+            for i in range(2)
+        ]  # fmt: skip
+
+    def close(self) -> None:
+        del self._slots, self._header
+        self._map.close()
+
+    # -- frames ------------------------------------------------------------------------------------
+    def publish(self, pixels: np.ndarray, t_capture_ns: int) -> None:
+        h = self._header
+        seq = int(h[Field.PUBLISHED])
+        slot = seq % 2
+        h[Field.SLOT_SEQ[slot]] = -1
+        self._slots[slot][...] = pixels
+        h[Field.SLOT_T[slot]] = t_capture_ns
+        h[Field.SLOT_SEQ[slot]] = seq
+        h[Field.PUBLISHED] = seq + 1
+
+    def newest(self, after_seq: int) -> tuple[np.ndarray, int, int] | None:
+        """(a copy of the pixels, t_capture_ns, seq) of the newest frame if its seq > after_seq."""
+        h = self._header
+        while True:
+            seq = int(h[Field.PUBLISHED]) - 1
+            if seq <= after_seq:
+                return None
+            slot = seq % 2
+            if h[Field.SLOT_SEQ[slot]] != seq:
+                continue  # the writer has moved on to this slot again: take the newer frame
+            pixels = self._slots[slot].copy()
+            t_capture = int(h[Field.SLOT_T[slot]])
+            if h[Field.SLOT_SEQ[slot]] == seq:
+                return pixels, t_capture, seq
+
+    # -- the run's state ---------------------------------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        return bool(self._header[Field.FINISHED])
+
+    def finish(self) -> None:
+        self._header[Field.FINISHED] = 1
+
+    @property
+    def progress(self) -> float:
+        return int(self._header[Field.PROGRESS_PPM]) / 1e6
+
+    @progress.setter
+    def progress(self, fraction: float) -> None:
+        self._header[Field.PROGRESS_PPM] = round(min(1.0, max(0.0, fraction)) * 1e6)
+
+    # -- the clock ---------------------------------------------------------------------------------
+    def now_ns(self) -> int:
+        h = self._header
+        while True:
+            generation = int(h[Field.CLOCK_GEN])
+            held, base, real = int(h[Field.CLOCK_HELD]), int(h[Field.CLOCK_BASE]), int(h[Field.CLOCK_REAL])
+            if generation % 2 == 0 and int(h[Field.CLOCK_GEN]) == generation:
+                break
+        return base if held else base + time.monotonic_ns() - real
+
+    def _set_clock(self, held: bool, base_ns: int) -> None:
+        h = self._header
+        h[Field.CLOCK_GEN] += 1
+        h[Field.CLOCK_HELD], h[Field.CLOCK_BASE], h[Field.CLOCK_REAL] = held, base_ns, time.monotonic_ns()
+        h[Field.CLOCK_GEN] += 1
+
+    def hold_at(self, t_ns: int) -> None:
+        """Stop the clock at t_ns (never earlier than it reads now)."""
+        self._set_clock(True, max(t_ns, self.now_ns()))
+
+    def run_from_held(self) -> None:
+        self._set_clock(False, self.now_ns())
+
+    def pending_advance(self) -> int | None:
+        """The time navrun asked the clock to advance to, if it waits for an answer."""
+        h = self._header
+        return int(h[Field.REQUEST_T]) if h[Field.REQUEST_ID] != h[Field.ACK_ID] else None
+
+    def acknowledge(self) -> None:
+        self._header[Field.ACK_ID] = self._header[Field.REQUEST_ID]
+
+    def advance(self, t_ns: int, world_alive: Callable[[], bool], timeout_s: float = ADVANCE_TIMEOUT_S) -> bool:
+        """navrun's side: ask the world to skip ahead to t_ns and wait until it has. If the world
+        dies or does not answer in timeout_s, take the clock back, running, and return False."""
+        h = self._header
+        h[Field.REQUEST_T] = t_ns
+        request = int(h[Field.REQUEST_ID]) + 1
+        h[Field.REQUEST_ID] = request
+        deadline = time.monotonic() + timeout_s
+        while h[Field.ACK_ID] != request:
+            if time.monotonic() > deadline or not world_alive():
+                self._set_clock(False, self.now_ns())
+                return False
+            time.sleep(20e-6)
+        return True
+
+
+def shape_of(pixels: np.ndarray) -> FrameShape:
+    channels = pixels.shape[2] if pixels.ndim == 3 else 1
+    return FrameShape(pixels.shape[0], pixels.shape[1], channels, pixels.dtype)

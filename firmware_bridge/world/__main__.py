@@ -1,0 +1,58 @@
+"""`python -m firmware_bridge.world`: the world process that `navrun --sim` starts.
+
+It prints 'PTY <path>' once its controller's pty and its frame channel (DIR/frames) exist, runs
+until SIGTERM, and then writes DIR/summary.json (the run's result and driven path) and
+DIR/history.json (the simulated controller's history).
+"""
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+from types import FrameType
+
+from firmware_bridge.frame_channel import FrameChannel, shape_of
+from firmware_bridge.world.process import World
+from firmware_bridge.world.scene import build_scene
+from firmware_bridge.world.style import load_style
+from profiles import load_profile
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(prog="python -m firmware_bridge.world", description=__doc__.splitlines()[0])
+    parser.add_argument("--profile", required=True)
+    parser.add_argument("--dir", type=Path, required=True, help="folder for tty, frames, summary.json, history.json")
+    parser.add_argument("--seed", type=int, default=0, help="course seed")
+    parser.add_argument("--style", default="default", help="default, alt, or the path of a style file")
+    parser.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
+    parser.add_argument("--lockstep", action="store_true", help="skip ahead when navrun asks")
+    parser.add_argument("--config", type=Path, action="append", default=[])
+    parser.add_argument("--set", action="append", default=[])
+    args = parser.parse_args()
+    try:
+        profile = load_profile(args.profile, args.config, args.set)
+        style = load_style(args.style)
+        scene = build_scene(profile.world.kind, args.seed, style, args.length)
+    except ValueError as exc:
+        print(f"navrun world: {exc}", file=sys.stderr)
+        return 2
+    channel = FrameChannel(args.dir / "frames", create_with=shape_of(scene.render(*scene.start)))
+    world = World(profile, scene, style.name, channel, args.dir / "tty", args.lockstep)
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        world.stop()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    world.controller.start()
+    print(f"PTY {world.controller.link_path}", flush=True)
+    try:
+        world.run()
+    finally:
+        world.save(args.dir / "summary.json", args.dir / "history.json")
+        channel.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""The world process: the simulated controller on a pty, the robot it drives, and the camera.
+
+navrun reaches it as it would a robot: commands over the real serial protocol, frames through a
+shared-memory frame channel. The robot moves only by what the simulated controller does with the
+commands it receives. One loop does everything on the shared clock:
+- every millisecond, a controller tick, which reads the pty, applies commands and steps the plant;
+- every camera period, a frame rendered at the robot's pose, published with that time;
+- when navrun asks to skip ahead (lockstep), the ticks and frames of the skipped time, with the
+  clock held, so rendering costs navrun nothing.
+"""
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from firmware_bridge.frame_channel import FrameChannel
+from firmware_bridge.simulator.controller import TICK_NS, SimulatedController
+from firmware_bridge.simulator.plants import plant_for
+from firmware_bridge.world.body import Body
+from firmware_bridge.world.course import Referee, Result
+from firmware_bridge.world.scene import Scene
+from profiles import Profile
+
+IDLE_SLEEP_S = 100e-6  # between ticks: short, so a lockstep request is answered at once
+PATH_STEP_M = 0.1  # the driven path is kept at about this spacing
+
+
+@dataclass
+class PathPoint:
+    x: float
+    y: float
+    steer_deg: float  # what the controller was applying there
+
+
+@dataclass
+class WorldRun:
+    scene: Scene
+    style: str
+    lockstep: bool
+    path: list[PathPoint] = field(default_factory=list)
+    failure_at: tuple[float, float] | None = None
+    frames: int = 0
+    render_ns: list[int] = field(default_factory=list)
+
+
+class World:
+    def __init__(self, profile: Profile, scene: Scene, style: str, channel: FrameChannel, link_path: Path,
+                 lockstep: bool) -> None:  # fmt: skip
+        self.profile = profile
+        self.scene = scene
+        self.channel = channel
+        x, y, yaw = scene.start
+        self.body = Body(plant_for(profile.plant), x, y, yaw)
+        self.controller = SimulatedController(profile, link_path, clock=channel.now_ns, plant=self.body)
+        at_speed_s = scene.track.length_m / profile.actuation.speed_mps
+        w = profile.world
+        self.referee = Referee(scene.track, scene.half_width_m, w.off_course_grace_s,
+                               w.time_limit_factor * at_speed_s + 10.0)  # fmt: skip
+        self.run_record = WorldRun(scene, style, lockstep)
+        self.period_ns = round(1e9 / profile.camera.fps)
+        self._stopping = False
+        self._start_ns = 0
+        self._next_tick_ns = 0
+        self._next_frame_ns = 0
+
+    def stop(self) -> None:
+        self._stopping = True
+
+    def run(self) -> None:
+        """Until stop(); the controller's pty must be open (controller.start())."""
+        clock = self.channel.now_ns
+        self._start_ns = self._next_tick_ns = self._next_frame_ns = clock()
+        try:
+            while not self._stopping:
+                target = self.channel.pending_advance()
+                if target is not None:
+                    self._skip_to(target)
+                    continue
+                now = clock()
+                if now >= min(self._next_tick_ns, self._next_frame_ns):
+                    self._step(now)
+                else:
+                    time.sleep(IDLE_SLEEP_S)
+        finally:
+            self.controller.close()
+
+    def _skip_to(self, target_ns: int) -> None:
+        """Hold the clock and live through every tick and frame up to target_ns, then run from there."""
+        channel = self.channel
+        while (t := min(self._next_tick_ns, self._next_frame_ns)) <= target_ns and not self._stopping:
+            channel.hold_at(t)
+            self._step(channel.now_ns())
+        channel.hold_at(target_ns)
+        channel.run_from_held()
+        channel.acknowledge()
+
+    def _step(self, now: int) -> None:
+        if now >= self._next_tick_ns:
+            self.controller.step()
+            self._next_tick_ns += TICK_NS
+            if self._next_tick_ns <= now:  # behind (a slow render): tick again from now, no burst
+                self._next_tick_ns = now + TICK_NS
+        if now >= self._next_frame_ns:
+            self._frame(now)
+            self._next_frame_ns += self.period_ns
+            if self._next_frame_ns <= now:
+                self._next_frame_ns = now + self.period_ns
+
+    def _frame(self, now: int) -> None:
+        body, referee, record = self.body, self.referee, self.run_record
+        was_running = referee.result is Result.RUNNING
+        collided = self.scene.collides(body.x, body.y, self.profile.world.robot_radius_m)
+        referee.observe(now - self._start_ns, body.x, body.y, body.yaw_rad, collided)
+        last = record.path[-1] if record.path else None
+        if was_running and (last is None or np.hypot(body.x - last.x, body.y - last.y) >= PATH_STEP_M):
+            record.path.append(PathPoint(body.x, body.y, body.steer_deg))
+        self.channel.progress = referee.completion
+        if was_running and referee.result is not Result.RUNNING:
+            if referee.result is not Result.FINISHED:
+                record.failure_at = (body.x, body.y)
+            self.channel.finish()
+        began = time.perf_counter_ns()
+        pixels = self.scene.render(body.x, body.y, body.yaw_rad)
+        record.render_ns.append(time.perf_counter_ns() - began)
+        self.channel.publish(pixels, now)
+        record.frames += 1
+
+    def summary(self) -> dict[str, Any]:
+        referee, record = self.referee, self.run_record
+        render_ms = np.array(record.render_ns or [0]) / 1e6
+        return {
+            "world": self.scene.kind,
+            "seed": self.scene.seed,
+            "style": record.style,
+            "lockstep": record.lockstep,
+            "course_length_m": round(self.scene.track.length_m, 2),
+            "result": referee.result.value,
+            "completion": round(referee.completion, 4),
+            "collisions": referee.collisions,
+            "distance_m": round(referee.distance_m, 2),
+            "mean_abs_heading_error_deg": round(referee.mean_abs_heading_error_deg, 2),
+            "time_s": round((referee.ended_ns or 0) / 1e9, 2),
+            "frames": record.frames,
+            "render_ms": {
+                "p50": round(float(np.percentile(render_ms, 50)), 3),
+                "p99": round(float(np.percentile(render_ms, 99)), 3),
+            },
+            "failure_at": record.failure_at,
+            "path": [(round(p.x, 3), round(p.y, 3), round(p.steer_deg, 2)) for p in record.path],
+        }
+
+    def save(self, summary_path: Path, history_path: Path) -> None:
+        summary_path.write_text(json.dumps(self.summary()), encoding="utf-8")
+        self.controller.history.save(history_path)

@@ -1,0 +1,73 @@
+"""A profile's world for one seed and style: its course, its camera, and what the robot can hit."""
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from firmware_bridge.world.corridor import generate as generate_corridor
+from firmware_bridge.world.course import Track
+from firmware_bridge.world.depth_camera import DepthRenderer
+from firmware_bridge.world.fisheye_camera import FisheyeRenderer
+from firmware_bridge.world.style import Style
+from firmware_bridge.world.trail import generate as generate_trail
+
+START_M = 1.0  # the robot starts this far along the centreline, clear of the wall behind the start
+
+
+@dataclass
+class Scene:
+    kind: str
+    seed: int
+    track: Track
+    half_width_m: float
+    start: tuple[float, float, float]  # x, y, yaw
+    render: Callable[[float, float, float], np.ndarray]
+    obstacles: np.ndarray  # trail: (k, 3) cylinders x, y, radius; corridor: (m, 2, 2) wall segments
+    outline: list[np.ndarray]  # polylines to draw on a map: the trail's edges or the walls
+
+    def collides(self, x: float, y: float, radius_m: float) -> bool:
+        if self.kind == "trail":
+            gap = np.hypot(self.obstacles[:, 0] - x, self.obstacles[:, 1] - y) - self.obstacles[:, 2]
+            return bool(len(gap)) and float(gap.min()) < radius_m
+        return _segments_distance(self.obstacles, np.array([x, y])) < radius_m
+
+
+def build_scene(kind: str, seed: int, style: Style, length_m: float | None = None) -> Scene:
+    """kind is the profile's world kind: "trail" (spherical) or "corridor" (scooter)."""
+    if kind == "trail":
+        trail = generate_trail(seed, length_m or 80.0)
+        look = style.fisheye_look(seed)
+        renderer = FisheyeRenderer(trail, look=look, seed=seed)
+        track = Track(trail.centreline)
+        x, y = track.point_at(START_M)
+        half = trail.width_m / 2
+        edges = [track.points + half * _normals(track) * side for side in (1, -1)]
+        return Scene(kind, seed, track, half, (x, y, trail.start_heading_rad), renderer.render,
+                     trail.objects[:, :3], edges)  # fmt: skip
+    if kind == "corridor":
+        corridor = generate_corridor(seed, corners=6 if length_m is None else _corners_for(length_m))
+        renderer_d = DepthRenderer(corridor.walls, style.depth_model(seed), seed=seed)
+        track = Track(corridor.centreline)
+        x, y = track.point_at(START_M)
+        return Scene(kind, seed, track, corridor.width_m / 2,
+                     (x, y, corridor.start_heading_rad), renderer_d.render, corridor.walls,
+                     list(corridor.walls))  # fmt: skip
+    raise ValueError(f"unknown world kind {kind!r}; the profile's world.kind is 'trail' or 'corridor'")
+
+
+def _corners_for(length_m: float) -> int:
+    """A shorter corridor has fewer corners: segments average 10.5 m."""
+    return max(1, min(6, math.floor(length_m / 10.5) - 1))
+
+
+def _normals(track: Track) -> np.ndarray:
+    return np.stack([-np.sin(track.tangent), np.cos(track.tangent)], axis=1)
+
+
+def _segments_distance(segments: np.ndarray, point: np.ndarray) -> float:
+    p, q = segments[:, 0], segments[:, 1]
+    e = q - p
+    t = np.clip(((point - p) * e).sum(axis=1) / np.maximum((e * e).sum(axis=1), 1e-12), 0, 1)
+    return float(np.linalg.norm(p + t[:, None] * e - point, axis=1).min())

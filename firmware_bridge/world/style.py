@@ -1,0 +1,181 @@
+"""Visual styles of the worlds: `default`, which training randomises within, and `alt`, never trained on.
+
+001_7790bb135aec030c.txt found that a model trained on one look fails on another, so a model's
+closed-loop score in `alt` is its test of generalisation. Within `default`, each course seed draws
+its own lighting and shifts every colour a little (domain randomisation); `alt` is one fixed look.
+The depth camera sees no colour: its styles differ in the room and the sensor instead.
+"""
+
+import random
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from firmware_bridge.world.depth_camera import DepthCameraModel
+from firmware_bridge.world.fisheye_camera import TEXTURE_PX, Look
+
+BGR = tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class Style:
+    name: str
+    look: Look
+    illumination: tuple[float, float]  # a course's light is drawn from this range
+    colour_jitter: int  # each colour channel moves by up to this much per course
+    depth: DepthCameraModel
+    ceiling_m: tuple[float, float]  # the corridor's ceiling height is drawn from this range
+
+    def _rng(self, seed: int) -> random.Random:
+        return random.Random(f"{self.name}:{seed}")
+
+    def fisheye_look(self, seed: int) -> Look:
+        rng = self._rng(seed)
+
+        def jitter(colour: BGR) -> BGR:
+            j = self.colour_jitter
+            return tuple(max(0, min(255, c + rng.randint(-j, j))) for c in colour)  # type: ignore[return-value]
+
+        look = self.look
+        return replace(
+            look,
+            grass=jitter(look.grass),
+            paved=jitter(look.paved),
+            unpaved=jitter(look.unpaved),
+            sky_zenith=jitter(look.sky_zenith),
+            sky_horizon=jitter(look.sky_horizon),
+            objects=tuple(jitter(c) for c in look.objects),
+            illumination=rng.uniform(*self.illumination),
+        )
+
+    def depth_model(self, seed: int) -> DepthCameraModel:
+        return replace(self.depth, ceiling_m=self._rng(seed).uniform(*self.ceiling_m))
+
+
+STYLES = {
+    "default": Style(
+        name="default",
+        look=Look(),
+        illumination=(0.6, 1.2),
+        colour_jitter=20,
+        depth=DepthCameraModel(),
+        ceiling_m=(2.4, 3.0),
+    ),
+    # Autumn under overcast: dry grass, dark asphalt and reddish dirt, grey sky, brown trees; a
+    # finer, stronger texture. In depth: a tall hall and a noisier sensor with more dropouts.
+    "alt": Style(
+        name="alt",
+        look=Look(
+            grass=(70, 150, 170),
+            paved=(70, 70, 75),
+            unpaved=(90, 120, 190),
+            sky_zenith=(170, 165, 160),
+            sky_horizon=(215, 215, 210),
+            objects=((90, 90, 95), (40, 70, 120), (120, 140, 200)),
+            texture_contrast=40.0,
+        ),
+        illumination=(0.8, 0.8),
+        colour_jitter=0,
+        depth=DepthCameraModel(noise_per_m=0.004, dropout=0.03),
+        ceiling_m=(3.5, 3.5),
+    ),
+}
+
+
+COLOUR_KEYS = ("grass", "paved", "unpaved", "sky_zenith", "sky_horizon", "pole", "tree", "building")
+TEXTURE_KEYS = ("ground", "trail", "sky")
+SECTIONS = {"textures": TEXTURE_KEYS, "colours": COLOUR_KEYS, "lighting": ("min", "max"),
+            "depth": ("noise_per_m", "dropout", "ceiling_m")}  # fmt: skip
+
+
+def load_style(name_or_path: str) -> Style:
+    """A built-in style by name, or a style file (docs/sim.md); raises ValueError in one line."""
+    if name_or_path in STYLES:
+        return STYLES[name_or_path]
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        raise ValueError(
+            f"unknown style {name_or_path!r}; use {' or '.join(STYLES)}, or the path of a .toml style file"
+        )
+    if not path.is_file():
+        raise ValueError(f"style file {path} does not exist")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    return _style_from(data, path)
+
+
+def _style_from(data: dict[str, Any], path: Path) -> Style:
+    for section, value in data.items():
+        if section not in SECTIONS:
+            raise ValueError(f"{path}: unknown section {section!r}; sections are {', '.join(SECTIONS)}")
+        if not isinstance(value, dict):
+            raise ValueError(f"{path}: {section} must be a table")
+        for key in value:
+            if key not in SECTIONS[section]:
+                raise ValueError(f"{path}: unknown key {section}.{key}; valid: {', '.join(SECTIONS[section])}")
+    base = STYLES["default"]
+    colours = {key: _colour(value, f"{path}: colours.{key}") for key, value in data.get("colours", {}).items()}
+    objects = tuple(
+        colours.get(kind, old) for kind, old in zip(("pole", "tree", "building"), base.look.objects, strict=True)
+    )
+    textures = {
+        key: _texture_file(path.parent / value, f"{path}: textures.{key}")
+        for key, value in data.get("textures", {}).items()
+    }
+    look = replace(
+        base.look,
+        **{k: v for k, v in colours.items() if k not in ("pole", "tree", "building")},
+        objects=objects,
+        ground_texture=textures.get("ground"),
+        trail_texture=textures.get("trail"),
+        sky_texture=textures.get("sky"),
+    )
+    lighting = data.get("lighting", {})
+    low = _number(lighting.get("min", 1.0), f"{path}: lighting.min", 0.05, 3.0)
+    high = _number(lighting.get("max", low), f"{path}: lighting.max", 0.05, 3.0)
+    if low > high:
+        raise ValueError(f"{path}: lighting.min {low:g} is above lighting.max {high:g}")
+    depth = data.get("depth", {})
+    ceiling = depth.get("ceiling_m", [2.6, 2.6])
+    if not (isinstance(ceiling, list) and len(ceiling) == 2):
+        raise ValueError(f"{path}: depth.ceiling_m must be [min, max] in metres")
+    ceiling_range = tuple(_number(c, f"{path}: depth.ceiling_m", 1.0, 20.0) for c in ceiling)
+    model = replace(
+        base.depth,
+        noise_per_m=_number(depth.get("noise_per_m", base.depth.noise_per_m), f"{path}: depth.noise_per_m", 0.0, 0.1),
+        dropout=_number(depth.get("dropout", base.depth.dropout), f"{path}: depth.dropout", 0.0, 0.9),
+    )
+    return Style(str(path), look, (low, high), 0, model, (min(ceiling_range), max(ceiling_range)))
+
+
+def _colour(value: Any, where: str) -> BGR:
+    """'#rrggbb', as a person writes colours, to OpenCV's BGR."""
+    if not (isinstance(value, str) and len(value) == 7 and value[0] == "#"):
+        raise ValueError(f'{where} must be a colour like "#50a03c", got {value!r}')
+    try:
+        r, g, b = (int(value[i : i + 2], 16) for i in (1, 3, 5))
+    except ValueError:
+        raise ValueError(f'{where} must be a colour like "#50a03c", got {value!r}') from None
+    return (b, g, r)
+
+
+def _number(value: Any, where: str, low: float, high: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not low <= value <= high:
+        raise ValueError(f"{where} must be a number from {low:g} to {high:g}, got {value!r}")
+    return float(value)
+
+
+def _texture_file(path: Path, where: str) -> np.ndarray:
+    """Any image OpenCV reads (PNG, JPEG), scaled to a square tile."""
+    if not path.is_file():
+        raise ValueError(f"{where}: no image file {path}")
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise ValueError(f"{where}: {path} is not an image OpenCV can read (PNG or JPEG)")
+    return cv2.resize(image, (TEXTURE_PX, TEXTURE_PX), interpolation=cv2.INTER_AREA)

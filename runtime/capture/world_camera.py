@@ -1,0 +1,40 @@
+"""sim://: frames from the simulated world's process, through its shared-memory frame channel."""
+
+from collections.abc import Callable
+
+from firmware_bridge.frame_channel import FrameChannel
+from runtime.capture.camera import Camera, Frame
+
+
+class WorldCamera(Camera):
+    """Reads the newest rendered frame; its capture time is the render time, on the shared clock.
+
+    The run ends when the world says so (its course is over). A world that dies is a failed camera:
+    the camera ends with the error, so the loop stops the robot rather than waiting for frames.
+    """
+
+    def __init__(self, channel: FrameChannel, world_alive: Callable[[], bool]) -> None:
+        self._channel = channel
+        self._world_alive = world_alive
+        self._last_seq = -1
+
+    def open(self) -> None:
+        self._last_seq = -1
+
+    def read_latest(self) -> Frame | None:
+        if self._channel.finished:
+            self.ended = True
+            return None
+        newest = self._channel.newest(self._last_seq)
+        if newest is None:
+            if not self._world_alive():
+                self.ended = True
+                self.error = "the simulated world's process exited"
+            return None
+        pixels, t_capture_ns, seq = newest
+        self.dropped += max(0, seq - self._last_seq - 1) if self._last_seq >= 0 else 0
+        self._last_seq = seq
+        return Frame(pixels, t_capture_ns, seq, "sim://")
+
+    def close(self) -> None:
+        """The channel belongs to the world; SimWorld closes it."""

@@ -1,0 +1,98 @@
+"""--sim: the simulated world as a child process, which is both the camera and the controller.
+
+It is started as `python -m firmware_bridge.world` (the runtime never imports the world itself). Its
+controller is reached over its pty like any serial port, and its frames through a shared-memory
+frame channel whose clock the whole run then reads, so that `--lockstep` can skip idle time.
+"""
+
+import json
+import shutil
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from firmware_bridge.frame_channel import FrameChannel
+from firmware_bridge.hil_checks import SentCommand, audit_commands
+from firmware_bridge.link import DriveCommand, MotorLink
+from firmware_bridge.simulator.history import SimHistory
+from firmware_bridge.simulator.process import SimulatorProcess
+from runtime.capture.world_camera import WorldCamera
+
+SIM_URI = "sim://"
+
+
+@dataclass(frozen=True)
+class WorldOptions:
+    seed: int = 0
+    style: str = "default"  # default, alt, or a style file
+    lockstep: bool = False
+    length_m: float | None = None  # None: the world's own course length
+
+
+class SimWorld:
+    def __init__(self, profile_ref: str, options: WorldOptions, configs: list[Path], sets: list[str]) -> None:
+        self.options = options
+        self.workdir = Path(tempfile.mkdtemp(prefix="navrun-world-"))
+        command = [
+            sys.executable, "-m", "firmware_bridge.world",
+            "--profile", profile_ref, "--dir", str(self.workdir),
+            "--seed", str(options.seed), "--style", options.style,
+            *(["--lockstep"] if options.lockstep else []),
+            *(["--length", str(options.length_m)] if options.length_m else []),
+            *[arg for config in configs for arg in ("--config", str(config))],
+            *[arg for assignment in sets for arg in ("--set", assignment)],
+        ]  # fmt: skip
+        self.process = SimulatorProcess(command, self.workdir)
+        self.channel: FrameChannel | None = None
+        self.port = ""
+        self.sent: list[SentCommand] = []
+
+    def start(self) -> None:
+        """Start the world; raises SimulatorError with its last error line if it does not come up."""
+        self.port = self.process.start()
+        self.channel = FrameChannel(self.workdir / "frames")
+
+    def camera(self) -> WorldCamera:
+        assert self.channel is not None
+        return WorldCamera(self.channel, lambda: self.process.alive)
+
+    def now_ns(self) -> int:
+        assert self.channel is not None
+        return self.channel.now_ns()
+
+    def sleep(self, seconds: float) -> None:
+        """In lockstep, the world lives through the time instead of navrun waiting for it."""
+        assert self.channel is not None
+        self.channel.advance(self.channel.now_ns() + round(seconds * 1e9), lambda: self.process.alive)
+
+    @property
+    def progress(self) -> float:
+        return 0.0 if self.channel is None else self.channel.progress
+
+    def record_sent(self, link: MotorLink, command: DriveCommand) -> None:
+        """A DRIVE the loop just sent, to check the controller applied nothing else (forged_commands)."""
+        key = (round(command.steer_deg * 100), round(command.speed_mps * 1000), command.ttl_ms)
+        self.sent.append(SentCommand(link.last_sent_ns, link.last_sent_seq, *key))
+
+    def stop(self) -> dict[str, Any]:
+        """Stop the world; returns the report's sim section (empty if the world left no summary)."""
+        self.process.stop()
+        summary_path, history_path = self.workdir / "summary.json", self.workdir / "history.json"
+        if not summary_path.exists():
+            return {
+                "error": "the world process left no summary",
+                "seed": self.options.seed,
+                "style": self.options.style,
+            }
+        summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        audit = audit_commands(self.sent, SimHistory.load(history_path))
+        return {**summary, "forged_commands": len(audit.forged), "max_stop_latency_ms": audit.max_stop_latency_ms}
+
+    def close(self) -> None:
+        self.process.stop()
+        if self.channel is not None:
+            self.channel.close()
+            self.channel = None
+        shutil.rmtree(self.workdir, ignore_errors=True)
