@@ -2,10 +2,12 @@
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
+from tqdm import tqdm
 
 from export.contracts import default_preprocess, steering_table
 from export.data import (
@@ -22,10 +24,16 @@ from export.data import (
     write_dataset,
 )
 from export.models import ARCHITECTURES, config_for
+from export.sim_dataset import Wander, record_courses, write_provenance
+from firmware_bridge.world.seeds import parse_seeds
+from firmware_bridge.world.style import load_style
+from profiles import load_profile
 from runtime.contract import ImagePreprocess
 from runtime.preprocess import preprocessor_for
 
-HELP = "prepare datasets: sharpness, subsample, synthesize, stats, preview, balance"
+SIM_HELP = "record training frames in the simulated world: the expert, with perturbations (docs/sim.md)"
+
+HELP = "prepare datasets: sim, sharpness, subsample, synthesize, stats, preview, balance"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,6 +47,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         sub.add_argument("--seed", type=int, default=0)
         return sub
 
+    sim = tools.add_parser("sim", help=SIM_HELP, description=SIM_HELP)
+    sim.add_argument("--profile", required=True, help="spherical or scooter (or a profile .toml with a [world])")
+    sim.add_argument(
+        "--seeds", required=True, help="training course seeds, e.g. 100..139 (keep them apart from eval seeds)"
+    )
+    sim.add_argument("--out", type=Path, required=True, help="folder for frames/, labels.csv and dataset.json")
+    sim.add_argument("--style", default="default", help="default (randomised per seed), alt, or a style file")
+    sim.add_argument("--every", type=int, help="keep every Nth frame (default: 10 frames per second)")
+    sim.add_argument("--max-offset", type=int, help="largest perturbation in classes (default 2 spherical, 4 scooter)")
+    sim.add_argument("--per-frame", type=int, default=1, help="spherical: rotated copies per frame (default 1)")
+    sim.add_argument("--seed", type=int, default=0, help="seed of the perturbations and the post-processing")
     sharp = tool("sharpness", "reject blurry frames by temporal relative sharpness (eq. 4-5)")
     sharp.add_argument("--group", type=int, default=60, help="frames compared together (default 60: 1 s at 60 fps)")
     sharp.add_argument("--threshold", type=float, default=0.9, help="keep frames at least this x average (0.9)")
@@ -61,6 +80,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.tool == "sim":
+        return _simulated(args)
     samples = read_dataset(args.source)
     if args.tool == "sharpness":
         kept, _ = reject_blurry(samples, args.group, args.threshold)
@@ -82,6 +103,35 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"color": spec.color, "mean": mean, "std": std, "frames": len(samples)}))
         return 0
     return _preview(args, samples)
+
+
+def _simulated(args: argparse.Namespace) -> int:
+    """Record the courses, then the paper's own step: rotation synthesis (spherical) or balancing (scooter)."""
+    profile = load_profile(args.profile)
+    style = load_style(args.style)
+    seeds = parse_seeds(args.seeds)
+    corridor = profile.world.kind == "corridor"
+    every = args.every or max(1, round(profile.rate_hz / 10))
+    if every < 1:
+        raise ValueError("--every must be at least 1")
+    wander = Wander(max_offset=args.max_offset or (4 if corridor else 2))
+    raw = args.out / "recorded"
+    samples: list[Sample] = []
+    bar = tqdm(seeds, desc="courses", unit="course", file=sys.stderr, disable=None)
+    for recording in record_courses(profile, style, seeds, raw, every, wander, args.seed):
+        samples += recording.samples
+        bar.update()
+        bar.set_postfix(frames=len(samples), last=f"{recording.result.value} {recording.completion:.2f}")
+    bar.close()
+    write_dataset(raw, samples)
+    if corridor:
+        table = steering_table(config_for("scooter", len(profile.steering.classes_deg)))
+        final = balance_small_angles(samples, table, 1.0, args.seed)
+    else:
+        k = (len(profile.steering.classes_deg) - 1) // 2
+        final = synthesize_rotations(samples, args.out, k, args.per_frame, 1.0, args.seed)
+    write_provenance(args.out, profile, style, seeds, every, wander)
+    return _written(args.out, final, len(samples))
 
 
 def _written(out: Path, samples: list[Sample], total: int) -> int:

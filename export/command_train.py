@@ -1,6 +1,7 @@
 """`navrun train`: train a seed network on a dataset folder; writes checkpoint.pt and model.onnx."""
 
 import argparse
+import json
 from pathlib import Path
 
 from export.data import read_dataset
@@ -38,7 +39,9 @@ def run(args: argparse.Namespace) -> int:
         val_fraction=args.val_fraction,
         seed=args.seed,
     )
-    result = train(read_dataset(args.data), options, args.out, resume=args.resume)
+    info_path = args.data / "dataset.json"
+    info = json.loads(info_path.read_text(encoding="utf-8")) if info_path.is_file() else None
+    result = train(read_dataset(args.data), options, args.out, resume=args.resume, dataset_info=info)
     last = result.history[-1]
     print(f"train accuracy {last.train_acc:.3f}, validation accuracy {last.val_acc:.3f} (last epoch)")
     print("validation confusion matrix (rows: true class, columns: predicted):")

@@ -75,6 +75,7 @@ def make_contract(
     epochs: int,
     dataset_sha256: str | None = None,
     metrics: dict[str, Any] | None = None,
+    data: dict[str, Any] | None = None,
 ) -> ModelContract:
     channels, height, width = input_shape(config)
     contract = ModelContract(
@@ -91,6 +92,7 @@ def make_contract(
             metrics=metrics or {},
             created_utc=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             tools=tool_versions(),
+            data=data or {},
         ),
     )
     contract.check()

@@ -90,7 +90,14 @@ def _evaluate(model: nn.Module, x: torch.Tensor, y: torch.Tensor, classes: int) 
     return loss, float((predicted == y).float().mean()), confusion
 
 
-def train(samples: list[Sample], options: TrainOptions, out: Path, resume: Path | None = None) -> TrainResult:
+def train(
+    samples: list[Sample],
+    options: TrainOptions,
+    out: Path,
+    resume: Path | None = None,
+    dataset_info: dict[str, Any] | None = None,
+) -> TrainResult:
+    """dataset_info: what made the samples (a dataset folder's dataset.json), for the contract."""
     out.mkdir(parents=True, exist_ok=True)
     digest = dataset_sha256(samples)
     state = torch.load(resume, weights_only=False) if resume else None
@@ -195,6 +202,7 @@ def train(samples: list[Sample], options: TrainOptions, out: Path, resume: Path 
                 "history": [asdict(e) for e in result.history],
                 "best": best,
                 "dataset_sha256": digest,
+                "dataset": dataset_info or {},
                 "preprocess": asdict(preprocess),
             },
             result.checkpoint_path,
@@ -239,5 +247,6 @@ def export_checkpoint(checkpoint_path: Path, out: Path) -> tuple[onnx.ModelProto
         epochs=state["epoch"],
         dataset_sha256=state["dataset_sha256"],
         metrics=state.get("final_metrics") or {"best_epoch": state["best"].get("epoch")},
+        data=state.get("dataset", {}),
     )
     return export_checked(model, input_shape(config), contract, out)

@@ -54,6 +54,7 @@ class Provenance:
     metrics: dict[str, Any] = field(default_factory=dict)
     created_utc: str = ""
     tools: dict[str, Any] = field(default_factory=dict)  # package versions used to make the file
+    data: dict[str, Any] = field(default_factory=dict)  # what made the training set (its dataset.json)
 
 
 @dataclass(frozen=True)

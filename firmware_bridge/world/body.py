@@ -13,6 +13,7 @@ class Body:
         self._start_yaw = yaw_rad
         self.x = x
         self.y = y
+        self.commanded_steer_deg = 0.0  # what the controller last asked of the plant
 
     @property
     def yaw_rad(self) -> float:
@@ -23,6 +24,7 @@ class Body:
         return self._plant.yaw_deg
 
     def step(self, steer_target_deg: float, speed_target_mps: float, dt_s: float) -> None:
+        self.commanded_steer_deg = steer_target_deg
         yaw_before, speed_before = self.yaw_rad, self._plant.speed_mps
         self._plant.step(steer_target_deg, speed_target_mps, dt_s)
         # The step's mean heading and speed: at 1 ms steps the error is far below a millimetre.

@@ -33,7 +33,7 @@ PATH_STEP_M = 0.1  # the driven path is kept at about this spacing
 class PathPoint:
     x: float
     y: float
-    steer_deg: float  # what the controller was applying there
+    steer_deg: float  # the steering the controller was commanding there
 
 
 @dataclass
@@ -117,7 +117,7 @@ class World:
         referee.observe(now - self._start_ns, body.x, body.y, body.yaw_rad, collided)
         last = record.path[-1] if record.path else None
         if was_running and (last is None or np.hypot(body.x - last.x, body.y - last.y) >= PATH_STEP_M):
-            record.path.append(PathPoint(body.x, body.y, body.steer_deg))
+            record.path.append(PathPoint(body.x, body.y, body.commanded_steer_deg))
         self.channel.progress = referee.completion
         if was_running and referee.result is not Result.RUNNING:
             if referee.result is not Result.FINISHED:

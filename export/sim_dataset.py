@@ -1,0 +1,120 @@
+"""Training frames from the simulated world, driven by the expert with perturbations.
+
+001_7790bb135aec030c.txt found that data from a driver who wanders off the ideal path and
+recovers beats clean expert data: a network trained only on the ideal path has never seen the
+views from which it must recover. So the recording driver follows the expert but now and then
+drives a wrong class for a moment; every frame is labelled with what the expert would do there.
+The driver runs as navrun does: one decision per period, through the median filter, into the
+profile's plant. Perturbations end early when the robot nears the edge, so a course is not lost.
+"""
+
+import dataclasses
+import json
+import random
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from export.data import Sample
+from firmware_bridge.simulator.plants import plant_for
+from firmware_bridge.world.body import Body
+from firmware_bridge.world.course import Referee, Result
+from firmware_bridge.world.expert import Expert
+from firmware_bridge.world.scene import build_scene
+from firmware_bridge.world.style import Style
+from profiles import Profile
+
+SUBSTEPS = 10  # plant steps per decision period
+
+
+@dataclass(frozen=True)
+class Wander:
+    """How the recording driver strays: a perturbation starts on average every gap_s seconds and
+    lasts duration_s; it commands the expert's class shifted by up to max_offset classes."""
+
+    gap_s: float = 3.0
+    duration_s: tuple[float, float] = (0.3, 1.2)
+    max_offset: int = 2
+    edge_fraction: float = 0.6  # a perturbation ends once the robot is this far out to the edge
+
+
+@dataclass(frozen=True)
+class CourseRecording:
+    seed: int
+    samples: list[Sample]
+    result: Result
+    completion: float
+
+
+def record_course(
+    profile: Profile, style: Style, seed: int, out: Path, every: int, wander: Wander, rng: random.Random
+) -> CourseRecording:
+    """Drive one course, writing every `every`-th frame under out/frames as PNG, in the camera's units."""
+    scene = build_scene(profile.world.kind, seed, style)
+    body = Body(plant_for(profile.plant), *scene.start)
+    expert = Expert(profile, scene.track)
+    w = profile.world
+    limit_s = w.time_limit_factor * scene.track.length_m / profile.actuation.speed_mps + 10.0
+    referee = Referee(scene.track, scene.half_width_m, w.off_course_grace_s, limit_s)
+    classes = len(profile.steering.classes_deg)
+    period = 1.0 / profile.rate_hz
+    recent: deque[int] = deque(maxlen=profile.filter.window)
+    samples: list[Sample] = []
+    sequence = f"{style.name}-{seed}"
+    frames = out / "frames"
+    frames.mkdir(parents=True, exist_ok=True)
+    perturb_until, offset = -1.0, 0
+    tick = 0
+    while referee.result is Result.RUNNING:
+        t = tick * period
+        label = expert.class_at(body.x, body.y, body.yaw_rad)
+        if tick % every == 0:
+            path = frames / f"{sequence}_{tick:06d}.png"
+            cv2.imwrite(str(path), scene.render(body.x, body.y, body.yaw_rad))
+            samples.append(Sample(path, label, sequence))
+        place = scene.track.locate(body.x, body.y)
+        near_edge = abs(place.lateral_m) > wander.edge_fraction * scene.half_width_m
+        if t >= perturb_until and not near_edge and rng.random() < period / wander.gap_s:
+            perturb_until = t + rng.uniform(*wander.duration_s)
+            offset = rng.choice([o for o in range(-wander.max_offset, wander.max_offset + 1) if o])
+        if near_edge:
+            perturb_until = -1.0
+        executed = label if t >= perturb_until else min(classes - 1, max(0, label + offset))
+        recent.append(executed)
+        command = profile.steering.classes_deg[int(np.median(recent))]
+        for _ in range(SUBSTEPS):
+            body.step(command, profile.actuation.speed_mps, period / SUBSTEPS)
+        tick += 1
+        collided = scene.collides(body.x, body.y, w.robot_radius_m)
+        referee.observe(round(tick * period * 1e9), body.x, body.y, body.yaw_rad, collided)
+    return CourseRecording(seed, samples, referee.result, referee.completion)
+
+
+def record_courses(
+    profile: Profile, style: Style, seeds: list[int], out: Path, every: int, wander: Wander, seed: int
+) -> Iterator[CourseRecording]:
+    rng = random.Random(seed)
+    for course_seed in seeds:
+        yield record_course(profile, style, course_seed, out, every, wander, rng)
+
+
+def write_provenance(out: Path, profile: Profile, style: Style, seeds: list[int], every: int, wander: Wander) -> None:
+    """dataset.json: what made the frames, so the trained model's contract can name its course seeds."""
+    (out / "dataset.json").write_text(
+        json.dumps(
+            {
+                "source": "navrun dataset sim",
+                "profile": profile.name,
+                "style": style.name,
+                "course_seeds": seeds,
+                "every": every,
+                "wander": dataclasses.asdict(wander),
+            },
+            indent=2,
+        ),
+        encoding="utf-8",
+    )
