@@ -57,6 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sim.add_argument("--every", type=int, help="keep every Nth frame (default: 10 frames per second)")
     sim.add_argument("--max-offset", type=int, help="largest perturbation in classes (default 2 spherical, 4 scooter)")
     sim.add_argument("--per-frame", type=int, default=1, help="spherical: rotated copies per frame (default 1)")
+    sim.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
     sim.add_argument("--seed", type=int, default=0, help="seed of the perturbations and the post-processing")
     sharp = tool("sharpness", "reject blurry frames by temporal relative sharpness (eq. 4-5)")
     sharp.add_argument("--group", type=int, default=60, help="frames compared together (default 60: 1 s at 60 fps)")
@@ -111,14 +112,14 @@ def _simulated(args: argparse.Namespace) -> int:
     style = load_style(args.style)
     seeds = parse_seeds(args.seeds)
     corridor = profile.world.kind == "corridor"
+    if args.every is not None and args.every < 1:
+        raise ValueError(f"--every must be at least 1, got {args.every}")
     every = args.every or max(1, round(profile.rate_hz / 10))
-    if every < 1:
-        raise ValueError("--every must be at least 1")
     wander = Wander(max_offset=args.max_offset or (4 if corridor else 2))
     raw = args.out / "recorded"
     samples: list[Sample] = []
     bar = tqdm(seeds, desc="courses", unit="course", file=sys.stderr, disable=None)
-    for recording in record_courses(profile, style, seeds, raw, every, wander, args.seed):
+    for recording in record_courses(profile, style, seeds, raw, every, wander, args.seed, args.length):
         samples += recording.samples
         bar.update()
         bar.set_postfix(frames=len(samples), last=f"{recording.result.value} {recording.completion:.2f}")

@@ -51,10 +51,17 @@ class CourseRecording:
 
 
 def record_course(
-    profile: Profile, style: Style, seed: int, out: Path, every: int, wander: Wander, rng: random.Random
+    profile: Profile,
+    style: Style,
+    seed: int,
+    out: Path,
+    every: int,
+    wander: Wander,
+    rng: random.Random,
+    length_m: float | None = None,
 ) -> CourseRecording:
     """Drive one course, writing every `every`-th frame under out/frames as PNG, in the camera's units."""
-    scene = build_scene(profile.world.kind, seed, style)
+    scene = build_scene(profile.world.kind, seed, style, length_m)
     body = Body(plant_for(profile.plant), *scene.start)
     expert = Expert(profile, scene.track)
     w = profile.world
@@ -95,11 +102,18 @@ def record_course(
 
 
 def record_courses(
-    profile: Profile, style: Style, seeds: list[int], out: Path, every: int, wander: Wander, seed: int
+    profile: Profile,
+    style: Style,
+    seeds: list[int],
+    out: Path,
+    every: int,
+    wander: Wander,
+    seed: int,
+    length_m: float | None = None,
 ) -> Iterator[CourseRecording]:
     rng = random.Random(seed)
     for course_seed in seeds:
-        yield record_course(profile, style, course_seed, out, every, wander, rng)
+        yield record_course(profile, style, course_seed, out, every, wander, rng, length_m)
 
 
 def write_provenance(out: Path, profile: Profile, style: Style, seeds: list[int], every: int, wander: Wander) -> None:

@@ -404,6 +404,8 @@ class MotorLink:
         if not self._ensure_port(now):
             return False
         self._flush_if_stale(now)
+        if self._port is None:  # the flush found the device gone
+            return False
         # The leading 0x00 ends any partial frame that an aborted write left on the wire.
         frame = b"\x00" + encode_frame(message, self._seq)
         # Stamped last thing before the write, so the frame cannot reach the far end before its stamp.

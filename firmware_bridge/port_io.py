@@ -53,7 +53,12 @@ class PortIO:
                 raise serial.SerialTimeoutException(f"write timeout after {self.write_timeout_s * 1e3:.1f} ms")
 
     def discard_output(self) -> None:
-        self.port.reset_output_buffer()
+        """Raises OSError if the device is gone: tcflush on a hung-up tty raises termios.error, which
+        is not an OSError, and would otherwise escape every handler of a lost port."""
+        try:
+            self.port.reset_output_buffer()
+        except termios.error as exc:
+            raise OSError(*exc.args) from exc
 
     def close(self) -> None:
         self.port.close()

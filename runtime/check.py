@@ -1,7 +1,9 @@
 """`navrun check --profile P`: validate the profile, model, camera and port without driving."""
 
 import argparse
+import contextlib
 
+from firmware_bridge.errors import SimulatorError
 from firmware_bridge.link import LinkConfig, MotorLink
 from firmware_bridge.protocol import ControllerState
 from profiles import Profile
@@ -12,6 +14,7 @@ from runtime.infer import ModelRunner, model_path
 from runtime.options import add_profile_arguments
 from runtime.preprocess import preprocessor_for
 from runtime.sim_port import SimPort, is_sim_url
+from runtime.sim_world import SIM_URI, SimWorld, WorldOptions, uses_world
 
 HELP = "check the profile, model, camera and port without driving; exits 2 with the reasons"
 
@@ -24,17 +27,23 @@ def run(args: argparse.Namespace) -> int:
     options = DriveOptions(args.profile, args.config, args.set, args.camera, args.port, args.model)
     profile = resolve_profile(options)  # a bad profile raises: one line, exit 2
     print(f"ok  profile {profile.name} ({profile.source})")
-    problems = []
-    for name, check in (
-        ("model", lambda: _check_model(profile, options)),
-        ("camera", lambda: _check_camera(profile)),
-        ("port", lambda: _check_port(profile, options)),
-    ):
-        try:
-            print(f"ok  {name}: {check()}")
-        except Exception as exc:  # every check runs, and each failure is reported on its own line
-            problems.append(f"{name}: {exc}")
-            print(f"FAIL {name}: {exc}")
+    with contextlib.ExitStack() as stack:
+        world = None
+        if uses_world(profile.camera.uri, profile.link.url):  # both the camera and the controller
+            world = SimWorld(profile.source, profile.link.url, WorldOptions(), options.configs, options.sets)
+            stack.callback(world.close)
+        checks = (
+            ("model", lambda: _check_model(profile, options)),
+            ("camera", lambda: _check_world_camera(world) if world else _check_camera(profile)),
+            ("port", lambda: _check_port(profile, options, world)),
+        )
+        problems = []
+        for name, check in checks:
+            try:
+                print(f"ok  {name}: {check()}")
+            except Exception as exc:  # every check runs, and each failure is reported on its own line
+                problems.append(f"{name}: {exc}")
+                print(f"FAIL {name}: {exc}")
     return 2 if problems else 0
 
 
@@ -51,8 +60,21 @@ def _check_camera(profile: Profile) -> str:
     return f"{profile.camera.uri}: frame {frame.pixels.shape} {frame.pixels.dtype}, preprocesses"
 
 
-def _check_port(profile: Profile, options: DriveOptions) -> str:
+def _check_world_camera(world: SimWorld) -> str:
+    world.start()
+    with world.camera() as camera:
+        frame = first_frame(camera, STARTUP_TIMEOUT_S)
+    return f"{SIM_URI}: the simulated world renders {frame.pixels.shape} {frame.pixels.dtype}"
+
+
+def _check_port(profile: Profile, options: DriveOptions, world: SimWorld | None) -> str:
     url = profile.link.url
+    if world is not None:
+        if not world.port:
+            raise SimulatorError("the simulated world did not start (see camera)")
+        with MotorLink(LinkConfig.from_profile(profile, world.port), clock=world.now_ns) as link:
+            telemetry = link.wait_for_controller(STARTUP_TIMEOUT_S)
+        return f"the simulated world's controller answers, state {ControllerState(telemetry.state).name}"
     sim = SimPort(url, profile.source, options.configs, options.sets) if is_sim_url(url) else None
     try:
         port = sim.start() if sim else url

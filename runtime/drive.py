@@ -26,7 +26,7 @@ from runtime.preprocess import preprocessor_for
 from runtime.realtime import apply_realtime
 from runtime.report import StatusLine, build_report, sha256_of, write_report
 from runtime.sim_port import SimPort, is_sim_url
-from runtime.sim_world import SIM_URI, SimWorld, WorldOptions
+from runtime.sim_world import SIM_URI, SimWorld, WorldOptions, uses_world
 from runtime.supervisor import Supervisor
 from runtime.timing import Ratekeeper
 
@@ -87,12 +87,7 @@ def drive(options: DriveOptions) -> int:
     profile = resolve_profile(options)
     runner = ModelRunner(model_path(profile, options.model), profile)
     sim = is_sim_url(profile.link.url)
-    in_world = profile.camera.uri == SIM_URI
-    if in_world and not sim:
-        raise ValueError(
-            f"camera {SIM_URI} is the simulated world, which brings its own controller: "
-            f"drop --port {profile.link.url}, or give a real --camera"
-        )
+    in_world = uses_world(profile.camera.uri, profile.link.url)
     if not runner.contract.provenance.trained:
         if not sim and not profile.model.allow_untrained:
             raise ContractError(
@@ -106,10 +101,14 @@ def drive(options: DriveOptions) -> int:
     with contextlib.ExitStack() as stack:
         url = profile.link.url
         sim_port = world = None
+        sim_section: dict[str, Any] = {}
         clock, sleep = time.monotonic_ns, time.sleep
         if in_world:
-            world = SimWorld(profile.source, options.world, options.configs, options.sets)
+            world = SimWorld(profile.source, profile.link.url, options.world, options.configs, options.sets)
             stack.callback(world.close)
+            # Runs after the link's safe stop and close (registered later, so unwound first): the
+            # world's history then holds the whole run.
+            stack.callback(lambda: sim_section.update(world.stop()))
             world.start()
             url, camera, clock = world.port, world.camera(), world.now_ns
             if options.world.lockstep:
@@ -157,24 +156,24 @@ def drive(options: DriveOptions) -> int:
         stack.callback(lambda: [signal.signal(s, h) for s, h in previous.items()])
         realtime = apply_realtime(profile.realtime)
         elapsed = _run(loop, options, sim_port, world)
-        extra = {**_port_report(sim_port, url), "camera": _camera_report(camera, profile.camera.uri)}
-        if world is not None:
-            extra["sim"] = world.stop()
-        report = build_report(
-            loop,
-            profile=profile.name,
-            rate_hz=profile.rate_hz,
-            duration_s=elapsed,
-            provider=runner.providers[0],
-            model={
-                "path": str(runner.path),
-                "sha256": sha256_of(runner.path),
-                "arch": runner.contract.arch,
-                "trained": runner.contract.provenance.trained,
-            },
-            realtime=realtime,
-            extra=extra,
-        )
+    extra = {**_port_report(sim_port, url), "camera": _camera_report(camera, profile.camera.uri)}
+    if world is not None:
+        extra["sim"] = sim_section
+    report = build_report(
+        loop,
+        profile=profile.name,
+        rate_hz=profile.rate_hz,
+        duration_s=elapsed,
+        provider=runner.providers[0],
+        model={
+            "path": str(runner.path),
+            "sha256": sha256_of(runner.path),
+            "arch": runner.contract.arch,
+            "trained": runner.contract.provenance.trained,
+        },
+        realtime=realtime,
+        extra=extra,
+    )
     if options.report:
         write_report(report, options.report)
     _summary(report)

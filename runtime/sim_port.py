@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
-from firmware_bridge.faults import parse_fault_spec
+from firmware_bridge.faults import FaultSpec, parse_fault_spec
 from firmware_bridge.simulator.process import SimulatorProcess, simulator_command
 
 RESTART_AFTER_NS = 500_000_000  # a dead simulator comes back after this long, like a power-cycled controller
@@ -21,18 +21,23 @@ def is_sim_url(url: str) -> bool:
     return url.startswith("sim://")
 
 
+def parse_sim_url(url: str) -> tuple[FaultSpec, int]:
+    """The fault SPEC and seed of sim://?fault=SPEC&seed=N; raises ValueError in one line."""
+    # Split by hand: form decoding would turn the '+' of 'disconnect=3+1' into a space.
+    query = dict(part.partition("=")[::2] for part in urlsplit(url).query.split("&") if part)
+    unknown = set(query) - {"fault", "seed"}
+    if unknown:
+        raise ValueError(f"{url!r}: unknown sim:// option(s) {', '.join(sorted(unknown))}; use fault= and seed=")
+    try:
+        seed = int(query.get("seed", "0"))
+    except ValueError:
+        raise ValueError(f"{url!r}: seed must be an integer") from None
+    return parse_fault_spec(unquote(query.get("fault", ""))), seed
+
+
 class SimPort:
     def __init__(self, url: str, profile_ref: str, configs: Sequence[Path] = (), sets: Sequence[str] = ()) -> None:
-        # Split by hand: form decoding would turn the '+' of 'disconnect=3+1' into a space.
-        query = dict(part.partition("=")[::2] for part in urlsplit(url).query.split("&") if part)
-        unknown = set(query) - {"fault", "seed"}
-        if unknown:
-            raise ValueError(f"{url!r}: unknown sim:// option(s) {', '.join(sorted(unknown))}; use fault= and seed=")
-        try:
-            seed = int(query.get("seed", "0"))
-        except ValueError:
-            raise ValueError(f"{url!r}: seed must be an integer") from None
-        faults = parse_fault_spec(unquote(query.get("fault", "")))
+        faults, seed = parse_sim_url(url)
         self.workdir = Path(tempfile.mkdtemp(prefix="navrun-sim-"))
         command = simulator_command(profile_ref, self.workdir, faults, seed, time.monotonic_ns(), configs, sets)
         self.process = SimulatorProcess(command, self.workdir)

@@ -13,14 +13,28 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from firmware_bridge.faults import format_fault_spec
 from firmware_bridge.frame_channel import FrameChannel
 from firmware_bridge.hil_checks import SentCommand, audit_commands
 from firmware_bridge.link import DriveCommand, MotorLink
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import SimulatorProcess
 from runtime.capture.world_camera import WorldCamera
+from runtime.sim_port import is_sim_url, parse_sim_url
 
 SIM_URI = "sim://"
+
+
+def uses_world(camera_uri: str, link_url: str) -> bool:
+    """Whether the run drives the simulated world; raises ValueError if it would with a foreign port."""
+    if camera_uri != SIM_URI:
+        return False
+    if not is_sim_url(link_url):
+        raise ValueError(
+            f"camera {SIM_URI} is the simulated world, which brings its own controller: "
+            f"drop --port {link_url}, or give a real --camera"
+        )
+    return True
 
 
 @dataclass(frozen=True)
@@ -32,13 +46,18 @@ class WorldOptions:
 
 
 class SimWorld:
-    def __init__(self, profile_ref: str, options: WorldOptions, configs: list[Path], sets: list[str]) -> None:
+    def __init__(
+        self, profile_ref: str, link_url: str, options: WorldOptions, configs: list[Path], sets: list[str]
+    ) -> None:
+        """link_url: sim://, with the fault= and seed= of the controller's line if it has them."""
+        faults, fault_seed = parse_sim_url(link_url)
         self.options = options
         self.workdir = Path(tempfile.mkdtemp(prefix="navrun-world-"))
         command = [
             sys.executable, "-m", "firmware_bridge.world",
             "--profile", profile_ref, "--dir", str(self.workdir),
             "--seed", str(options.seed), "--style", options.style,
+            "--fault", format_fault_spec(faults), "--fault-seed", str(fault_seed),
             *(["--lockstep"] if options.lockstep else []),
             *(["--length", str(options.length_m)] if options.length_m else []),
             *[arg for config in configs for arg in ("--config", str(config))],

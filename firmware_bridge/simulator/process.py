@@ -46,6 +46,7 @@ class SimulatorProcess:
         self.command = command
         self.stderr_path = workdir / "sim.stderr"
         self._proc: subprocess.Popen[bytes] | None = None
+        self.exit_code: int | None = None  # once stopped
 
     def start(self) -> str:
         with self.stderr_path.open("wb") as stderr:
@@ -57,7 +58,10 @@ class SimulatorProcess:
         if not line.startswith("PTY "):
             self.stop()
             tail = self.stderr_path.read_text(errors="replace").strip().splitlines()
-            raise SimulatorError(f"simulated controller did not start: {tail[-1] if tail else line or 'no output'}")
+            last = tail[-1] if tail else line or "no output"
+            if self.exit_code == 2:  # it refused its arguments: a configuration error, said in its last line
+                raise ValueError(last.partition(": ")[2] or last)
+            raise SimulatorError(f"simulated controller did not start: {last}")
         return line[4:]
 
     @property
@@ -82,6 +86,7 @@ class SimulatorProcess:
                 proc.wait()
         if proc.stdout is not None:
             proc.stdout.close()
+        self.exit_code = proc.returncode
         self._proc = None
 
 

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from types import FrameType
 
+from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.frame_channel import FrameChannel, shape_of
 from firmware_bridge.world.process import World
 from firmware_bridge.world.scene import build_scene
@@ -25,6 +26,10 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0, help="course seed")
     parser.add_argument("--style", default="default", help="default, alt, or the path of a style file")
     parser.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
+    parser.add_argument(
+        "--fault", default="", metavar="SPEC", help="faults on the controller's line (docs/protocol.md)"
+    )
+    parser.add_argument("--fault-seed", type=int, default=0, help="seed of the fault injection")
     parser.add_argument("--lockstep", action="store_true", help="skip ahead when navrun asks")
     parser.add_argument("--config", type=Path, action="append", default=[])
     parser.add_argument("--set", action="append", default=[])
@@ -33,11 +38,12 @@ def main() -> int:
         profile = load_profile(args.profile, args.config, args.set)
         style = load_style(args.style)
         scene = build_scene(profile.world.kind, args.seed, style, args.length)
+        faults = parse_fault_spec(args.fault)
     except ValueError as exc:
         print(f"navrun world: {exc}", file=sys.stderr)
         return 2
     channel = FrameChannel(args.dir / "frames", create_with=shape_of(scene.render(*scene.start)))
-    world = World(profile, scene, style.name, channel, args.dir / "tty", args.lockstep)
+    world = World(profile, scene, style.name, channel, args.dir / "tty", args.lockstep, faults, args.fault_seed)
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         world.stop()

@@ -33,6 +33,9 @@ class Place:
 
 
 class Track:
+    """locate() follows the robot: it searches SEARCH_M either side of the last place, so it must be
+    called at least every few metres of travel."""
+
     def __init__(self, centreline: np.ndarray) -> None:
         points = [centreline[0]]
         for a, b in itertools.pairwise(centreline):
@@ -119,5 +122,7 @@ class Referee:
         return place
 
     def _end(self, result: Result, t_ns: int) -> None:
+        if result is Result.FINISHED:
+            self.progress_m = self.track.length_m  # the finish line is FINISH_M short of the end
         self.result = result
         self.ended_ns = t_ns

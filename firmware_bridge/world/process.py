@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from firmware_bridge.faults import FaultSpec
 from firmware_bridge.frame_channel import FrameChannel
 from firmware_bridge.simulator.controller import TICK_NS, SimulatedController
 from firmware_bridge.simulator.plants import plant_for
@@ -49,13 +50,14 @@ class WorldRun:
 
 class World:
     def __init__(self, profile: Profile, scene: Scene, style: str, channel: FrameChannel, link_path: Path,
-                 lockstep: bool) -> None:  # fmt: skip
+                 lockstep: bool, faults: FaultSpec | None = None, fault_seed: int = 0) -> None:  # fmt: skip
         self.profile = profile
         self.scene = scene
         self.channel = channel
         x, y, yaw = scene.start
         self.body = Body(plant_for(profile.plant), x, y, yaw)
-        self.controller = SimulatedController(profile, link_path, clock=channel.now_ns, plant=self.body)
+        self.controller = SimulatedController(profile, link_path, faults, fault_seed, clock=channel.now_ns,
+                                              plant=self.body)  # fmt: skip
         at_speed_s = scene.track.length_m / profile.actuation.speed_mps
         w = profile.world
         self.referee = Referee(scene.track, scene.half_width_m, w.off_course_grace_s,

@@ -367,6 +367,18 @@ def test_unplug_is_detected_and_replug_reconnects_with_backoff(link, pty, clock)
     assert setpoints(controller.received()) == [(100, 0, 50)]
 
 
+def test_a_port_that_hangs_up_under_a_stale_flush_is_a_lost_port(link, pty, clock):
+    """tcflush on a hung-up tty raises termios.error, not OSError: it must still count as an unplug,
+    not escape from send() or safe_stop() and end the loop."""
+    controller = Controller(pty)
+    sync(link, controller)
+    link.send(DriveCommand(0.0, 0.0, 50))
+    pty.close()  # the controller's side goes away with a command unacknowledged
+    clock.advance(200)  # past the ack timeout: the next write flushes first
+    assert link.safe_stop() is False
+    assert not link.connected and link.stats.disconnects == 1
+
+
 def test_backoff_is_capped(link, pty, clock):
     pty.close()
     link.poll()

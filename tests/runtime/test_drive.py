@@ -1,4 +1,5 @@
-"""`navrun --profile P` end to end: synthetic camera, bundled model, simulated controller on a real pty."""
+"""`navrun --profile P` end to end: synthetic camera, bundled model, simulated controller on a real pty.
+(The simulated world, the bundled profiles' default camera, is tested in test_sim_drive.py.)"""
 
 import json
 import os
@@ -10,6 +11,7 @@ import time
 from pathlib import Path
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
+SYNTHETIC = "synthetic://"
 REPORT_KEYS = [
     "profile",
     "rate_hz",
@@ -36,7 +38,7 @@ def drive(tmp_path, *args, timeout=120):
 
 
 def test_a_short_run_writes_the_whole_report(tmp_path):
-    result, report = drive(tmp_path, "--profile", "spherical", "--frames", "200")
+    result, report = drive(tmp_path, "--profile", "spherical", "--camera", SYNTHETIC, "--frames", "200")
     assert result.returncode == 0, result.stderr
     assert set(REPORT_KEYS) <= set(report)
     assert set(report["model"]) >= {"path", "sha256", "arch"} and report["model"]["trained"] is False
@@ -51,7 +53,15 @@ def test_a_short_run_writes_the_whole_report(tmp_path):
 
 def test_a_disconnect_gives_a_safe_stop_a_reconnect_and_a_resumed_drive(tmp_path):
     result, report = drive(
-        tmp_path, "--profile", "spherical", "--port", "sim://?fault=disconnect=1+0.5", "--duration", "4"
+        tmp_path,
+        "--profile",
+        "spherical",
+        "--camera",
+        SYNTHETIC,
+        "--port",
+        "sim://?fault=disconnect=1+0.5",
+        "--duration",
+        "4",
     )
     assert result.returncode == 0, result.stderr
     assert report["safe_stops"] >= 1 and report["link"]["reconnects"] >= 1
@@ -68,7 +78,18 @@ def _children(pid: int) -> list[int]:
 def test_killing_the_simulated_controller_mid_run(tmp_path):
     report_path = tmp_path / "r.json"
     proc = subprocess.Popen(
-        [NAVRUN, "--profile", "scooter", "--duration", "9", "--report", str(report_path), "--quiet"],
+        [
+            NAVRUN,
+            "--profile",
+            "scooter",
+            "--camera",
+            SYNTHETIC,
+            "--duration",
+            "9",
+            "--report",
+            str(report_path),
+            "--quiet",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -93,7 +114,7 @@ def test_killing_the_simulated_controller_mid_run(tmp_path):
 def test_sigterm_commands_a_safe_stop_before_exit(tmp_path):
     report_path = tmp_path / "r.json"
     proc = subprocess.Popen(
-        [NAVRUN, "--profile", "spherical", "--report", str(report_path), "--quiet"],
+        [NAVRUN, "--profile", "spherical", "--camera", SYNTHETIC, "--report", str(report_path), "--quiet"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -108,7 +129,9 @@ def test_sigterm_commands_a_safe_stop_before_exit(tmp_path):
 
 
 def test_an_untrained_model_never_drives_a_real_port(tmp_path):
-    result, report = drive(tmp_path, "--profile", "scooter", "--port", "/dev/ttyUSB9", "--frames", "10")
+    result, report = drive(
+        tmp_path, "--profile", "scooter", "--camera", SYNTHETIC, "--port", "/dev/ttyUSB9", "--frames", "10"
+    )
     assert result.returncode == 2 and report is None
     assert "is untrained (its contract says so); refusing to drive /dev/ttyUSB9" in result.stderr
 
@@ -120,9 +143,12 @@ def test_an_unknown_profile_is_one_line_listing_the_profiles():
 
 
 def test_check_passes_on_the_defaults_and_lists_failures():
-    ok = subprocess.run([NAVRUN, "check", "--profile", "spherical"], capture_output=True, text=True, timeout=60)
-    assert ok.returncode == 0, ok.stdout + ok.stderr
-    assert ok.stdout.count("ok ") == 4
+    for camera in ([], ["--camera", SYNTHETIC]):  # the simulated world, and the synthetic camera
+        ok = subprocess.run(
+            [NAVRUN, "check", "--profile", "spherical", *camera], capture_output=True, text=True, timeout=60
+        )
+        assert ok.returncode == 0, ok.stdout + ok.stderr
+        assert ok.stdout.count("ok ") == 4
     bad = subprocess.run(
         [NAVRUN, "check", "--profile", "scooter", "--camera", "/nonexistent", "--port", "/dev/ttyNOPE"],
         capture_output=True,
@@ -164,7 +190,17 @@ def test_loop_replays_a_recording_round_and_round(tmp_path):
 
 def test_a_link_slower_than_the_ttl_never_drives_and_says_why(tmp_path):
     # The first refusal reaches the host about 0.4 s in; the log line is checked at 1 s and 2 s.
-    result, report = drive(tmp_path, "--profile", "spherical", "--port", "sim://?fault=latency=80", "--duration", "2.5")
+    result, report = drive(
+        tmp_path,
+        "--profile",
+        "spherical",
+        "--camera",
+        SYNTHETIC,
+        "--port",
+        "sim://?fault=latency=80",
+        "--duration",
+        "2.5",
+    )
     assert result.returncode == 0, result.stderr
     assert report["link"]["late_rejected"] > 0 and report["supervisor"]["state"] == "STARTING"
     assert re.search(r"refuses commands as late: link latency ~8\d ms exceeds ttl 50 ms", result.stderr)

@@ -1,0 +1,108 @@
+"""The shared-memory frame channel and its clock, between two ends in one process."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from firmware_bridge.frame_channel import FrameChannel, shape_of
+
+FRAME = np.arange(48 * 64, dtype=np.uint16).reshape(48, 64)
+
+
+@pytest.fixture
+def ends(tmp_path):
+    writer = FrameChannel(tmp_path / "frames", create_with=shape_of(FRAME))
+    reader = FrameChannel(tmp_path / "frames")
+    yield writer, reader
+    reader.close()
+    writer.close()
+
+
+def test_the_reader_gets_the_newest_frame_once(ends):
+    writer, reader = ends
+    assert reader.newest(-1) is None
+    writer.publish(FRAME, 111)
+    writer.publish(FRAME + 1, 222)
+    pixels, t_capture, seq = reader.newest(-1)
+    assert seq == 1 and t_capture == 222
+    np.testing.assert_array_equal(pixels, FRAME + 1)
+    assert reader.newest(seq) is None  # nothing newer yet
+
+
+def test_a_copy_is_never_torn_while_the_writer_keeps_publishing(ends):
+    """Each frame is one value everywhere; a copy that mixed two frames would hold two values."""
+    writer, reader = ends
+    stop = threading.Event()
+
+    def publish() -> None:
+        n = 0
+        while not stop.is_set():
+            writer.publish(np.full_like(FRAME, n % 60000), n)
+            n += 1
+
+    thread = threading.Thread(target=publish)
+    thread.start()
+    try:
+        seen = 0
+        deadline = time.monotonic() + 1.0
+        last = -1
+        while time.monotonic() < deadline:
+            got = reader.newest(last)
+            if got is None:
+                continue
+            pixels, t_capture, last = got
+            assert pixels.min() == pixels.max() == t_capture % 60000
+            seen += 1
+    finally:
+        stop.set()
+        thread.join()
+    assert seen > 10
+
+
+def test_a_held_clock_stands_still_and_runs_on_from_where_it_was_held(ends):
+    writer, reader = ends
+    writer.hold_at(reader.now_ns() + 5_000_000_000)
+    held = reader.now_ns()
+    time.sleep(0.01)
+    assert reader.now_ns() == held
+    writer.run_from_held()
+    time.sleep(0.01)
+    assert held + 5_000_000 < reader.now_ns() < held + 5_000_000_000
+
+
+def test_advance_waits_for_the_world_to_live_through_the_time(ends):
+    world, navrun = ends
+    target = navrun.now_ns() + 3_000_000_000  # 3 s ahead, answered in far less real time
+
+    def answer() -> None:
+        while (t := world.pending_advance()) is None:
+            time.sleep(0.0001)
+        world.hold_at(t)
+        world.run_from_held()
+        world.acknowledge()
+
+    thread = threading.Thread(target=answer)
+    thread.start()
+    began = time.monotonic()
+    assert navrun.advance(target, lambda: True)
+    thread.join()
+    assert navrun.now_ns() >= target
+    assert time.monotonic() - began < 2.0
+
+
+def test_advance_gives_up_on_a_dead_world_and_the_clock_runs_on(ends):
+    world, navrun = ends
+    world.hold_at(navrun.now_ns())  # the world died holding the clock
+    assert not navrun.advance(navrun.now_ns() + 1_000_000_000, lambda: False)
+    before = navrun.now_ns()
+    time.sleep(0.005)
+    assert navrun.now_ns() > before
+
+
+def test_a_file_that_is_not_a_channel_is_refused(tmp_path):
+    path = tmp_path / "junk"
+    path.write_bytes(b"\0" * 8192)
+    with pytest.raises(ValueError, match="not a navrun frame channel"):
+        FrameChannel(path)

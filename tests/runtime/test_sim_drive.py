@@ -1,0 +1,97 @@
+"""`navrun --profile P` in the simulated world: the real loop drives the robot over the real serial
+protocol, and the world's referee says how far it got."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+NAVRUN = str(Path(sys.executable).with_name("navrun"))
+SIM_KEYS = {"seed", "style", "completion", "collisions", "result", "distance_m", "mean_abs_heading_error_deg",
+            "forged_commands", "max_stop_latency_ms", "lockstep", "path"}  # fmt: skip
+
+
+def drive(tmp_path, *args, timeout=300):
+    report = tmp_path / "r.json"
+    result = subprocess.run(
+        [NAVRUN, *args, "--report", str(report), "--quiet"], capture_output=True, text=True, timeout=timeout
+    )
+    return result, (json.loads(report.read_text()) if report.exists() else None)
+
+
+@pytest.mark.parametrize("profile", ["spherical", "scooter"])
+def test_the_bundled_model_finishes_a_short_course_in_lockstep(tmp_path, profile):
+    """What CI drives: the default, trained model on a held-out course seed, to the finish."""
+    result, report = drive(tmp_path, "--profile", profile, "--lockstep", "--sim-seed", "0", "--sim-length", "20")
+    assert result.returncode == 0, result.stderr
+    sim = report["sim"]
+    assert set(sim) >= SIM_KEYS
+    assert sim["result"] == "finished" and sim["completion"] == 1.0 and sim["collisions"] == 0
+    assert sim["lockstep"] is True and sim["forged_commands"] == 0
+    assert report["model"]["trained"] is True
+    assert report["supervisor"]["stopped_because"] == "the camera source ended"  # the course is over
+
+
+def test_any_seed_in_the_alt_style_writes_the_sim_section(tmp_path):
+    result, report = drive(
+        tmp_path, "--profile", "scooter", "--sim", "--sim-seed", "987654", "--sim-style", "alt", "--lockstep",
+        "--sim-length", "15",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    sim = report["sim"]
+    assert set(sim) >= SIM_KEYS
+    assert sim["seed"] == 987654 and sim["style"] == "alt" and sim["result"] != "running"
+    assert 0.0 <= sim["completion"] <= 1.0
+
+
+def test_a_bad_style_is_one_line_and_exit_2(tmp_path):
+    result, report = drive(tmp_path, "--profile", "scooter", "--sim-style", str(tmp_path / "nope.toml"))
+    assert result.returncode == 2 and report is None
+    assert result.stderr.strip().splitlines()[-1] == f"navrun: style file {tmp_path / 'nope.toml'} does not exist"
+
+
+def test_a_real_port_with_the_world_camera_is_refused(tmp_path):
+    result, _ = drive(tmp_path, "--profile", "scooter", "--port", "/dev/ttyUSB9")
+    assert result.returncode == 2
+    assert "the simulated world, which brings its own controller" in result.stderr
+
+
+def _world_pid(navrun_pid: int, deadline_s: float) -> int:
+    deadline = time.monotonic() + deadline_s
+    while time.monotonic() < deadline:
+        out = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(navrun_pid)], capture_output=True, text=True)
+        for line in out.stdout.splitlines():
+            pid, _, args = line.strip().partition(" ")
+            if "firmware_bridge.world" in args:
+                return int(pid)
+        time.sleep(0.1)
+    raise AssertionError("no world process")
+
+
+@pytest.mark.parametrize("lockstep", [False, True])
+def test_a_world_that_dies_is_a_camera_and_link_fault_not_a_hang(tmp_path, lockstep):
+    report_path = tmp_path / "r.json"
+    proc = subprocess.Popen(
+        # Creeping, so the course outlasts the test whatever the model steers.
+        [NAVRUN, "--profile", "scooter", "--set", "actuation.speed_mps=0.05", "--report", str(report_path),
+         "--quiet", *(["--lockstep"] if lockstep else [])],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    world = _world_pid(proc.pid, 30)
+    # Start-up to driving is about 1 s on an idle machine; 3 s leaves margin, and either way the kill
+    # must end the run: before driving as well as after.
+    time.sleep(3.0)
+    os.kill(world, signal.SIGKILL)
+    # The camera notices the dead world at its next read; the lockstep wait gives up at once too.
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 1, stderr
+    assert "the camera failed: the simulated world's process exited" in stderr
+    report = json.loads(report_path.read_text())
+    assert report["camera"]["ended"] is True
+    assert report["supervisor"]["state"] == "STOPPED"
+    assert report["sim"]["error"] == "the world process left no summary"

@@ -1,0 +1,49 @@
+"""The expert that labels training frames drives every kind of course to its end on its own, and
+its spherical labels move with the robot's yaw exactly as rotation label synthesis assumes."""
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from export.sim_dataset import Wander, record_course
+from firmware_bridge.world.course import Result
+from firmware_bridge.world.expert import Expert
+from firmware_bridge.world.scene import build_scene
+from firmware_bridge.world.style import load_style
+from profiles import load_profile
+
+
+@pytest.mark.parametrize(("name", "seed"), [("spherical", 3), ("scooter", 3), ("scooter", 8)])
+def test_the_wandering_driver_finishes_a_course(tmp_path, name, seed):
+    """Perturbed, through the median filter and the plant, as navrun would drive: it must still finish,
+    so the data shows recoveries rather than crashes."""
+    profile = load_profile(name)
+    recording = record_course(
+        profile, load_style("default"), seed, tmp_path, every=50, wander=Wander(), rng=random.Random(0), length_m=30.0
+    )
+    assert recording.result is Result.FINISHED
+    assert recording.completion == 1.0
+    assert len(recording.samples) > 3
+    assert all(sample.frame.exists() for sample in recording.samples)
+
+
+def test_a_spherical_label_shifts_by_one_class_per_30_degrees_of_yaw():
+    profile = load_profile("spherical")
+    scene = build_scene("trail", 4, load_style("default"), 30.0)
+    x, y, yaw = scene.start
+    labels = [Expert(profile, scene.track).class_at(x, y, yaw - k * math.radians(30)) for k in range(-2, 3)]
+    # Each 30 degrees the robot turns right puts the trail one class further to its left.
+    assert np.diff(labels).tolist() == [1, 1, 1, 1]
+    assert labels[2] == 3  # on the centreline facing along it: straight ahead
+
+
+def test_scooter_labels_turn_towards_a_corner_and_saturate():
+    profile = load_profile("scooter")
+    scene = build_scene("corridor", 2, load_style("default"), 30.0)
+    x, y, yaw = scene.start
+    expert = Expert(profile, scene.track)
+    assert expert.class_at(x, y, yaw) == 5  # centred: the handlebar straight
+    assert expert.class_at(x, y, yaw + math.radians(40)) == 0  # heading 40 degrees left: full right
+    assert expert.class_at(x, y, yaw - math.radians(40)) == 10

@@ -1,0 +1,79 @@
+"""Styles: the built-in two differ, and a style file is read or refused in one line."""
+
+import cv2
+import numpy as np
+import pytest
+
+from firmware_bridge.world.fisheye_camera import FisheyeRenderer
+from firmware_bridge.world.style import load_style
+from firmware_bridge.world.trail import generate
+
+TRAIL = generate(5, 30.0)
+
+
+def _render(style_name: str, seed: int = 5) -> np.ndarray:
+    style = load_style(style_name)
+    x, y = TRAIL.centreline[10]
+    return FisheyeRenderer(TRAIL, look=style.fisheye_look(seed), seed=seed).render(x, y, 0.0)
+
+
+def test_default_and_alt_look_different():
+    assert np.abs(_render("default").astype(int) - _render("alt").astype(int)).mean() > 10
+
+
+def test_default_randomises_the_look_per_seed_and_alt_does_not():
+    default = load_style("default")
+    assert default.fisheye_look(1).illumination != default.fisheye_look(2).illumination
+    alt = load_style("alt")
+    assert alt.fisheye_look(1) == alt.fisheye_look(2)
+
+
+def test_a_style_file_with_textures_changes_the_image(tmp_path):
+    texture = np.zeros((64, 64, 3), np.uint8)
+    texture[::8] = (0, 0, 255)  # red stripes
+    cv2.imwrite(str(tmp_path / "stripes.png"), texture)
+    cv2.imwrite(str(tmp_path / "sky.jpg"), np.full((32, 128, 3), (255, 0, 0), np.uint8))
+    (tmp_path / "site.toml").write_text(
+        '[textures]\nground = "stripes.png"\nsky = "sky.jpg"\n'
+        '[colours]\npaved = "#808080"\n[lighting]\nmin = 0.9\nmax = 1.0\n'
+        "[depth]\nnoise_per_m = 0.003\nceiling_m = [2.8, 3.2]\n"
+    )
+    style = load_style(str(tmp_path / "site.toml"))
+    assert style.illumination == (0.9, 1.0)
+    assert style.look.paved == (128, 128, 128)
+    assert style.ceiling_m == (2.8, 3.2)
+    image = _render(str(tmp_path / "site.toml"))
+    centre = image[240, 240].astype(int)
+    assert centre[0] > 150 and centre[2] < 80  # the zenith is the sky image's blue
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[colors]\ngrass = '#000000'\n", "unknown section 'colors'"),
+        ("[colours]\ngras = '#000000'\n", "unknown key colours.gras"),
+        ("[colours]\ngrass = 'green'\n", 'colours.grass must be a colour like "#50a03c"'),
+        ("[colours]\ngrass = '#00zz00'\n", "colours.grass must be a colour"),
+        ("[lighting]\nmin = 1.2\nmax = 0.5\n", "lighting.min 1.2 is above lighting.max 0.5"),
+        ("[lighting]\nmin = 'dim'\n", "lighting.min must be a number"),
+        ("[textures]\nground = 'missing.png'\n", "textures.ground: no image file"),
+        ("[textures]\nground = 'notes.txt'\n", "is not an image OpenCV can read"),
+        ("[depth]\nceiling_m = 3\n", "depth.ceiling_m must be [min, max]"),
+        ("colours = [\n", "not valid TOML"),
+    ],
+)
+def test_a_bad_style_file_is_one_line_naming_the_problem(tmp_path, text, message):
+    (tmp_path / "notes.txt").write_text("not an image")
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=r"bad\.toml") as error:
+        load_style(str(path))
+    assert message in str(error.value)
+    assert "\n" not in str(error.value)
+
+
+def test_an_unknown_style_name_lists_the_choices():
+    with pytest.raises(ValueError, match="default or alt"):
+        load_style("sunny")
+    with pytest.raises(ValueError, match="does not exist"):
+        load_style("nowhere.toml")
