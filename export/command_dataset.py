@@ -24,7 +24,7 @@ from export.data import (
     write_dataset,
 )
 from export.models import ARCHITECTURES, config_for
-from export.sim_dataset import Wander, record_courses, write_provenance
+from export.sim_dataset import Policy, Wander, record_courses, write_provenance
 from firmware_bridge.world.seeds import parse_seeds
 from firmware_bridge.world.style import load_style
 from profiles import load_profile
@@ -57,6 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sim.add_argument("--every", type=int, help="keep every Nth frame (default: 10 frames per second)")
     sim.add_argument("--max-offset", type=int, help="largest perturbation in classes (default 2 spherical, 4 scooter)")
     sim.add_argument("--per-frame", type=int, default=1, help="spherical: rotated copies per frame (default 1)")
+    sim.add_argument("--driver", type=Path, help="a trained ONNX model drives and the expert labels (DAgger)")
     sim.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
     sim.add_argument("--seed", type=int, default=0, help="seed of the perturbations and the post-processing")
     sharp = tool("sharpness", "reject blurry frames by temporal relative sharpness (eq. 4-5)")
@@ -116,10 +117,11 @@ def _simulated(args: argparse.Namespace) -> int:
         raise ValueError(f"--every must be at least 1, got {args.every}")
     every = args.every or max(1, round(profile.rate_hz / 10))
     wander = Wander(max_offset=args.max_offset or (4 if corridor else 2))
+    policy = None if args.driver is None else Policy(args.driver, profile)
     raw = args.out / "recorded"
     samples: list[Sample] = []
     bar = tqdm(seeds, desc="courses", unit="course", file=sys.stderr, disable=None)
-    for recording in record_courses(profile, style, seeds, raw, every, wander, args.seed, args.length):
+    for recording in record_courses(profile, style, seeds, raw, every, wander, args.seed, args.length, policy):
         samples += recording.samples
         bar.update()
         bar.set_postfix(frames=len(samples), last=f"{recording.result.value} {recording.completion:.2f}")
@@ -131,7 +133,8 @@ def _simulated(args: argparse.Namespace) -> int:
     else:
         k = (len(profile.steering.classes_deg) - 1) // 2
         final = synthesize_rotations(samples, args.out, k, args.per_frame, 1.0, args.seed)
-    write_provenance(args.out, profile, style, seeds, every, wander)
+    driver = "expert with perturbations" if args.driver is None else f"{args.driver.name}, labelled by the expert"
+    write_provenance(args.out, profile, style, seeds, every, wander, driver)
     return _written(args.out, final, len(samples))
 
 

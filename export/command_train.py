@@ -12,7 +12,9 @@ HELP = "train a network on a dataset folder (frames + labels.csv); writes a chec
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", type=Path, required=True, help="dataset folder with labels.csv")
+    parser.add_argument(
+        "--data", type=Path, action="append", required=True, help="dataset folder with labels.csv (repeatable)"
+    )
     parser.add_argument("--arch", choices=ARCHITECTURES, required=True)
     parser.add_argument("--classes", type=int, help="output classes (spherical: 3, 5 or 7; default 7 / 11)")
     parser.add_argument("--out", type=Path, required=True, help="folder for checkpoint.pt and model.onnx")
@@ -39,9 +41,14 @@ def run(args: argparse.Namespace) -> int:
         val_fraction=args.val_fraction,
         seed=args.seed,
     )
-    info_path = args.data / "dataset.json"
-    info = json.loads(info_path.read_text(encoding="utf-8")) if info_path.is_file() else None
-    result = train(read_dataset(args.data), options, args.out, resume=args.resume, dataset_info=info)
+    samples = [sample for folder in args.data for sample in read_dataset(folder)]
+    infos = [
+        json.loads((f / "dataset.json").read_text(encoding="utf-8"))
+        for f in args.data
+        if (f / "dataset.json").is_file()
+    ]
+    info = {"folders": infos} if infos else None
+    result = train(samples, options, args.out, resume=args.resume, dataset_info=info)
     last = result.history[-1]
     print(f"train accuracy {last.train_acc:.3f}, validation accuracy {last.val_acc:.3f} (last epoch)")
     print("validation confusion matrix (rows: true class, columns: predicted):")

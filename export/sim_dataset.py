@@ -6,6 +6,11 @@ views from which it must recover. So the recording driver follows the expert but
 drives a wrong class for a moment; every frame is labelled with what the expert would do there.
 The driver runs as navrun does: one decision per period, through the median filter, into the
 profile's plant. Perturbations end early when the robot nears the edge, so a course is not lost.
+
+With a `Policy` (a trained model), the model drives instead and the expert only labels: the
+frames then come from the states the model itself gets into, mistakes included (DAgger). Where
+the model takes the robot near the edge, the expert takes over until it is back in the middle,
+so one course yields many recoveries instead of ending at the first crash.
 """
 
 import dataclasses
@@ -27,8 +32,25 @@ from firmware_bridge.world.expert import Expert
 from firmware_bridge.world.scene import build_scene
 from firmware_bridge.world.style import Style
 from profiles import Profile
+from runtime.infer import ModelRunner, decide
+from runtime.preprocess import preprocessor_for
 
 SUBSTEPS = 10  # plant steps per decision period
+TAKEOVER_S = 1.0  # how long the expert drives after the model took the robot near the edge
+
+
+class Policy:
+    """A trained ONNX model, run as navrun runs it: the runtime's preprocessing and inference."""
+
+    def __init__(self, model: Path, profile: Profile) -> None:
+        self.runner = ModelRunner(model, profile)
+        unit = "mm" if profile.camera.format == "depth16_mm" else "m"
+        self.preprocess = preprocessor_for(self.runner.contract.preprocess, unit)
+
+    def class_of(self, pixels: np.ndarray) -> int | None:
+        """None when the output is not finite, as the loop would refuse it."""
+        decision = decide(self.runner.run(self.preprocess(pixels)))
+        return decision.class_index if decision.finite else None
 
 
 @dataclass(frozen=True)
@@ -59,8 +81,10 @@ def record_course(
     wander: Wander,
     rng: random.Random,
     length_m: float | None = None,
+    policy: Policy | None = None,
 ) -> CourseRecording:
-    """Drive one course, writing every `every`-th frame under out/frames as PNG, in the camera's units."""
+    """Drive one course, writing every `every`-th frame under out/frames as PNG, in the camera's units.
+    With a policy, it drives and the expert labels (no perturbations then)."""
     scene = build_scene(profile.world.kind, seed, style, length_m)
     body = Body(plant_for(profile.plant), *scene.start)
     expert = Expert(profile, scene.track)
@@ -79,18 +103,27 @@ def record_course(
     while referee.result is Result.RUNNING:
         t = tick * period
         label = expert.class_at(body.x, body.y, body.yaw_rad)
+        pixels = None
+        if tick % every == 0 or policy is not None:
+            pixels = scene.render(body.x, body.y, body.yaw_rad)
         if tick % every == 0:
             path = frames / f"{sequence}_{tick:06d}.png"
-            cv2.imwrite(str(path), scene.render(body.x, body.y, body.yaw_rad))
+            cv2.imwrite(str(path), pixels)
             samples.append(Sample(path, label, sequence))
         place = scene.track.locate(body.x, body.y)
         near_edge = abs(place.lateral_m) > wander.edge_fraction * scene.half_width_m
-        if t >= perturb_until and not near_edge and rng.random() < period / wander.gap_s:
-            perturb_until = t + rng.uniform(*wander.duration_s)
-            offset = rng.choice([o for o in range(-wander.max_offset, wander.max_offset + 1) if o])
-        if near_edge:
-            perturb_until = -1.0
-        executed = label if t >= perturb_until else min(classes - 1, max(0, label + offset))
+        if policy is not None:
+            if near_edge:
+                perturb_until = t + TAKEOVER_S  # here: the expert's takeover
+            chosen = policy.class_of(pixels) if t >= perturb_until else label
+            executed = label if chosen is None else chosen
+        else:
+            if t >= perturb_until and not near_edge and rng.random() < period / wander.gap_s:
+                perturb_until = t + rng.uniform(*wander.duration_s)
+                offset = rng.choice([o for o in range(-wander.max_offset, wander.max_offset + 1) if o])
+            if near_edge:
+                perturb_until = -1.0
+            executed = label if t >= perturb_until else min(classes - 1, max(0, label + offset))
         recent.append(executed)
         command = profile.steering.classes_deg[int(np.median(recent))]
         for _ in range(SUBSTEPS):
@@ -110,13 +143,16 @@ def record_courses(
     wander: Wander,
     seed: int,
     length_m: float | None = None,
+    policy: Policy | None = None,
 ) -> Iterator[CourseRecording]:
     rng = random.Random(seed)
     for course_seed in seeds:
-        yield record_course(profile, style, course_seed, out, every, wander, rng, length_m)
+        yield record_course(profile, style, course_seed, out, every, wander, rng, length_m, policy)
 
 
-def write_provenance(out: Path, profile: Profile, style: Style, seeds: list[int], every: int, wander: Wander) -> None:
+def write_provenance(
+    out: Path, profile: Profile, style: Style, seeds: list[int], every: int, wander: Wander, driver: str
+) -> None:
     """dataset.json: what made the frames, so the trained model's contract can name its course seeds."""
     (out / "dataset.json").write_text(
         json.dumps(
@@ -126,6 +162,7 @@ def write_provenance(out: Path, profile: Profile, style: Style, seeds: list[int]
                 "style": style.name,
                 "course_seeds": seeds,
                 "every": every,
+                "driver": driver,
                 "wander": dataclasses.asdict(wander),
             },
             indent=2,

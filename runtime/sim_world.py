@@ -107,7 +107,13 @@ class SimWorld:
             }
         summary = json.loads(summary_path.read_text(encoding="utf-8"))
         audit = audit_commands(self.sent, SimHistory.load(history_path))
-        return {**summary, "forged_commands": len(audit.forged), "max_stop_latency_ms": audit.max_stop_latency_ms}
+        return {
+            **summary,
+            "forged_commands": len(audit.forged),
+            # None when the controller never had to stop on its own for want of commands.
+            "max_stop_latency_ms": audit.max_stop_latency_ms if audit.stop_trials else None,
+            "stops_on_silence": len(audit.stop_trials),
+        }
 
     def close(self) -> None:
         self.process.stop()

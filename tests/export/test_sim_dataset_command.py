@@ -1,0 +1,43 @@
+"""`navrun dataset sim`: frames from the world with expert labels, then the paper's own step."""
+
+import csv
+import json
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import cv2
+
+NAVRUN = str(Path(sys.executable).with_name("navrun"))
+
+
+def _dataset(tmp_path, profile: str, *extra: str) -> tuple[list[dict[str, str]], list[dict[str, str]], dict]:
+    out = tmp_path / profile
+    result = subprocess.run(
+        [NAVRUN, "dataset", "sim", "--profile", profile, "--seeds", "5,6", "--length", "12", "--out", str(out),
+         *extra],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    final = list(csv.DictReader((out / "labels.csv").open()))
+    recorded = list(csv.DictReader((out / "recorded" / "labels.csv").open()))
+    return final, recorded, json.loads((out / "dataset.json").read_text())
+
+
+def test_spherical_frames_get_rotated_copies_with_shifted_labels(tmp_path):
+    final, recorded, info = _dataset(tmp_path, "spherical", "--every", "20")
+    assert info["course_seeds"] == [5, 6] and info["style"] == "default"
+    assert {row["sequence"] for row in recorded} == {"default-5", "default-6"}
+    assert len(final) == 2 * len(recorded)  # one rotated copy of each frame
+    image = cv2.imread(str(tmp_path / "spherical" / final[0]["frame"]))
+    assert image.shape == (480, 480, 3)
+
+
+def test_scooter_depth_frames_are_balanced_in_the_cameras_units(tmp_path):
+    final, recorded, _ = _dataset(tmp_path, "scooter")
+    assert 0 < len(final) <= len(recorded)
+    depth = cv2.imread(str(tmp_path / "scooter" / "recorded" / recorded[0]["frame"]), cv2.IMREAD_UNCHANGED)
+    assert depth.dtype.name == "uint16" and depth.shape == (480, 640)
+    labels = Counter(int(row["label"]) for row in final)
+    assert all(0 <= label <= 10 for label in labels)

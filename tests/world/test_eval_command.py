@@ -1,0 +1,45 @@
+"""`navrun eval`: courses through the real loop, a table, a JSON summary and a map per course."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+
+from firmware_bridge.world.seeds import parse_seeds
+
+NAVRUN = str(Path(sys.executable).with_name("navrun"))
+
+
+def test_eval_drives_each_seed_and_writes_the_summary_and_maps(tmp_path):
+    out = tmp_path / "eval"
+    result = subprocess.run(
+        [NAVRUN, "eval", "--profile", "scooter", "--seeds", "3..4", "--sim-length", "12", "--jobs", "2",
+         "--out", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["seeds"] == [3, 4] and len(summary["courses"]) == 2
+    assert all(c["result"] in {"finished", "collision", "off_course", "timeout"} for c in summary["courses"])
+    mean = sum(c["completion"] for c in summary["courses"]) / 2
+    assert abs(summary["mean_completion"] - mean) < 1e-3
+    assert f"mean completion {summary['mean_completion']:.3f}" in result.stdout
+    assert result.stdout.count("\n| 3 |") + result.stdout.count("\n| 4 |") == 2
+    assert "courses [" in result.stderr and "2/2" in result.stderr  # the progress, one line per course off a tty
+    for seed in (3, 4):
+        image = cv2.imread(str(out / f"seed{seed}.png"))
+        assert image is not None and image.shape[0] > 300
+
+
+def test_bad_seeds_are_one_line():
+    result = subprocess.run([NAVRUN, "eval", "--profile", "scooter", "--seeds", "5..2"], capture_output=True,
+                            text=True, timeout=60)  # fmt: skip
+    assert result.returncode == 2
+    assert result.stderr.strip() == "navrun eval: seeds '5..2': '5..2' must count up from 0 or more"
+
+
+def test_seed_ranges():
+    assert parse_seeds("0..3,7") == [0, 1, 2, 3, 7]
+    assert parse_seeds("12") == [12]

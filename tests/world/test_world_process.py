@@ -1,0 +1,62 @@
+"""The world process on its own: the robot moves only by what its controller does with commands."""
+
+import json
+import time
+
+import pytest
+
+from firmware_bridge.frame_channel import FrameChannel
+from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
+from firmware_bridge.protocol import ControllerState
+from firmware_bridge.simulator.process import SimulatorProcess
+from profiles import load_profile
+
+PROFILE = load_profile("scooter")
+
+
+@pytest.fixture
+def world(tmp_path):
+    command = ["python", "-m", "firmware_bridge.world", "--profile", "scooter", "--dir", str(tmp_path),
+               "--seed", "4", "--length", "30"]  # fmt: skip
+    process = SimulatorProcess(command, tmp_path)
+    pty = process.start()
+    channel = FrameChannel(tmp_path / "frames")
+    yield pty, channel, process
+    process.stop()
+    channel.close()
+
+
+def _summary(tmp_path, process) -> dict:
+    process.stop()
+    return json.loads((tmp_path / "summary.json").read_text())
+
+
+def test_without_commands_the_robot_stays_where_it_started(tmp_path, world):
+    _, channel, process = world
+    time.sleep(1.0)
+    assert channel.newest(-1) is not None  # it renders all the same
+    summary = _summary(tmp_path, process)
+    assert summary["distance_m"] == 0.0 and summary["result"] == "running"
+
+
+def test_armed_and_driven_straight_it_moves_at_the_commanded_speed(tmp_path, world):
+    pty, channel, process = world
+    with MotorLink(LinkConfig.from_profile(PROFILE, pty), clock=channel.now_ns) as link:
+        link.wait_for_controller(3.0)
+        link.arm()
+        deadline = time.monotonic() + 3.0
+        while link.controller_state is not ControllerState.ARMED and time.monotonic() < deadline:
+            link.send(DriveCommand(0.0, 0.0, 200))  # arming completes on commands that hold still
+            link.poll()
+            time.sleep(0.01)
+        assert link.controller_state is ControllerState.ARMED
+        began = channel.now_ns()
+        while channel.now_ns() - began < 2_000_000_000:
+            link.send(DriveCommand(0.0, 1.0, 200))
+            link.poll()
+            time.sleep(1 / 16)
+        link.safe_stop()
+    summary = _summary(tmp_path, process)
+    # 2 s at 1 m/s after 1 s of accelerating at 1 m/s^2 is 1.5 m; braking adds up to 0.25 m.
+    assert 1.2 < summary["distance_m"] < 2.0
+    assert summary["mean_abs_heading_error_deg"] < 2.0  # straight along the corridor
