@@ -26,6 +26,7 @@ MASK_CELL_M = 0.1  # resolution of the trail mask
 TEXEL_M = 0.05  # size of a ground texture's pixel on the ground
 MARGIN_M = 60.0  # ground kept around the trail's bounding box; farther ground is haze
 TEXTURE_PX = 256  # a power of two, so texture coordinates wrap with a mask
+GROUP_STRIDE = 4.0  # above the largest elevation (pi/2): keys bin * stride + elevation sort by bin first
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,15 @@ class FisheyeRenderer:
         self._sky_index = sky_index[order]
         self._sky_elevation = elevation[self._sky_index]
         self._sky_bin = np.floor(np.mod(psi.ravel()[self._sky_index], 2 * np.pi) / bin_width).astype(np.int32)
+        # The same pixels grouped by azimuth bin, lowest first in each: what an object hides of a bin is
+        # then a prefix of its group, found by one search, so a frame touches only the hidden pixels.
+        by_bin = np.lexsort((self._sky_elevation, self._sky_bin))
+        self._group_index = self._sky_index[by_bin]
+        self._group_key = self._sky_bin[by_bin] * GROUP_STRIDE + self._sky_elevation[by_bin]
+        counts = np.bincount(self._sky_bin, minlength=model.azimuth_bins)
+        self._group_start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self._group_count = counts
+        self._bin_key = np.arange(model.azimuth_bins) * GROUP_STRIDE
         # A sky image turns with the world, so it is drawn per frame, by azimuth bin and elevation row.
         self._sky_image = None
         if look.sky_texture is not None:
@@ -157,10 +167,14 @@ class FisheyeRenderer:
         ground[blocked] = self._object_colours[kind[g_bin[blocked]]]
         image[self._ground_index] = ground
         # Sky: only its low ring can be hidden, below the highest object top in view.
-        low = np.searchsorted(self._sky_elevation, top.max())
-        s_bin = (self._sky_bin[:low] + shift) & (bins - 1)
-        covered = self._sky_elevation[:low] < top[s_bin]
-        image[self._sky_index[:low][covered]] = self._object_colours[kind[s_bin[covered]]]
+        world_bin = (np.arange(bins) + shift) & (bins - 1)
+        # Elevations are at least 0 and tops at most pi/2; no object in a bin hides nothing of it.
+        top_key = self._bin_key + np.maximum(top[world_bin], -1.0)
+        hidden = np.searchsorted(self._group_key, top_key) - self._group_start
+        hidden = hidden.clip(0, self._group_count)
+        first = np.cumsum(hidden) - hidden
+        positions = np.repeat(self._group_start - first, hidden) + np.arange(int(hidden.sum()))
+        image[self._group_index[positions]] = self._object_colours[np.repeat(kind[world_bin], hidden)]
         return image.reshape(model.size, model.size, 3)
 
     def _sample_mask(self, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
