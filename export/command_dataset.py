@@ -2,12 +2,10 @@
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from export.contracts import default_preprocess, steering_table
 from export.data import (
@@ -24,7 +22,7 @@ from export.data import (
     write_dataset,
 )
 from export.models import ARCHITECTURES, config_for
-from export.sim_dataset import Policy, Wander, record_courses, write_provenance
+from export.sim_dataset import make_sim_dataset
 from firmware_bridge.world.seeds import parse_seeds
 from firmware_bridge.world.style import load_style
 from profiles import load_profile
@@ -108,34 +106,22 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _simulated(args: argparse.Namespace) -> int:
-    """Record the courses, then the paper's own step: rotation synthesis (spherical) or balancing (scooter)."""
-    profile = load_profile(args.profile)
-    style = load_style(args.style)
-    seeds = parse_seeds(args.seeds)
-    corridor = profile.world.kind == "corridor"
     if args.every is not None and args.every < 1:
         raise ValueError(f"--every must be at least 1, got {args.every}")
-    every = args.every or max(1, round(profile.rate_hz / 10))
-    wander = Wander(max_offset=args.max_offset or (4 if corridor else 2))
-    policy = None if args.driver is None else Policy(args.driver, profile)
-    raw = args.out / "recorded"
-    samples: list[Sample] = []
-    bar = tqdm(seeds, desc="courses", unit="course", file=sys.stderr, disable=None)
-    for recording in record_courses(profile, style, seeds, raw, every, wander, args.seed, args.length, policy):
-        samples += recording.samples
-        bar.update()
-        bar.set_postfix(frames=len(samples), last=f"{recording.result.value} {recording.completion:.2f}")
-    bar.close()
-    write_dataset(raw, samples)
-    if corridor:
-        table = steering_table(config_for("scooter", len(profile.steering.classes_deg)))
-        final = balance_small_angles(samples, table, 1.0, args.seed)
-    else:
-        k = (len(profile.steering.classes_deg) - 1) // 2
-        final = synthesize_rotations(samples, args.out, k, args.per_frame, 1.0, args.seed)
-    driver = "expert with perturbations" if args.driver is None else f"{args.driver.name}, labelled by the expert"
-    write_provenance(args.out, profile, style, seeds, every, wander, driver)
-    return _written(args.out, final, len(samples))
+    final, recorded = make_sim_dataset(
+        load_profile(args.profile),
+        load_style(args.style),
+        parse_seeds(args.seeds),
+        args.out,
+        every=args.every,
+        max_offset=args.max_offset,
+        per_frame=args.per_frame,
+        seed=args.seed,
+        length_m=args.length,
+        driver=args.driver,
+    )
+    print(f"wrote {args.out / 'labels.csv'}: {len(final)} frames from {recorded}")
+    return 0
 
 
 def _written(out: Path, samples: list[Sample], total: int) -> int:

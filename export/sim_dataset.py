@@ -16,6 +16,7 @@ so one course yields many recoveries instead of ending at the first crash.
 import dataclasses
 import json
 import random
+import sys
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -23,8 +24,11 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from tqdm import tqdm
 
-from export.data import Sample
+from export.contracts import steering_table
+from export.data import Sample, balance_small_angles, synthesize_rotations, write_dataset
+from export.models import config_for
 from firmware_bridge.simulator.plants import plant_for
 from firmware_bridge.world.body import Body
 from firmware_bridge.world.course import Referee, Result
@@ -148,6 +152,47 @@ def record_courses(
     rng = random.Random(seed)
     for course_seed in seeds:
         yield record_course(profile, style, course_seed, out, every, wander, rng, length_m, policy)
+
+
+def make_sim_dataset(
+    profile: Profile,
+    style: Style,
+    seeds: list[int],
+    out: Path,
+    *,
+    every: int | None = None,
+    max_offset: int | None = None,
+    per_frame: int = 1,
+    seed: int = 0,
+    length_m: float | None = None,
+    driver: Path | None = None,
+) -> tuple[list[Sample], int]:
+    """Record the courses under out/recorded, then the paper's own step: rotation synthesis
+    (spherical) or class balancing (scooter). Writes out/labels.csv and out/dataset.json; returns
+    the final samples and how many frames were recorded."""
+    corridor = profile.world.kind == "corridor"
+    every = every or max(1, round(profile.rate_hz / 10))
+    wander = Wander(max_offset=max_offset or (4 if corridor else 2))
+    policy = None if driver is None else Policy(driver, profile)
+    raw = out / "recorded"
+    samples: list[Sample] = []
+    bar = tqdm(seeds, desc="courses", unit="course", file=sys.stderr, disable=None)
+    for recording in record_courses(profile, style, seeds, raw, every, wander, seed, length_m, policy):
+        samples += recording.samples
+        bar.update()
+        bar.set_postfix(frames=len(samples), last=f"{recording.result.value} {recording.completion:.2f}")
+    bar.close()
+    write_dataset(raw, samples)
+    if corridor:
+        table = steering_table(config_for("scooter", len(profile.steering.classes_deg)))
+        final = balance_small_angles(samples, table, 1.0, seed)
+    else:
+        k = (len(profile.steering.classes_deg) - 1) // 2
+        final = synthesize_rotations(samples, out, k, per_frame, 1.0, seed)
+    write_dataset(out, final)
+    label = "expert with perturbations" if driver is None else f"{driver.name}, labelled by the expert"
+    write_provenance(out, profile, style, seeds, every, wander, label)
+    return final, len(samples)
 
 
 def write_provenance(

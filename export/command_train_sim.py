@@ -1,0 +1,89 @@
+"""`navrun train-sim --profile P --out DIR`: the one command that rebuilds a bundled model from its world.
+
+The recipe, with every number fixed here so the model card can name it:
+1. record the training courses with the expert and its perturbations (`navrun dataset sim`);
+2. train a first model on them, briefly: it only has to drive;
+3. DAgger: let that model drive the same courses while the expert labels every frame, so the
+   data covers the states the model itself gets into;
+4. train the final model on both sets.
+Evaluation seeds (0..19 in the model cards) are never among the training seeds.
+"""
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from export.data import read_dataset
+from export.sim_dataset import make_sim_dataset
+from export.train import TrainOptions, train
+from firmware_bridge.world.seeds import parse_seeds
+from firmware_bridge.world.style import load_style
+from profiles import load_profile
+
+HELP = "rebuild a profile's model from its simulated world: data, a first model, DAgger data, the final model"
+
+
+@dataclass(frozen=True)
+class Recipe:
+    arch: str
+    seeds: str  # the training courses
+    first_epochs: int  # the first model only has to drive well enough to collect from
+    epochs: int
+    batch_size: int = 64  # 000's 10 is four times slower per sample on two cores
+    lr: float = 0.01  # Adagrad; the papers' 1e-4 and 1e-5 do not converge in these epochs at batch 64
+
+
+RECIPES = {
+    "scooter": Recipe(arch="scooter", seeds="100..139", first_epochs=10, epochs=20),
+    "spherical": Recipe(arch="model2", seeds="100..115", first_epochs=4, epochs=12),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--profile", required=True, choices=sorted(RECIPES), help="the bundled profile to rebuild")
+    parser.add_argument("--out", type=Path, required=True, help="folder for the datasets, the runs and model.onnx")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the perturbations and of training")
+
+
+def run(args: argparse.Namespace) -> int:
+    recipe = RECIPES[args.profile]
+    profile = load_profile(args.profile)
+    style = load_style("default")
+    seeds = parse_seeds(recipe.seeds)
+    out: Path = args.out
+    began = time.monotonic()
+    timings: dict[str, float] = {}
+
+    def step(name: str, start: float) -> None:
+        timings[name] = round(time.monotonic() - start, 1)
+        print(f"train-sim: {name} took {timings[name] / 60:.1f} min", file=sys.stderr)
+
+    start = time.monotonic()
+    make_sim_dataset(profile, style, seeds, out / "data-expert", seed=args.seed)
+    step("expert data", start)
+    start = time.monotonic()
+    first = _train(recipe, [out / "data-expert"], out / "first", recipe.first_epochs, args.seed)
+    step("first model", start)
+    start = time.monotonic()
+    make_sim_dataset(profile, style, seeds, out / "data-dagger", seed=args.seed, driver=first)
+    step("DAgger data", start)
+    start = time.monotonic()
+    final = _train(recipe, [out / "data-expert", out / "data-dagger"], out / "final", recipe.epochs, args.seed)
+    step("final model", start)
+    shutil.copyfile(final, out / "model.onnx")
+    timings["total"] = round(time.monotonic() - began, 1)
+    (out / "recipe.json").write_text(json.dumps({"recipe": asdict(recipe), "seconds": timings}, indent=2))
+    print(f"wrote {out / 'model.onnx'} in {timings['total'] / 60:.1f} min; copy it to profiles/{args.profile}.onnx")
+    return 0
+
+
+def _train(recipe: Recipe, folders: list[Path], out: Path, epochs: int, seed: int) -> Path:
+    samples = [sample for folder in folders for sample in read_dataset(folder)]
+    info = {"folders": [json.loads((f / "dataset.json").read_text(encoding="utf-8")) for f in folders]}
+    options = TrainOptions(recipe.arch, epochs=epochs, batch_size=recipe.batch_size, lr=recipe.lr, seed=seed)
+    train(samples, options, out, dataset_info=info)
+    return out / "model.onnx"
