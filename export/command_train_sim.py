@@ -2,10 +2,10 @@
 
 The recipe, with every number fixed here so the model card can name it:
 1. record the training courses with the expert and its perturbations (`navrun dataset sim`);
-2. train a first model on them, briefly: it only has to drive;
-3. DAgger: let that model drive the same courses while the expert labels every frame, so the
-   data covers the states the model itself gets into;
-4. train the final model on both sets.
+2. train a first model on them;
+3. DAgger, `dagger_rounds` times: the latest model drives the same courses while the expert
+   labels every frame, so the data covers the states the model itself gets into; then a new
+   model is trained on all the data so far. The last one is the result.
 Evaluation seeds (0..19 in the model cards) are never among the training seeds.
 """
 
@@ -31,15 +31,20 @@ HELP = "rebuild a profile's model from its simulated world: data, a first model,
 class Recipe:
     arch: str
     seeds: str  # the training courses
-    first_epochs: int  # the first model only has to drive well enough to collect from
-    epochs: int
+    first_epochs: int
+    epochs: int  # for each model trained after a DAgger round
+    dagger_rounds: int
+    every: int | None = None  # keep every Nth frame; None: 10 per second of course
     batch_size: int = 64  # 000's 10 is four times slower per sample on two cores
     lr: float = 0.01  # Adagrad; the papers' 1e-4 and 1e-5 do not converge in these epochs at batch 64
 
 
 RECIPES = {
-    "scooter": Recipe(arch="scooter", seeds="100..139", first_epochs=10, epochs=20),
-    "spherical": Recipe(arch="model2", seeds="100..115", first_epochs=4, epochs=12),
+    "scooter": Recipe(arch="scooter", seeds="100..139", first_epochs=30, epochs=20, dagger_rounds=2),
+    # Many courses, few frames each: at 1 m/s, frames 10 cm apart are near copies, and one look
+    # (lighting, colours) per course is what a model overfits to when courses are few.
+    # No DAgger round: the model must see every frame it drives on, and at 100 Hz that is an hour here.
+    "spherical": Recipe(arch="model2", seeds="200..259", first_epochs=12, epochs=12, dagger_rounds=0, every=40),
 }
 
 
@@ -63,18 +68,21 @@ def run(args: argparse.Namespace) -> int:
         print(f"train-sim: {name} took {timings[name] / 60:.1f} min", file=sys.stderr)
 
     start = time.monotonic()
-    make_sim_dataset(profile, style, seeds, out / "data-expert", seed=args.seed)
+    folders = [out / "data-expert"]
+    make_sim_dataset(profile, style, seeds, folders[0], every=recipe.every, seed=args.seed)
     step("expert data", start)
     start = time.monotonic()
-    first = _train(recipe, [out / "data-expert"], out / "first", recipe.first_epochs, args.seed)
-    step("first model", start)
-    start = time.monotonic()
-    make_sim_dataset(profile, style, seeds, out / "data-dagger", seed=args.seed, driver=first)
-    step("DAgger data", start)
-    start = time.monotonic()
-    final = _train(recipe, [out / "data-expert", out / "data-dagger"], out / "final", recipe.epochs, args.seed)
-    step("final model", start)
-    shutil.copyfile(final, out / "model.onnx")
+    model = _train(recipe, folders, out / "model-0", recipe.first_epochs, args.seed)
+    step("model 0", start)
+    for round_ in range(1, recipe.dagger_rounds + 1):
+        start = time.monotonic()
+        folders.append(out / f"data-dagger-{round_}")
+        make_sim_dataset(profile, style, seeds, folders[-1], every=recipe.every, seed=args.seed, driver=model)
+        step(f"DAgger data {round_}", start)
+        start = time.monotonic()
+        model = _train(recipe, folders, out / f"model-{round_}", recipe.epochs, args.seed)
+        step(f"model {round_}", start)
+    shutil.copyfile(model, out / "model.onnx")
     timings["total"] = round(time.monotonic() - began, 1)
     (out / "recipe.json").write_text(json.dumps({"recipe": asdict(recipe), "seconds": timings}, indent=2))
     print(f"wrote {out / 'model.onnx'} in {timings['total'] / 60:.1f} min; copy it to profiles/{args.profile}.onnx")

@@ -14,10 +14,16 @@ fall in it, and lets the clock run again from the requested time. Time that navr
 computing still passes at the real rate, so its latencies are measured as they are.
 Aligned 8-byte stores are single instructions on x86-64 and AArch64; the generation counter
 guards the clock's three fields against a reader between two of them.
+
+Neither side polls for the other: a request and its answer each also write a byte to a named pipe
+beside the file, and the waiting side blocks in select() on it. Polling processes on a loaded
+two-core machine take the CPU the renderer needs, and slow everything down many times over.
 """
 
+import contextlib
 import mmap
 import os
+import select
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -29,6 +35,7 @@ MAGIC = 0x4E41565246524D31  # "NAVRFRM1"
 HEADER_BYTES = 4096
 DTYPES = {1: np.dtype(np.uint8), 2: np.dtype(np.uint16), 3: np.dtype(np.float32)}
 ADVANCE_TIMEOUT_S = 2.0  # a world that does not answer in this long has died or hung
+WORLD_CHECK_S = 0.05  # while waiting for the world, how often to check that it is still alive
 
 
 class Field:
@@ -45,6 +52,7 @@ class Field:
     ACK_ID = 16  # the request the world has finished
     FINISHED = 17  # the world's run is over: no more frames will come
     PROGRESS_PPM = 18  # how far along the course, in millionths
+    DELIVERY_NS = 19  # how long after its capture time a frame is published (its render time)
 
 
 @dataclass(frozen=True)
@@ -66,6 +74,9 @@ class FrameChannel:
             size = HEADER_BYTES + 2 * create_with.nbytes
             with path.open("wb") as f:
                 f.truncate(size)
+            for pipe in (_pipe(path, "request"), _pipe(path, "answer")):
+                pipe.unlink(missing_ok=True)
+                os.mkfifo(pipe)
         fd = os.open(path, os.O_RDWR)
         try:
             self._map = mmap.mmap(fd, 0)
@@ -86,6 +97,9 @@ class FrameChannel:
             h[Field.MAGIC] = MAGIC
         if self._header[Field.MAGIC] != MAGIC:
             raise ValueError(f"{path} is not a navrun frame channel")
+        # Read-write, so opening never blocks for want of the other end, and the pipe never reads EOF.
+        self._request = os.open(_pipe(path, "request"), os.O_RDWR | os.O_NONBLOCK)
+        self._answer = os.open(_pipe(path, "answer"), os.O_RDWR | os.O_NONBLOCK)
         h = self._header
         self.shape = FrameShape(
             int(h[Field.HEIGHT]), int(h[Field.WIDTH]), int(h[Field.CHANNELS]), DTYPES[int(h[Field.DTYPE])]
@@ -100,6 +114,8 @@ class FrameChannel:
     def close(self) -> None:
         del self._slots, self._header
         self._map.close()
+        os.close(self._request)
+        os.close(self._answer)
 
     # -- frames ------------------------------------------------------------------------------------
     def publish(self, pixels: np.ndarray, t_capture_ns: int) -> None:
@@ -143,6 +159,14 @@ class FrameChannel:
     def progress(self, fraction: float) -> None:
         self._header[Field.PROGRESS_PPM] = round(min(1.0, max(0.0, fraction)) * 1e6)
 
+    @property
+    def delivery_ns(self) -> int:
+        return int(self._header[Field.DELIVERY_NS])
+
+    @delivery_ns.setter
+    def delivery_ns(self, value: int) -> None:
+        self._header[Field.DELIVERY_NS] = value
+
     # -- the clock ---------------------------------------------------------------------------------
     def now_ns(self) -> int:
         h = self._header
@@ -173,6 +197,11 @@ class FrameChannel:
 
     def acknowledge(self) -> None:
         self._header[Field.ACK_ID] = self._header[Field.REQUEST_ID]
+        _signal(self._answer)
+
+    def wait_for_request(self, timeout_s: float) -> None:
+        """The world's side: sleep until navrun asks to advance, or timeout_s."""
+        _wait(self._request, timeout_s)
 
     def advance(self, t_ns: int, world_alive: Callable[[], bool], timeout_s: float = ADVANCE_TIMEOUT_S) -> bool:
         """navrun's side: ask the world to skip ahead to t_ns and wait until it has. If the world
@@ -181,13 +210,32 @@ class FrameChannel:
         h[Field.REQUEST_T] = t_ns
         request = int(h[Field.REQUEST_ID]) + 1
         h[Field.REQUEST_ID] = request
+        _signal(self._request)
         deadline = time.monotonic() + timeout_s
         while h[Field.ACK_ID] != request:
             if time.monotonic() > deadline or not world_alive():
                 self._set_clock(False, self.now_ns())
                 return False
-            time.sleep(20e-6)
+            _wait(self._answer, WORLD_CHECK_S)
         return True
+
+
+def _pipe(path: Path, name: str) -> Path:
+    return path.with_name(f"{path.name}.{name}")
+
+
+def _signal(fd: int) -> None:
+    # A full pipe holds earlier signals: the reader wakes up all the same.
+    with contextlib.suppress(BlockingIOError):
+        os.write(fd, b"!")
+
+
+def _wait(fd: int, timeout_s: float) -> None:
+    """Block until fd is readable or timeout_s, then drain it: the header says what happened."""
+    if select.select([fd], [], [], max(0.0, timeout_s))[0]:
+        with contextlib.suppress(BlockingIOError):
+            while os.read(fd, 4096):
+                pass
 
 
 def shape_of(pixels: np.ndarray) -> FrameShape:

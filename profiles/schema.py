@@ -162,6 +162,7 @@ class World:
     robot_radius_m: float = 0.3  # touching anything within this is a collision
     off_course_grace_s: float = 2.0  # off the trail or out of the corridor this long fails the run
     time_limit_factor: float = 2.0  # the run fails after this times the course's length at speed_mps, + 10 s
+    lockstep: bool = False  # the default of --lockstep, for a world that cannot render in real time
 
 
 @dataclass(frozen=True)

@@ -45,7 +45,11 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
     world.add_argument("--sim-seed", type=int, default=0, help="course seed (default 0)")
     world.add_argument("--sim-style", default="default", help="default, alt, or a style file (.toml)")
     world.add_argument("--sim-length", type=float, help="course length in metres (default: the world's own)")
-    world.add_argument("--lockstep", action="store_true", help="the world skips idle time: runs as fast as it can")
+    world.add_argument(
+        "--lockstep",
+        action=argparse.BooleanOptionalAction,
+        help="the world skips idle time and runs as fast as it can (default: the profile's world.lockstep)",
+    )
     parser.add_argument("--list-profiles", action="store_true", help="list the bundled platform profiles")
     parser.add_argument("--version", action="version", version=f"navrun {package_version('navrun')}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")

@@ -1,6 +1,7 @@
 """`navrun --profile P`: build the loop from the profile and drive until told to stop."""
 
 import contextlib
+import dataclasses
 import logging
 import signal
 import sys
@@ -78,9 +79,10 @@ def camera_phase_ns(camera: Camera, timeout_s: float) -> int:
 
     A loop whose releases fall just after frame arrival reads each frame within a fraction of a
     millisecond of its capture; an unaligned one reads it up to a whole period old. A camera whose
-    rate drifts against the loop's slowly walks out of phase again: docs/latency.md.
+    rate drifts against the loop's slowly walks out of phase again: docs/latency.md. A frame
+    arrives its camera's delivery time after its capture time: a rendered one, after its render.
     """
-    return first_frame(camera, timeout_s).t_capture_ns + PHASE_AFTER_FRAME_NS
+    return first_frame(camera, timeout_s).t_capture_ns + camera.delivery_ns + PHASE_AFTER_FRAME_NS
 
 
 def drive(options: DriveOptions) -> int:
@@ -104,14 +106,16 @@ def drive(options: DriveOptions) -> int:
         sim_section: dict[str, Any] = {}
         clock, sleep = time.monotonic_ns, time.sleep
         if in_world:
-            world = SimWorld(profile.source, profile.link.url, options.world, options.configs, options.sets)
+            lockstep = profile.world.lockstep if options.world.lockstep is None else options.world.lockstep
+            world_options = dataclasses.replace(options.world, lockstep=lockstep)
+            world = SimWorld(profile.source, profile.link.url, world_options, options.configs, options.sets)
             stack.callback(world.close)
             # Runs after the link's safe stop and close (registered later, so unwound first): the
             # world's history then holds the whole run.
             stack.callback(lambda: sim_section.update(world.stop()))
             world.start()
             url, camera, clock = world.port, world.camera(), world.now_ns
-            if options.world.lockstep:
+            if lockstep:
                 sleep = world.sleep
         else:
             camera = open_camera(profile.camera, replay=options.replay)

@@ -41,7 +41,7 @@ def uses_world(camera_uri: str, link_url: str) -> bool:
 class WorldOptions:
     seed: int = 0
     style: str = "default"  # default, alt, or a style file
-    lockstep: bool = False
+    lockstep: bool | None = None  # None: the profile's world.lockstep
     length_m: float | None = None  # None: the world's own course length
 
 
@@ -67,6 +67,7 @@ class SimWorld:
         self.channel: FrameChannel | None = None
         self.port = ""
         self.sent: list[SentCommand] = []
+        self._final_ns: int | None = None  # the clock stops with the world
 
     def start(self) -> None:
         """Start the world; raises SimulatorError with its last error line if it does not come up."""
@@ -78,7 +79,10 @@ class SimWorld:
         return WorldCamera(self.channel, lambda: self.process.alive)
 
     def now_ns(self) -> int:
-        assert self.channel is not None
+        """The shared clock; after close(), the time it stopped at (the report reads the clock last)."""
+        if self.channel is None:
+            assert self._final_ns is not None, "the world's clock is read before start()"
+            return self._final_ns
         return self.channel.now_ns()
 
     def sleep(self, seconds: float) -> None:
@@ -118,6 +122,7 @@ class SimWorld:
     def close(self) -> None:
         self.process.stop()
         if self.channel is not None:
+            self._final_ns = self.channel.now_ns()
             self.channel.close()
             self.channel = None
         shutil.rmtree(self.workdir, ignore_errors=True)

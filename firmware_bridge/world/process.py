@@ -26,8 +26,12 @@ from firmware_bridge.world.course import Referee, Result
 from firmware_bridge.world.scene import Scene
 from profiles import Profile
 
-IDLE_SLEEP_S = 100e-6  # between ticks: short, so a lockstep request is answered at once
 PATH_STEP_M = 0.1  # the driven path is kept at about this spacing
+DELIVERY_WINDOW = 16  # frames whose longest render time the world publishes as its delivery time
+# Renders slow down once navrun runs beside the world, and a process can be ready and not yet run.
+DELIVERY_FACTOR = 1.25
+DELIVERY_MARGIN_NS = 1_000_000
+WARMUP_RENDERS = 8  # timed before the first frame, so its delivery time is known
 
 
 @dataclass
@@ -45,6 +49,7 @@ class WorldRun:
     path: list[PathPoint] = field(default_factory=list)
     failure_at: tuple[float, float] | None = None
     frames: int = 0
+    skipped_frames: int = 0  # frame times passed in lockstep without a render, as navrun had overrun
     render_ns: list[int] = field(default_factory=list)
 
 
@@ -75,7 +80,18 @@ class World:
     def run(self) -> None:
         """Until stop(); the controller's pty must be open (controller.start())."""
         clock = self.channel.now_ns
+        lockstep = self.run_record.lockstep
         self._start_ns = self._next_tick_ns = self._next_frame_ns = clock()
+        # The first frame, which navrun aligns its releases to; in lockstep with the clock held, as
+        # every later frame will be, so it too is there the moment its time comes.
+        if lockstep:
+            self.channel.hold_at(self._start_ns)
+        else:  # navrun aligns to when frames arrive, so say how long they take before the first
+            self.run_record.render_ns += [self._timed_render()[1] for _ in range(WARMUP_RENDERS)]
+        self._frame(self._start_ns, render=True)
+        if lockstep:
+            self.channel.run_from_held()
+        self._next_frame_ns += self.period_ns
         try:
             while not self._stopping:
                 target = self.channel.pending_advance()
@@ -83,36 +99,45 @@ class World:
                     self._skip_to(target)
                     continue
                 now = clock()
-                if now >= min(self._next_tick_ns, self._next_frame_ns):
-                    self._step(now)
+                # In lockstep, frames are made only in skipped time, with the clock held: a render in
+                # running time would hold up the controller's ticks, and navrun's commands with them.
+                due = self._next_tick_ns if lockstep else min(self._next_tick_ns, self._next_frame_ns)
+                if now >= due:
+                    self._tick(now)
+                    if not lockstep and now >= self._next_frame_ns:
+                        self._frame(now, render=True)
+                        self._next_frame_ns += self.period_ns
+                        if self._next_frame_ns <= now:  # a slow render: skip ahead rather than burst
+                            self._next_frame_ns = now + self.period_ns
                 else:
-                    time.sleep(IDLE_SLEEP_S)
+                    self.channel.wait_for_request((due - now) / 1e9)
         finally:
             self.controller.close()
 
     def _skip_to(self, target_ns: int) -> None:
-        """Hold the clock and live through every tick and frame up to target_ns, then run from there."""
+        """Hold the clock and live through every tick and frame up to target_ns, then run from there.
+        Frames keep their grid, so they stay aligned with navrun's releases; of several due in one
+        skip (navrun overran a period), only the last is rendered, as navrun reads only the newest."""
         channel = self.channel
         while (t := min(self._next_tick_ns, self._next_frame_ns)) <= target_ns and not self._stopping:
             channel.hold_at(t)
-            self._step(channel.now_ns())
+            now = channel.now_ns()
+            if now >= self._next_tick_ns:
+                self._tick(now)
+            if now >= self._next_frame_ns:
+                self._next_frame_ns += self.period_ns
+                self._frame(now, render=self._next_frame_ns > target_ns)
         channel.hold_at(target_ns)
         channel.run_from_held()
         channel.acknowledge()
 
-    def _step(self, now: int) -> None:
-        if now >= self._next_tick_ns:
-            self.controller.step()
-            self._next_tick_ns += TICK_NS
-            if self._next_tick_ns <= now:  # behind (a slow render): tick again from now, no burst
-                self._next_tick_ns = now + TICK_NS
-        if now >= self._next_frame_ns:
-            self._frame(now)
-            self._next_frame_ns += self.period_ns
-            if self._next_frame_ns <= now:
-                self._next_frame_ns = now + self.period_ns
+    def _tick(self, now: int) -> None:
+        self.controller.step()
+        self._next_tick_ns += TICK_NS
+        if self._next_tick_ns <= now:  # behind (a slow render): tick again from now, no burst
+            self._next_tick_ns = now + TICK_NS
 
-    def _frame(self, now: int) -> None:
+    def _frame(self, now: int, render: bool) -> None:
         body, referee, record = self.body, self.referee, self.run_record
         was_running = referee.result is Result.RUNNING
         collided = self.scene.collides(body.x, body.y, self.profile.world.robot_radius_m)
@@ -125,11 +150,22 @@ class World:
             if referee.result is not Result.FINISHED:
                 record.failure_at = (body.x, body.y)
             self.channel.finish()
+        if not render:
+            record.skipped_frames += 1
+            return
+        pixels, render_ns = self._timed_render()
+        record.render_ns.append(render_ns)
+        self.channel.publish(pixels, now)
+        if not record.lockstep:  # in lockstep the clock stood still while it rendered
+            slowest = max(record.render_ns[-DELIVERY_WINDOW:])
+            self.channel.delivery_ns = round(DELIVERY_FACTOR * slowest) + DELIVERY_MARGIN_NS
+        record.frames += 1
+
+    def _timed_render(self) -> tuple[np.ndarray, int]:
+        body = self.body
         began = time.perf_counter_ns()
         pixels = self.scene.render(body.x, body.y, body.yaw_rad)
-        record.render_ns.append(time.perf_counter_ns() - began)
-        self.channel.publish(pixels, now)
-        record.frames += 1
+        return pixels, time.perf_counter_ns() - began
 
     def summary(self) -> dict[str, Any]:
         referee, record = self.referee, self.run_record
@@ -147,6 +183,7 @@ class World:
             "mean_abs_heading_error_deg": round(referee.mean_abs_heading_error_deg, 2),
             "time_s": round((referee.ended_ns or 0) / 1e9, 2),
             "frames": record.frames,
+            "skipped_frames": record.skipped_frames,
             "render_ms": {
                 "p50": round(float(np.percentile(render_ms, 50)), 3),
                 "p99": round(float(np.percentile(render_ms, 99)), 3),

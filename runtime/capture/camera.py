@@ -30,6 +30,7 @@ class Camera(ABC):
     ended = False  # the source has no more frames (end of a file, or a failed device)
     error: str | None = None  # why a device failed, for the report
     reopens = 0  # times a failed device was opened again
+    delivery_ns = 0  # how long after its capture time a frame can first be read
 
     @abstractmethod
     def open(self) -> None: ...

@@ -18,6 +18,11 @@ class WorldCamera(Camera):
         self._world_alive = world_alive
         self._last_seq = -1
 
+    @property
+    def delivery_ns(self) -> int:
+        """A frame is published its render time after the pose it shows; 0 in lockstep."""
+        return self._channel.delivery_ns
+
     def open(self) -> None:
         self._last_seq = -1
 
