@@ -40,11 +40,11 @@ class Recipe:
 
 
 RECIPES = {
-    "scooter": Recipe(arch="scooter", seeds="100..139", first_epochs=30, epochs=20, dagger_rounds=2),
+    "scooter": Recipe(arch="scooter", seeds="100..139", first_epochs=30, epochs=20, dagger_rounds=1),
     # Many courses, few frames each: at 1 m/s, frames 10 cm apart are near copies, and one look
     # (lighting, colours) per course is what a model overfits to when courses are few.
     # No DAgger round: the model must see every frame it drives on, and at 100 Hz that is an hour here.
-    "spherical": Recipe(arch="model2", seeds="200..259", first_epochs=12, epochs=12, dagger_rounds=0, every=40),
+    "spherical": Recipe(arch="model2", seeds="200..259", first_epochs=5, epochs=5, dagger_rounds=0, every=40),
 }
 
 

@@ -41,14 +41,14 @@ def test_a_short_run_writes_the_whole_report(tmp_path):
     result, report = drive(tmp_path, "--profile", "spherical", "--camera", SYNTHETIC, "--frames", "200")
     assert result.returncode == 0, result.stderr
     assert set(REPORT_KEYS) <= set(report)
-    assert set(report["model"]) >= {"path", "sha256", "arch"} and report["model"]["trained"] is False
+    assert set(report["model"]) >= {"path", "sha256", "arch"} and report["model"]["trained"] is True
     for series in ("end_to_end", "from_release"):
         assert set(report["latency_ms"][series]) == {"p50", "p99", "p999", "max"}
     assert set(report["latency_ms"]["stages"]) == {"capture", "preprocess", "infer", "filter", "actuate"}
     assert set(report["link"]) >= {"commands_sent", "telemetry_received", "crc_errors", "reconnects"}
     assert report["frames"] == 200 and report["link"]["telemetry_received"] > 0
     assert report["actions"]["DRIVE"] > 0 and report["safe_stops"] == 0
-    assert "UNTRAINED" in result.stderr
+    assert "UNTRAINED" not in result.stderr
 
 
 def test_a_disconnect_gives_a_safe_stop_a_reconnect_and_a_resumed_drive(tmp_path):
@@ -129,11 +129,20 @@ def test_sigterm_commands_a_safe_stop_before_exit(tmp_path):
 
 
 def test_an_untrained_model_never_drives_a_real_port(tmp_path):
-    result, report = drive(
-        tmp_path, "--profile", "scooter", "--camera", SYNTHETIC, "--port", "/dev/ttyUSB9", "--frames", "10"
+    untrained = tmp_path / "untrained.onnx"
+    subprocess.run(
+        [NAVRUN, "export", "--arch", "scooter", "--untrained", "--out", str(untrained)], check=True, timeout=120
     )
+    result, report = drive(
+        tmp_path, "--profile", "scooter", "--camera", SYNTHETIC, "--port", "/dev/ttyUSB9", "--model", str(untrained),
+        "--frames", "10",
+    )  # fmt: skip
     assert result.returncode == 2 and report is None
     assert "is untrained (its contract says so); refusing to drive /dev/ttyUSB9" in result.stderr
+    assert "UNTRAINED" in subprocess.run(  # while the world, being simulated, may be driven with it
+        [NAVRUN, "--profile", "scooter", "--model", str(untrained), "--sim-length", "3", "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    ).stderr  # fmt: skip
 
 
 def test_an_unknown_profile_is_one_line_listing_the_profiles():
