@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 
-from firmware_bridge.errors import SimulatorError
 from firmware_bridge.faults import FaultSpec
 from firmware_bridge.simulator.process import SimulatorProcess, simulator_command
 
@@ -138,7 +137,9 @@ def test_dataset_tools_run_from_the_cli(tmp_path):
 
 
 def test_the_simulator_gets_the_profile_layers(tmp_path):
-    """A plant override on the command line reaches the simulated controller too."""
+    """A plant override on the command line reaches the simulated controller too, and its refusal
+    comes back as the configuration error it is: one line, no 'did not start' wrapper."""
     command = simulator_command("scooter", tmp_path, FaultSpec(), 0, 0, sets=['plant.kind="hovercraft"'])
-    with pytest.raises(SimulatorError, match=r"plant\.kind must be one of"):
+    with pytest.raises(ValueError, match=r"plant\.kind must be one of") as error:
         SimulatorProcess(command, tmp_path).start()
+    assert "\n" not in str(error.value)

@@ -16,7 +16,7 @@ def test_the_bundled_models_fit_their_profiles_and_run():
         profile = load_profile(name)
         runner = ModelRunner(model_path(profile), profile)
         assert runner.providers[-1] == "CPUExecutionProvider"
-        assert runner.contract.provenance.trained is False  # bundled until trained models exist
+        assert runner.contract.provenance.trained is True
         shape = (1, *runner.contract.input.shape[1:])
         logits = runner.run(np.zeros(shape, np.float32))
         assert logits.shape == (1, len(profile.steering.classes_deg))
