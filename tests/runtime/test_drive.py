@@ -52,17 +52,8 @@ def test_a_short_run_writes_the_whole_report(tmp_path):
 
 
 def test_a_disconnect_gives_a_safe_stop_a_reconnect_and_a_resumed_drive(tmp_path):
-    result, report = drive(
-        tmp_path,
-        "--profile",
-        "spherical",
-        "--camera",
-        SYNTHETIC,
-        "--port",
-        "sim://?fault=disconnect=1+0.5",
-        "--duration",
-        "4",
-    )
+    port = "sim://?fault=disconnect=1+0.5"
+    result, report = drive(tmp_path, "--profile", "spherical", "--camera", SYNTHETIC, "--port", port, "--duration", "4")
     assert result.returncode == 0, result.stderr
     assert report["safe_stops"] >= 1 and report["link"]["reconnects"] >= 1
     states = [state for state, _ in report["supervisor"]["transitions"]]
@@ -199,16 +190,9 @@ def test_loop_replays_a_recording_round_and_round(tmp_path):
 
 def test_a_link_slower_than_the_ttl_never_drives_and_says_why(tmp_path):
     # The first refusal reaches the host about 0.4 s in; the log line is checked at 1 s and 2 s.
+    port = "sim://?fault=latency=80"
     result, report = drive(
-        tmp_path,
-        "--profile",
-        "spherical",
-        "--camera",
-        SYNTHETIC,
-        "--port",
-        "sim://?fault=latency=80",
-        "--duration",
-        "2.5",
+        tmp_path, "--profile", "spherical", "--camera", SYNTHETIC, "--port", port, "--duration", "2.5"
     )
     assert result.returncode == 0, result.stderr
     assert report["link"]["late_rejected"] > 0 and report["supervisor"]["state"] == "STARTING"
