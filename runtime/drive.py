@@ -6,6 +6,7 @@ import logging
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
@@ -101,29 +102,9 @@ def drive(options: DriveOptions) -> int:
     runner.warm_up(preprocess(_zero_frame(profile)).copy(), profile.model.warmup_runs)
 
     with contextlib.ExitStack() as stack:
-        url = profile.link.url
-        sim_port = world = None
-        sim_section: dict[str, Any] = {}
-        clock, sleep = time.monotonic_ns, time.sleep
-        if in_world:
-            lockstep = profile.world.lockstep if options.world.lockstep is None else options.world.lockstep
-            world_options = dataclasses.replace(options.world, lockstep=lockstep)
-            world = SimWorld(profile.source, profile.link.url, world_options, options.configs, options.sets)
-            stack.callback(world.close)
-            # Runs after the link's safe stop and close (registered later, so unwound first): the
-            # world's history then holds the whole run.
-            stack.callback(lambda: sim_section.update(world.stop()))
-            world.start()
-            url, camera, clock = world.port, world.camera(), world.now_ns
-            if lockstep:
-                sleep = world.sleep
-        else:
-            camera = open_camera(profile.camera, replay=options.replay)
-            if sim:
-                sim_port = SimPort(url, profile.source, options.configs, options.sets)
-                stack.callback(sim_port.close)
-                url = sim_port.start()
-        link = MotorLink(LinkConfig.from_profile(profile, url), clock=clock)
+        sources = _open_sources(stack, profile, options, in_world)
+        camera, clock = sources.camera, sources.clock
+        link = MotorLink(LinkConfig.from_profile(profile, sources.url), clock=clock)
         link.open()
         stack.callback(link.close)
         link.wait_for_controller(STARTUP_TIMEOUT_S)
@@ -142,9 +123,9 @@ def drive(options: DriveOptions) -> int:
             ratekeeper=Ratekeeper(
                 profile.period_ns,
                 clock=clock,
-                sleep=sleep,
+                sleep=sources.sleep,
                 # In lockstep the world lives through the wait, so there is nothing to spin for.
-                spin_ns=0 if sleep is not time.sleep else SPIN_NS,
+                spin_ns=0 if sources.sleep is not time.sleep else SPIN_NS,
                 phase_ns=camera_phase_ns(camera, STARTUP_TIMEOUT_S),
             ),
             clock=clock,
@@ -159,10 +140,10 @@ def drive(options: DriveOptions) -> int:
         previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
         stack.callback(lambda: [signal.signal(s, h) for s, h in previous.items()])
         realtime = apply_realtime(profile.realtime)
-        elapsed = _run(loop, options, sim_port, world)
-    extra = {**_port_report(sim_port, url), "camera": _camera_report(camera, profile.camera.uri)}
-    if world is not None:
-        extra["sim"] = sim_section
+        elapsed = _run(loop, options, sources)
+    extra = {**_port_report(sources), "camera": _camera_report(camera, profile.camera.uri)}
+    if sources.world is not None:
+        extra["sim"] = sources.sim_section
     report = build_report(
         loop,
         profile=profile.name,
@@ -187,11 +168,47 @@ def drive(options: DriveOptions) -> int:
     return 0
 
 
+@dataclass
+class Sources:
+    """Where a run's frames come from and its commands go, and the clock they share."""
+
+    camera: Camera
+    url: str  # the controller's port
+    clock: Callable[[], int] = time.monotonic_ns
+    sleep: Callable[[float], None] = time.sleep
+    world: SimWorld | None = None
+    sim_port: SimPort | None = None
+    sim_section: dict[str, Any] = field(default_factory=dict)  # the world's part of the report
+
+
+def _open_sources(stack: contextlib.ExitStack, profile: Profile, options: DriveOptions, in_world: bool) -> Sources:
+    """The simulated world (camera and controller), or a camera and a port, `sim://` or real."""
+    url = profile.link.url
+    if in_world:
+        lockstep = profile.world.lockstep if options.world.lockstep is None else options.world.lockstep
+        world_options = dataclasses.replace(options.world, lockstep=lockstep)
+        world = SimWorld(profile.source, url, world_options, options.configs, options.sets)
+        stack.callback(world.close)
+        world.start()
+        sources = Sources(world.camera(), world.port, world.now_ns, world.sleep if lockstep else time.sleep, world)
+        # Runs after the link's safe stop and close (registered later, so unwound first): the
+        # world's history then holds the whole run.
+        stack.callback(lambda: sources.sim_section.update(world.stop()))
+        return sources
+    camera = open_camera(profile.camera, replay=options.replay)
+    if not is_sim_url(url):
+        return Sources(camera, url)
+    sim_port = SimPort(url, profile.source, options.configs, options.sets)
+    stack.callback(sim_port.close)
+    return Sources(camera, sim_port.start(), sim_port=sim_port)
+
+
 def _camera_report(camera: Camera, uri: str) -> dict[str, Any]:
     return {"uri": uri, "ended": camera.ended, "error": camera.error, "reopens": camera.reopens}
 
 
-def _run(loop: ControlLoop, options: DriveOptions, sim_port: SimPort | None, world: SimWorld | None) -> float:
+def _run(loop: ControlLoop, options: DriveOptions, sources: Sources) -> float:
+    world, sim_port = sources.world, sources.sim_port
     status = StatusLine(not options.quiet)
     start = time.monotonic_ns()
     end = None if options.duration_s is None else start + round(options.duration_s * 1e9)
@@ -227,10 +244,12 @@ def _run(loop: ControlLoop, options: DriveOptions, sim_port: SimPort | None, wor
     return (time.monotonic_ns() - start) / 1e9
 
 
-def _port_report(sim_port: SimPort | None, url: str) -> dict[str, Any]:
-    if sim_port is None:
-        return {"port": {"kind": "serial", "url": url}}
-    return {"port": {"kind": "sim", "url": url, "simulator_restarts": sim_port.restarts}}
+def _port_report(sources: Sources) -> dict[str, Any]:
+    if sources.world is not None:
+        return {"port": {"kind": "world", "url": sources.url}}
+    if sources.sim_port is None:
+        return {"port": {"kind": "serial", "url": sources.url}}
+    return {"port": {"kind": "sim", "url": sources.url, "simulator_restarts": sources.sim_port.restarts}}
 
 
 def _summary(report: dict[str, Any]) -> None:
