@@ -31,11 +31,12 @@ from export.data import Sample, balance_small_angles, synthesize_rotations, writ
 from export.models import config_for
 from firmware_bridge.simulator.plants import plant_for
 from firmware_bridge.world.body import Body
-from firmware_bridge.world.course import Referee, Result
+from firmware_bridge.world.course import Result
 from firmware_bridge.world.expert import Expert
-from firmware_bridge.world.scene import build_scene
+from firmware_bridge.world.scene import build_scene, referee_for
 from firmware_bridge.world.style import Style
 from profiles import Profile
+from runtime.drive import DEPTH_UNIT
 from runtime.infer import ModelRunner, decide
 from runtime.preprocess import preprocessor_for
 
@@ -48,8 +49,7 @@ class Policy:
 
     def __init__(self, model: Path, profile: Profile) -> None:
         self.runner = ModelRunner(model, profile)
-        unit = "mm" if profile.camera.format == "depth16_mm" else "m"
-        self.preprocess = preprocessor_for(self.runner.contract.preprocess, unit)
+        self.preprocess = preprocessor_for(self.runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
 
     def class_of(self, pixels: np.ndarray) -> int | None:
         """None when the output is not finite, as the loop would refuse it."""
@@ -92,9 +92,8 @@ def record_course(
     scene = build_scene(profile.world.kind, seed, style, length_m)
     body = Body(plant_for(profile.plant), *scene.start)
     expert = Expert(profile, scene.track)
+    referee = referee_for(profile, scene)
     w = profile.world
-    limit_s = w.time_limit_factor * scene.track.length_m / profile.actuation.speed_mps + 10.0
-    referee = Referee(scene.track, scene.half_width_m, w.off_course_grace_s, limit_s)
     classes = len(profile.steering.classes_deg)
     period = 1.0 / profile.rate_hz
     recent: deque[int] = deque(maxlen=profile.filter.window)

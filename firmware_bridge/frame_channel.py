@@ -69,7 +69,6 @@ class FrameShape:
 
 class FrameChannel:
     def __init__(self, path: Path, create_with: FrameShape | None = None) -> None:
-        self.path = path
         if create_with is not None:
             size = HEADER_BYTES + 2 * create_with.nbytes
             with path.open("wb") as f:

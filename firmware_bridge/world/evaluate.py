@@ -19,8 +19,8 @@ import numpy as np
 from firmware_bridge.world.course_map import draw_course_map
 from firmware_bridge.world.scene import build_scene
 from firmware_bridge.world.seeds import parse_seeds
-from firmware_bridge.world.style import load_style
-from profiles import load_profile
+from firmware_bridge.world.style import Style, load_style
+from profiles import Profile, load_profile
 
 HELP = "drive simulated courses with the real loop; prints a table and the mean completion"
 COURSE_TIMEOUT_S = 1800.0  # a course that takes longer than this has hung
@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
-    load_style(args.style)  # a bad style is one line now, not one per course
+    style = load_style(args.style)  # a bad style is one line now, not one per course
     seeds = parse_seeds(args.seeds)
     if args.jobs < 1:
         raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     progress.close()
     for row in rows:
         if row["report"] is not None:
-            _draw(profile, args, row, out)
+            _draw(profile, style, args.sim_length, row, out)
     summary = _summary(profile.name, args.style, rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
     print(format_table(summary))
@@ -79,9 +79,9 @@ def _drive(args: argparse.Namespace, seed: int, out: Path) -> dict[str, Any]:
             "log": str(log_path)}  # fmt: skip
 
 
-def _draw(profile: Any, args: argparse.Namespace, row: dict[str, Any], out: Path) -> None:
+def _draw(profile: Profile, style: Style, length_m: float | None, row: dict[str, Any], out: Path) -> None:
     sim = row["report"]["sim"]
-    scene = build_scene(profile.world.kind, row["seed"], load_style(args.style), args.sim_length)
+    scene = build_scene(profile.world.kind, row["seed"], style, length_m)
     title = f"{profile.name} seed {row['seed']} {sim['style']}: {sim['result']}, completion {sim['completion']:.2f}"
     draw_course_map(scene, sim["path"], profile.steering.classes_deg, sim["failure_at"], title,
                     out / f"seed{row['seed']}.png")  # fmt: skip

@@ -22,8 +22,8 @@ from firmware_bridge.frame_channel import FrameChannel
 from firmware_bridge.simulator.controller import TICK_NS, SimulatedController
 from firmware_bridge.simulator.plants import plant_for
 from firmware_bridge.world.body import Body
-from firmware_bridge.world.course import Referee, Result
-from firmware_bridge.world.scene import Scene
+from firmware_bridge.world.course import Result
+from firmware_bridge.world.scene import Scene, referee_for
 from profiles import Profile
 
 PATH_STEP_M = 0.1  # the driven path is kept at about this spacing
@@ -43,7 +43,6 @@ class PathPoint:
 
 @dataclass
 class WorldRun:
-    scene: Scene
     style: str
     lockstep: bool
     path: list[PathPoint] = field(default_factory=list)
@@ -63,11 +62,8 @@ class World:
         self.body = Body(plant_for(profile.plant), x, y, yaw)
         self.controller = SimulatedController(profile, link_path, faults, fault_seed, clock=channel.now_ns,
                                               plant=self.body)  # fmt: skip
-        at_speed_s = scene.track.length_m / profile.actuation.speed_mps
-        w = profile.world
-        self.referee = Referee(scene.track, scene.half_width_m, w.off_course_grace_s,
-                               w.time_limit_factor * at_speed_s + 10.0)  # fmt: skip
-        self.run_record = WorldRun(scene, style, lockstep)
+        self.referee = referee_for(profile, scene)
+        self.run_record = WorldRun(style, lockstep)
         self.period_ns = round(1e9 / profile.camera.fps)
         self._stopping = False
         self._start_ns = 0

@@ -7,11 +7,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_bridge.world.corridor import generate as generate_corridor
-from firmware_bridge.world.course import Track
+from firmware_bridge.world.course import Referee, Track
 from firmware_bridge.world.depth_camera import DepthRenderer
 from firmware_bridge.world.fisheye_camera import FisheyeRenderer
 from firmware_bridge.world.style import Style
 from firmware_bridge.world.trail import generate as generate_trail
+from profiles import Profile
 
 START_M = 1.0  # the robot starts this far along the centreline, clear of the wall behind the start
 
@@ -32,6 +33,14 @@ class Scene:
             gap = np.hypot(self.obstacles[:, 0] - x, self.obstacles[:, 1] - y) - self.obstacles[:, 2]
             return bool(len(gap)) and float(gap.min()) < radius_m
         return _segments_distance(self.obstacles, np.array([x, y])) < radius_m
+
+
+def referee_for(profile: Profile, scene: Scene) -> Referee:
+    """The profile's rules on this course: its grace off course, and its time limit, which is
+    world.time_limit_factor times the course at actuation.speed_mps, plus 10 s."""
+    w = profile.world
+    at_speed_s = scene.track.length_m / profile.actuation.speed_mps
+    return Referee(scene.track, scene.half_width_m, w.off_course_grace_s, w.time_limit_factor * at_speed_s + 10.0)
 
 
 def build_scene(kind: str, seed: int, style: Style, length_m: float | None = None) -> Scene:
