@@ -3,9 +3,10 @@
 The recipe, with every number fixed here so the model card can name it:
 1. record the training courses with the expert and its perturbations (`navrun dataset sim`);
 2. train a first model on them;
-3. DAgger, `dagger_rounds` times: the latest model drives the same courses while the expert
-   labels every frame, so the data covers the states the model itself gets into; then a new
-   model is trained on all the data so far. The last one is the result.
+3. DAgger, once per entry of `dagger_seeds`: the latest model drives those courses while the
+   expert labels every frame, so the data covers the states the model itself gets into; then a
+   new model is trained on all the data so far. The last one is the result. A later round drives
+   new courses: the model's mistakes on courses it has not seen are the ones left to correct.
 Evaluation seeds (0..19 in the model cards) are never among the training seeds.
 """
 
@@ -30,21 +31,27 @@ HELP = "rebuild a profile's model from its simulated world: data, a first model,
 @dataclass(frozen=True)
 class Recipe:
     arch: str
-    seeds: str  # the training courses
+    seeds: str  # the expert's courses
     first_epochs: int
     epochs: int  # for each model trained after a DAgger round
-    dagger_rounds: int
+    dagger_seeds: tuple[str, ...] = ()  # the courses of each DAgger round
     every: int | None = None  # keep every Nth frame; None: 10 per second of course
     batch_size: int = 64  # 000's 10 is four times slower per sample on two cores
     lr: float = 0.01  # Adagrad; the papers' 1e-4 and 1e-5 do not converge in these epochs at batch 64
 
+    def training_seeds(self) -> set[int]:
+        """Every course the recipe records, for the expert or for DAgger."""
+        return {seed for seeds in (self.seeds, *self.dagger_seeds) for seed in parse_seeds(seeds)}
+
 
 RECIPES = {
-    "scooter": Recipe(arch="scooter", seeds="100..139", first_epochs=30, epochs=20, dagger_rounds=1),
+    "scooter": Recipe(
+        arch="scooter", seeds="100..139", first_epochs=30, epochs=20, dagger_seeds=("100..139", "140..179")
+    ),
     # Many courses, few frames each: at 1 m/s, frames 10 cm apart are near copies, and one look
     # (lighting, colours) per course is what a model overfits to when courses are few.
     # No DAgger round: the model must see every frame it drives on, and at 100 Hz that is an hour here.
-    "spherical": Recipe(arch="model2", seeds="200..259", first_epochs=5, epochs=5, dagger_rounds=0, every=40),
+    "spherical": Recipe(arch="model2", seeds="200..259", first_epochs=5, epochs=5, every=40),
 }
 
 
@@ -58,7 +65,6 @@ def run(args: argparse.Namespace) -> int:
     recipe = RECIPES[args.profile]
     profile = load_profile(args.profile)
     style = load_style("default")
-    seeds = parse_seeds(recipe.seeds)
     out: Path = args.out
     began = time.monotonic()
     timings: dict[str, float] = {}
@@ -69,15 +75,17 @@ def run(args: argparse.Namespace) -> int:
 
     start = time.monotonic()
     folders = [out / "data-expert"]
-    make_sim_dataset(profile, style, seeds, folders[0], every=recipe.every, seed=args.seed)
+    make_sim_dataset(profile, style, parse_seeds(recipe.seeds), folders[0], every=recipe.every, seed=args.seed)
     step("expert data", start)
     start = time.monotonic()
     model = _train(recipe, folders, out / "model-0", recipe.first_epochs, args.seed)
     step("model 0", start)
-    for round_ in range(1, recipe.dagger_rounds + 1):
+    for round_, round_seeds in enumerate(recipe.dagger_seeds, start=1):
         start = time.monotonic()
         folders.append(out / f"data-dagger-{round_}")
-        make_sim_dataset(profile, style, seeds, folders[-1], every=recipe.every, seed=args.seed, driver=model)
+        make_sim_dataset(
+            profile, style, parse_seeds(round_seeds), folders[-1], every=recipe.every, seed=args.seed, driver=model
+        )
         step(f"DAgger data {round_}", start)
         start = time.monotonic()
         model = _train(recipe, folders, out / f"model-{round_}", recipe.epochs, args.seed)

@@ -3,7 +3,6 @@
 import pytest
 
 from export.command_train_sim import RECIPES
-from firmware_bridge.world.seeds import parse_seeds
 from profiles import load_profile
 from runtime.infer import ModelRunner, model_path
 
@@ -12,7 +11,7 @@ EVAL_SEEDS = set(range(20))  # the model cards' held-out courses, and CI's seed 
 
 @pytest.mark.parametrize("name", sorted(RECIPES))
 def test_no_recipe_trains_on_an_evaluation_seed(name):
-    assert not set(parse_seeds(RECIPES[name].seeds)) & EVAL_SEEDS
+    assert not RECIPES[name].training_seeds() & EVAL_SEEDS
 
 
 @pytest.mark.parametrize("name", ["spherical", "scooter"])
@@ -24,5 +23,5 @@ def test_the_bundled_model_is_trained_and_names_its_data(name):
     assert folders and all(folder["source"] == "navrun dataset sim" for folder in folders)
     assert all(folder["style"] == "default" for folder in folders)  # alt stays unseen
     trained_on = {seed for folder in folders for seed in folder["course_seeds"]}
-    assert trained_on == set(parse_seeds(RECIPES[name].seeds))
+    assert trained_on == RECIPES[name].training_seeds()
     assert not trained_on & EVAL_SEEDS
