@@ -81,7 +81,7 @@ class Referee:
         self.progress_m = 0.0
         self.distance_m = 0.0
         self.collisions = 0
-        self.ended_ns: int | None = None
+        self.judged_ns = 0  # world time of the last pose judged: the end, or now if still running
         self._off_since_ns: int | None = None
         self._heading_error_sum = 0.0
         self._samples = 0
@@ -102,6 +102,7 @@ class Referee:
         self._last = (x, y)
         if self.result is not Result.RUNNING:
             return place
+        self.judged_ns = t_ns
         self.progress_m = max(self.progress_m, place.s_m)
         self._heading_error_sum += abs(wrap_rad(yaw - place.tangent_rad))
         self._samples += 1
@@ -112,17 +113,16 @@ class Referee:
             self._off_since_ns = t_ns
         if collided:
             self.collisions += 1
-            self._end(Result.COLLISION, t_ns)
+            self._end(Result.COLLISION)
         elif self.progress_m >= self.track.length_m - FINISH_M:
-            self._end(Result.FINISHED, t_ns)
+            self._end(Result.FINISHED)
         elif self._off_since_ns is not None and t_ns - self._off_since_ns > self.grace_ns:
-            self._end(Result.OFF_COURSE, t_ns)
+            self._end(Result.OFF_COURSE)
         elif t_ns > self.time_limit_ns:
-            self._end(Result.TIMEOUT, t_ns)
+            self._end(Result.TIMEOUT)
         return place
 
-    def _end(self, result: Result, t_ns: int) -> None:
+    def _end(self, result: Result) -> None:
         if result is Result.FINISHED:
             self.progress_m = self.track.length_m  # the finish line is FINISH_M short of the end
         self.result = result
-        self.ended_ns = t_ns

@@ -177,7 +177,7 @@ class World:
             "collisions": referee.collisions,
             "distance_m": round(referee.distance_m, 2),
             "mean_abs_heading_error_deg": round(referee.mean_abs_heading_error_deg, 2),
-            "time_s": round((referee.ended_ns or 0) / 1e9, 2),
+            "time_s": round(referee.judged_ns / 1e9, 2),
             "frames": record.frames,
             "skipped_frames": record.skipped_frames,
             "render_ms": {

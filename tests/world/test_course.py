@@ -68,6 +68,15 @@ def test_a_collision_ends_the_run_and_is_counted():
     referee.observe(S, 2.0, 0.0, 0.0, collided=True)  # after the end, nothing more is judged
     assert referee.result is Result.COLLISION
     assert referee.collisions == 1
+    assert referee.judged_ns == 0  # the time of the end, not of the poses after it
+
+
+def test_a_run_still_going_has_been_judged_up_to_its_last_pose():
+    referee = _referee()
+    referee.observe(0, 1.0, 0.0, 0.0, False)
+    referee.observe(3 * S, 2.0, 0.0, 0.0, False)
+    assert referee.result is Result.RUNNING
+    assert referee.judged_ns == 3 * S  # what a run stopped by hand reports as its time
 
 
 def test_out_of_time():
