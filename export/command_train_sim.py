@@ -50,8 +50,11 @@ RECIPES = {
     ),
     # Many courses, few frames each: at 1 m/s, frames 10 cm apart are near copies, and one look
     # (lighting, colours) per course is what a model overfits to when courses are few.
-    # No DAgger round: the model must see every frame it drives on, and at 100 Hz that is an hour here.
-    "spherical": Recipe(arch="model2", seeds="200..259", first_epochs=5, epochs=5, every=40),
+    # One DAgger round on 20 new trails: the model must see every frame it drives on, 100 a second,
+    # so a round costs about 1.1 s of rendering and inference per metre of trail on one core here.
+    "spherical": Recipe(
+        arch="model2", seeds="200..259", first_epochs=5, epochs=4, every=40, dagger_seeds=("260..279",)
+    ),
 }
 
 

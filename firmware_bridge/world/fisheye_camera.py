@@ -1,8 +1,11 @@
 """The spherical profile's camera: an upward-facing 360-degree fisheye, 1.9 m up
 (000_f9af2950c2ee09f5.txt), rendered from a trail world.
 
-Projection: equidistant, r = f * theta with theta the angle from the zenith, over a 220-degree
-field of view, so the outer ring of the image sees the ground out to the horizon. Orientation is
+Projection: equidistant, r = f * theta with theta the angle from the zenith, over a 250-degree
+field of view, so the outer ring of the image sees the ground from 2.7 m out to the horizon. A
+220-degree lens sees it only from 5.2 m, where a trail 1.5 m wide is a sliver of a few pixels at
+the network's 101x101 input: the robot's sideways place on the trail, which steering must
+correct, was then all but invisible. Orientation is
 the one the dataset tools assume (export/data.py): straight ahead is below the image centre and
 a feature at azimuth +a (to the left, REP 103) appears rotated clockwise by a. So a yaw of the
 robot by +d rotates the whole image by +d counter-clockwise about its centre, the property the
@@ -32,7 +35,7 @@ GROUP_STRIDE = 4.0  # above the largest elevation (pi/2): keys bin * stride + el
 @dataclass(frozen=True)
 class FisheyeModel:
     size: int = 480  # the profile's camera: the fisheye circle, cropped square
-    fov_deg: float = 220.0
+    fov_deg: float = 250.0
     mount_height_m: float = 1.9
     azimuth_bins: int = 2048  # a power of two: bins wrap with a mask
 
