@@ -24,6 +24,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lr", type=float, help=f"Adagrad learning rate (default: {lrs})")
     parser.add_argument("--val-fraction", type=float, default=0.25, help="share of sequences held out (0.25)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--mirror", action="store_true", help="mirror half the frames left-right, with the mirrored class"
+    )
+    parser.add_argument(
+        "--colour-jitter", action="store_true", help="randomise hue, saturation and light per frame (YUV inputs)"
+    )
     parser.add_argument("--resume", type=Path, help="continue from this checkpoint.pt")
 
 
@@ -40,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
         lr=args.lr,
         val_fraction=args.val_fraction,
         seed=args.seed,
+        mirror=args.mirror,
+        colour_jitter=args.colour_jitter,
     )
     samples = [sample for folder in args.data for sample in read_dataset(folder)]
     infos = [

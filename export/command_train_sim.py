@@ -5,8 +5,9 @@ The recipe, with every number fixed here so the model card can name it:
 2. train a first model on them;
 3. DAgger, once per entry of `dagger_seeds`: the latest model drives those courses while the
    expert labels every frame, so the data covers the states the model itself gets into; then a
-   new model is trained on all the data so far. The last one is the result. A later round drives
-   new courses: the model's mistakes on courses it has not seen are the ones left to correct.
+   new model is trained on all the data so far. The last one is the result, trained with the
+   recipe's `final_augmentation`. A later round drives new courses: the model's mistakes on
+   courses it has not seen are the ones left to correct.
 Evaluation seeds (0..19 in the model cards) are never among the training seeds.
 """
 
@@ -18,6 +19,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from export.augment import NO_AUGMENTATION, Augmentation
 from export.data import read_dataset
 from export.sim_dataset import make_sim_dataset
 from export.train import TrainOptions, train
@@ -38,6 +40,8 @@ class Recipe:
     every: int | None = None  # keep every Nth frame; None: 10 per second of course
     batch_size: int = 64  # 000's 10 is four times slower per sample on two cores
     lr: float = 0.01  # Adagrad; the papers' 1e-4 and 1e-5 do not converge in these epochs at batch 64
+    # For the last model only: the earlier ones just drive DAgger rounds, as the shipped models' did.
+    final_augmentation: Augmentation = NO_AUGMENTATION
 
     def training_seeds(self) -> set[int]:
         """Every course the recipe records, for the expert or for DAgger."""
@@ -52,8 +56,16 @@ RECIPES = {
     # (lighting, colours) per course is what a model overfits to when courses are few.
     # One DAgger round on 20 new trails: the model must see every frame it drives on, 100 a second,
     # so a round costs about 1.1 s of rendering and inference per metre of trail on one core here.
+    # The final model also trains on mirrored frames (export/augment.py), with the mirrored class:
+    # mean completion 0.948 against 0.927 without, and no collision (profiles/spherical.md).
     "spherical": Recipe(
-        arch="model2", seeds="200..259", first_epochs=5, epochs=4, every=40, dagger_seeds=("260..279",)
+        arch="model2",
+        seeds="200..259",
+        first_epochs=5,
+        epochs=4,
+        every=40,
+        dagger_seeds=("260..279",),
+        final_augmentation=Augmentation(mirror=True),
     ),
 }
 
@@ -81,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
     make_sim_dataset(profile, style, parse_seeds(recipe.seeds), folders[0], every=recipe.every, seed=args.seed)
     step("expert data", start)
     start = time.monotonic()
-    model = _train(recipe, folders, out / "model-0", recipe.first_epochs, args.seed)
+    first_augmentation = NO_AUGMENTATION if recipe.dagger_seeds else recipe.final_augmentation
+    model = _train(recipe, folders, out / "model-0", recipe.first_epochs, args.seed, first_augmentation)
     step("model 0", start)
     for round_, round_seeds in enumerate(recipe.dagger_seeds, start=1):
         start = time.monotonic()
@@ -91,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
         )
         step(f"DAgger data {round_}", start)
         start = time.monotonic()
-        model = _train(recipe, folders, out / f"model-{round_}", recipe.epochs, args.seed)
+        augmentation = recipe.final_augmentation if round_ == len(recipe.dagger_seeds) else NO_AUGMENTATION
+        model = _train(recipe, folders, out / f"model-{round_}", recipe.epochs, args.seed, augmentation)
         step(f"model {round_}", start)
     shutil.copyfile(model, out / "model.onnx")
     timings["total"] = round(time.monotonic() - began, 1)
@@ -100,9 +114,17 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _train(recipe: Recipe, folders: list[Path], out: Path, epochs: int, seed: int) -> Path:
+def _train(recipe: Recipe, folders: list[Path], out: Path, epochs: int, seed: int, augmentation: Augmentation) -> Path:
     samples = [sample for folder in folders for sample in read_dataset(folder)]
     info = {"folders": [json.loads((f / "dataset.json").read_text(encoding="utf-8")) for f in folders]}
-    options = TrainOptions(recipe.arch, epochs=epochs, batch_size=recipe.batch_size, lr=recipe.lr, seed=seed)
+    options = TrainOptions(
+        recipe.arch,
+        epochs=epochs,
+        batch_size=recipe.batch_size,
+        lr=recipe.lr,
+        seed=seed,
+        mirror=augmentation.mirror,
+        colour_jitter=augmentation.colour_jitter,
+    )
     train(samples, options, out, dataset_info=info)
     return out / "model.onnx"

@@ -14,6 +14,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from export.augment import Augmentation, BatchAugmenter
 from export.contracts import default_preprocess, make_contract
 from export.data import (
     Sample,
@@ -43,6 +44,8 @@ class TrainOptions:
     plateau_patience: int = 2  # epochs without a lower validation loss before lr /= 10
     val_fraction: float = 0.25
     seed: int = 0
+    mirror: bool = False  # export/augment.py
+    colour_jitter: bool = False
 
 
 @dataclass
@@ -126,6 +129,7 @@ def train(
     x_val = torch.from_numpy(preprocess_all(val_set, preprocess))
     y_val = torch.tensor([s.label for s in val_set])
 
+    augment = BatchAugmenter(Augmentation(options.mirror, options.colour_jitter), preprocess, classes)
     model = build_model(config)
     optimizer = torch.optim.Adagrad(model.parameters(), lr=options.lr or DEFAULT_LR[options.arch])
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, factor=0.1, patience=options.plateau_patience)
@@ -161,13 +165,14 @@ def train(
             index = order[start : start + options.batch_size]
             if len(index) < 2 and isinstance(config, SphericalConfig) and config.variant == "model2":
                 continue  # BatchNorm cannot train on a batch of one
-            logits = model(x_train[index])
-            loss = loss_fn(logits, y_train[index])
+            x, y = augment(x_train[index], y_train[index], generator)
+            logits = model(x)
+            loss = loss_fn(logits, y)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
             total_loss += loss.item() * len(index)
-            correct += int((logits.argmax(1) == y_train[index]).sum())
+            correct += int((logits.argmax(1) == y).sum())
             bar.set_postfix(loss=f"{loss.item():.3f}")
         val_loss, val_acc, _ = _evaluate(model, x_val, y_val, classes)
         scheduler.step(val_loss)
@@ -238,6 +243,8 @@ def export_checkpoint(checkpoint_path: Path, out: Path) -> tuple[onnx.ModelProto
     model = build_model(config)
     model.load_state_dict(state["best"]["weights"] or state["model"])
     preprocess = preprocess_from_dict(state["preprocess"], str(checkpoint_path))
+    # How the frames were augmented is part of what the model was trained on.
+    augmentation = {"mirror": options.mirror, "colour_jitter": options.colour_jitter}
     contract = make_contract(
         options.arch,
         config,
@@ -247,6 +254,6 @@ def export_checkpoint(checkpoint_path: Path, out: Path) -> tuple[onnx.ModelProto
         epochs=state["epoch"],
         dataset_sha256=state["dataset_sha256"],
         metrics=state.get("final_metrics") or {"best_epoch": state["best"].get("epoch")},
-        data=state.get("dataset", {}),
+        data={**state.get("dataset", {}), "augmentation": augmentation},
     )
     return export_checked(model, input_shape(config), contract, out)

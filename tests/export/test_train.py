@@ -65,3 +65,10 @@ def test_scooter_trains_on_depth(tmp_path):
 def test_labels_outside_the_classes_are_refused(fisheye_dataset, tmp_path):
     with pytest.raises(ValueError, match=r"outside 0\.\.2"):
         train(read_dataset(fisheye_dataset), TrainOptions(arch="model1", classes=3, epochs=1), tmp_path)
+
+
+def test_augmented_training_says_so_in_the_contract(fisheye_dataset, tmp_path):
+    options = TrainOptions(arch="model1", epochs=1, lr=0.01, mirror=True, colour_jitter=True)
+    result = train(read_dataset(fisheye_dataset), options, tmp_path)
+    data = contract_of(onnx.load(result.onnx_path), "model.onnx").provenance.data
+    assert data["augmentation"] == {"mirror": True, "colour_jitter": True}
