@@ -19,7 +19,7 @@ CHROMA_ROTATION_DEG = 180.0  # any hue
 SATURATION = (0.4, 1.6)
 LUMA_GAIN = (0.6, 1.4)
 LUMA_GAMMA = (0.6, 1.6)  # a power keeps black black: the fisheye's corners stay as the camera gives them
-_CHROMA_ZERO = 128 / 255  # OpenCV's 8-bit U and V are offset by 128
+CHROMA_ZERO = 128 / 255  # OpenCV's 8-bit U and V are offset by 128
 
 
 @dataclass(frozen=True)
@@ -63,13 +63,13 @@ class BatchAugmenter:
             return (low + (high - low) * torch.rand(n, generator=generator)).reshape(n, 1, 1)
 
         yuv = x * self._std + self._mean  # back to [0, 1] YUV
-        luma, u, v = yuv[:, 0], yuv[:, 1] - _CHROMA_ZERO, yuv[:, 2] - _CHROMA_ZERO
+        luma, u, v = yuv[:, 0], yuv[:, 1] - CHROMA_ZERO, yuv[:, 2] - CHROMA_ZERO
         angle = uniform(-1.0, 1.0) * math.radians(CHROMA_ROTATION_DEG)
         saturation = uniform(*SATURATION)
         cos, sin = torch.cos(angle) * saturation, torch.sin(angle) * saturation
         u, v = cos * u - sin * v, sin * u + cos * v
         luma = luma.clamp(0.0, 1.0) ** uniform(*LUMA_GAMMA) * uniform(*LUMA_GAIN)
-        yuv = torch.stack([luma, u + _CHROMA_ZERO, v + _CHROMA_ZERO], dim=1).clamp(0.0, 1.0)
+        yuv = torch.stack([luma, u + CHROMA_ZERO, v + CHROMA_ZERO], dim=1).clamp(0.0, 1.0)
         out = (yuv - self._mean) / self._std
         if self._mask is not None:
             out[:, :, self._mask] = 0.0  # the preprocessing blanks the sky disc; keep it blank

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from export.augment import _CHROMA_ZERO, Augmentation, BatchAugmenter
+from export.augment import CHROMA_ZERO, Augmentation, BatchAugmenter
 from runtime.contract import DepthPreprocess, ImagePreprocess
 from runtime.preprocess import disc_mask
 
@@ -27,11 +27,11 @@ def batch(n: int = 64) -> torch.Tensor:
     """Frames with a saturated left half, a grey right half, and a black corner (outside a fisheye)."""
     yuv = torch.empty(n, 3, SIZE, SIZE)
     yuv[:, 0] = 0.5
-    yuv[:, 1:] = _CHROMA_ZERO
-    yuv[:, 1, :, :6] = _CHROMA_ZERO - 0.1
-    yuv[:, 2, :, :6] = _CHROMA_ZERO + 0.05
+    yuv[:, 1:] = CHROMA_ZERO
+    yuv[:, 1, :, :6] = CHROMA_ZERO - 0.1
+    yuv[:, 2, :, :6] = CHROMA_ZERO + 0.05
     yuv[:, 0, 0, 0] = 0.0
-    yuv[:, 1:, 0, 0] = _CHROMA_ZERO
+    yuv[:, 1:, 0, 0] = CHROMA_ZERO
     return normalised(yuv)
 
 
@@ -59,8 +59,8 @@ def test_colour_jitter_moves_hue_and_light_but_keeps_black_grey_and_the_mask():
     assert ((yuv >= -1e-5) & (yuv <= 1 + 1e-5)).all()
     assert torch.allclose(yuv[:, :, 0, 0], to_yuv(x)[:, :, 0, 0], atol=1e-5)  # black stays black
     grey = yuv[:, 1:, 12, 13]
-    assert torch.allclose(grey, torch.full_like(grey, _CHROMA_ZERO), atol=1e-5)  # grey has no hue to turn
-    hue = torch.atan2(yuv[:, 2, 12, 1] - _CHROMA_ZERO, yuv[:, 1, 12, 1] - _CHROMA_ZERO)
+    assert torch.allclose(grey, torch.full_like(grey, CHROMA_ZERO), atol=1e-5)  # grey has no hue to turn
+    hue = torch.atan2(yuv[:, 2, 12, 1] - CHROMA_ZERO, yuv[:, 1, 12, 1] - CHROMA_ZERO)
     assert np.ptp(np.degrees(hue.numpy())) > 180  # hues spread round the circle
     assert np.ptp(yuv[:, 0, 12, 13].numpy()) > 0.2  # and the light varies
 
