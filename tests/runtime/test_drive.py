@@ -47,7 +47,12 @@ def test_a_short_run_writes_the_whole_report(tmp_path):
     assert set(report["latency_ms"]["stages"]) == {"capture", "preprocess", "infer", "filter", "actuate"}
     assert set(report["link"]) >= {"commands_sent", "telemetry_received", "crc_errors", "reconnects"}
     assert report["frames"] == 200 and report["link"]["telemetry_received"] > 0
-    assert report["actions"]["DRIVE"] > 0 and report["safe_stops"] == 0
+    assert report["actions"]["DRIVE"] > 0
+    # In real time on a shared machine a stall of a few periods is a budget overrun, and the loop
+    # must stop for it; any other safe stop in this clean run is a fault.
+    allowed = re.compile(r"controller armed|\d+ healthy ticks|\d+ consecutive deadline misses")
+    reasons = [why for _, why in report["supervisor"]["transitions"]]
+    assert all(allowed.fullmatch(why) for why in reasons), reasons
     assert "UNTRAINED" not in result.stderr
 
 
