@@ -47,6 +47,10 @@ class TrainOptions:
     mirror: bool = False  # export/augment.py
     colour_jitter: bool = False
 
+    @property
+    def augmentation(self) -> Augmentation:
+        return Augmentation(self.mirror, self.colour_jitter)
+
 
 @dataclass
 class EpochResult:
@@ -129,7 +133,7 @@ def train(
     x_val = torch.from_numpy(preprocess_all(val_set, preprocess))
     y_val = torch.tensor([s.label for s in val_set])
 
-    augment = BatchAugmenter(Augmentation(options.mirror, options.colour_jitter), preprocess, classes)
+    augment = BatchAugmenter(options.augmentation, preprocess, classes)
     model = build_model(config)
     optimizer = torch.optim.Adagrad(model.parameters(), lr=options.lr or DEFAULT_LR[options.arch])
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, factor=0.1, patience=options.plateau_patience)
@@ -243,8 +247,6 @@ def export_checkpoint(checkpoint_path: Path, out: Path) -> tuple[onnx.ModelProto
     model = build_model(config)
     model.load_state_dict(state["best"]["weights"] or state["model"])
     preprocess = preprocess_from_dict(state["preprocess"], str(checkpoint_path))
-    # How the frames were augmented is part of what the model was trained on.
-    augmentation = {"mirror": options.mirror, "colour_jitter": options.colour_jitter}
     contract = make_contract(
         options.arch,
         config,
@@ -254,6 +256,7 @@ def export_checkpoint(checkpoint_path: Path, out: Path) -> tuple[onnx.ModelProto
         epochs=state["epoch"],
         dataset_sha256=state["dataset_sha256"],
         metrics=state.get("final_metrics") or {"best_epoch": state["best"].get("epoch")},
-        data={**state.get("dataset", {}), "augmentation": augmentation},
+        # How the frames were augmented is part of what the model was trained on.
+        data={**state.get("dataset", {}), "augmentation": asdict(options.augmentation)},
     )
     return export_checked(model, input_shape(config), contract, out)
