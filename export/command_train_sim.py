@@ -43,6 +43,10 @@ class Recipe:
     # For the last model only: the earlier ones just drive DAgger rounds, as the shipped models' did.
     final_augmentation: Augmentation = NO_AUGMENTATION
 
+    def augmentation_of(self, model: int) -> Augmentation:
+        """How model N (0 the first, then one per DAgger round) trains: only the last one is augmented."""
+        return self.final_augmentation if model == len(self.dagger_seeds) else NO_AUGMENTATION
+
     def training_seeds(self) -> set[int]:
         """Every course the recipe records, for the expert or for DAgger."""
         return {seed for seeds in (self.seeds, *self.dagger_seeds) for seed in parse_seeds(seeds)}
@@ -93,8 +97,7 @@ def run(args: argparse.Namespace) -> int:
     make_sim_dataset(profile, style, parse_seeds(recipe.seeds), folders[0], every=recipe.every, seed=args.seed)
     step("expert data", start)
     start = time.monotonic()
-    first_augmentation = NO_AUGMENTATION if recipe.dagger_seeds else recipe.final_augmentation
-    model = _train(recipe, folders, out / "model-0", recipe.first_epochs, args.seed, first_augmentation)
+    model = _train(recipe, folders, out / "model-0", recipe.first_epochs, args.seed, recipe.augmentation_of(0))
     step("model 0", start)
     for round_, round_seeds in enumerate(recipe.dagger_seeds, start=1):
         start = time.monotonic()
@@ -104,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
         )
         step(f"DAgger data {round_}", start)
         start = time.monotonic()
-        augmentation = recipe.final_augmentation if round_ == len(recipe.dagger_seeds) else NO_AUGMENTATION
+        augmentation = recipe.augmentation_of(round_)
         model = _train(recipe, folders, out / f"model-{round_}", recipe.epochs, args.seed, augmentation)
         step(f"model {round_}", start)
     shutil.copyfile(model, out / "model.onnx")

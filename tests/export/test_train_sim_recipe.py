@@ -2,7 +2,8 @@
 
 import pytest
 
-from export.command_train_sim import RECIPES
+from export.augment import NO_AUGMENTATION, Augmentation
+from export.command_train_sim import RECIPES, Recipe
 from profiles import load_profile
 from runtime.infer import ModelRunner, model_path
 
@@ -25,3 +26,11 @@ def test_the_bundled_model_is_trained_and_names_its_data(name):
     trained_on = {seed for folder in folders for seed in folder["course_seeds"]}
     assert trained_on == RECIPES[name].training_seeds()
     assert not trained_on & EVAL_SEEDS
+
+
+def test_only_the_last_model_of_a_recipe_is_augmented():
+    mirror = Augmentation(mirror=True)
+    rounds = Recipe("model2", "200..201", 1, 1, dagger_seeds=("202..203", "204..205"), final_augmentation=mirror)
+    assert [rounds.augmentation_of(m) for m in range(3)] == [NO_AUGMENTATION, NO_AUGMENTATION, mirror]
+    alone = Recipe("model2", "200..201", 1, 1, final_augmentation=mirror)
+    assert alone.augmentation_of(0) == mirror
