@@ -195,7 +195,7 @@ def _compare(args: argparse.Namespace, base: Profile, rate: float) -> int:
     if args.int8_model is not None and not args.int8_model.is_file():
         raise ValueError(f"--int8-model {args.int8_model} does not exist")
     ticks = args.frames or round((args.duration or DEFAULT_DURATION_S) * rate)
-    result = compare(args.profile, base, rate_overrides(base, rate), ticks, args.int8_model)
+    result = compare(args.profile, base, rate, rate_overrides(base, rate), ticks, args.int8_model)
     print(format_table(result))
     if args.report is not None:
         write_report({"profile": base.name, "rate_hz": rate, "compare": result}, args.report)

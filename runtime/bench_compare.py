@@ -8,6 +8,11 @@ one stage by itself, in the same rounds: the preprocessing with another resize (
 driven with preprocessing its contract does not name), a bare `InferenceSession.run` loop on the
 same model with the profile's thread settings, the floor that the loop's inference stands on,
 and, where torch is installed, the same network in PyTorch eager mode.
+
+The bare session runs twice: back to back, and released at the loop's rate by the loop's own
+Ratekeeper. A call that follows a sleep runs on cold caches and is slower (docs/latency.md), so
+only the paced one measures what the runtime adds; the back-to-back one is the machine's best.
+Stage-alone variants run under the profile's realtime settings, as the loop does.
 """
 
 import importlib.util
@@ -25,16 +30,18 @@ import onnxruntime as ort
 
 from profiles import Profile
 from runtime.capture.synthetic import SyntheticCamera
-from runtime.drive import DEPTH_UNIT, DriveOptions, drive
+from runtime.drive import DEPTH_UNIT, SPIN_NS, DriveOptions, drive
 from runtime.infer import ModelRunner, model_path
 from runtime.loop import SERIES, ControlLoop
 from runtime.preprocess import preprocessor_for
-from runtime.timing import LatencyRecord
+from runtime.realtime import apply_realtime
+from runtime.timing import LatencyRecord, Ratekeeper
 
 ROUNDS = 3
 # ONNX Runtime's AzureExecutionProvider sends inference to a remote endpoint: not a device here.
 NOT_LOCAL = {"AzureExecutionProvider"}
-BARE = "bare InferenceSession.run (infer)"
+BARE = "bare InferenceSession.run, back to back (infer)"
+BARE_PACED = "bare InferenceSession.run, at the loop's rate (infer)"
 
 
 @dataclass
@@ -61,7 +68,7 @@ class Pool:
         return {}
 
 
-def variants(profile: Profile, int8_model: Path | None) -> list[Variant]:
+def variants(profile: Profile, int8_model: Path | None, period_ns: int) -> list[Variant]:
     found = [Variant("default (the profile's)")]
     for threads, spinning in ((2, False), (1, True), (2, True)):
         sets = [f"model.intra_op_threads={threads}", f"model.intra_op_spinning={str(spinning).lower()}"]
@@ -75,7 +82,9 @@ def variants(profile: Profile, int8_model: Path | None) -> list[Variant]:
         found.append(Variant(f"INT8 model {int8_model.name}", model=str(int8_model)))
     runner = ModelRunner(model_path(profile), profile)
     frame = _frame(profile)
-    found.append(Variant(BARE, stage_alone=_bare_session(runner, frame, profile), stage="infer"))
+    found.append(Variant(BARE, stage_alone=_bare_session(runner, frame, profile, None), stage="infer"))
+    paced = _bare_session(runner, frame, profile, period_ns)
+    found.append(Variant(BARE_PACED, stage_alone=paced, stage="infer"))
     if importlib.util.find_spec("torch") is not None and importlib.util.find_spec("export") is not None:
         torch_eager = _torch_eager(runner, profile)
         found.append(Variant("PyTorch eager, same network (infer)", stage_alone=torch_eager, stage="infer"))
@@ -88,9 +97,10 @@ def variants(profile: Profile, int8_model: Path | None) -> list[Variant]:
 
 
 def compare(
-    profile_ref: str, profile: Profile, base_sets: list[str], ticks: int, int8_model: Path | None
+    profile_ref: str, profile: Profile, rate_hz: float, base_sets: list[str], ticks: int, int8_model: Path | None
 ) -> dict[str, Any]:
-    chosen = variants(profile, int8_model)
+    chosen = variants(profile, int8_model, round(1e9 / rate_hz))
+    apply_realtime(profile.realtime)
     block = max(1, ticks // ROUNDS)
     for round_ in range(ROUNDS):
         # A new order each round: no variant always runs first, or right after the same one.
@@ -128,10 +138,18 @@ def _table(chosen: list[Variant]) -> dict[str, Any]:
                 None if summary["p99"] is None or not reference["p99"] else round(summary["p99"] / reference["p99"], 3)
             )
         rows.append(row)
-    bare = next((v.record for v in chosen if v.name == BARE), None)
-    e2e_p99, bare_p99 = base.summary_ms("end_to_end")["p99"], None if bare is None else bare.summary_ms("infer")["p99"]
-    ratio = None if e2e_p99 is None or not bare_p99 else round(e2e_p99 / bare_p99, 3)
-    return {"rounds": ROUNDS, "variants": rows, "end_to_end_p99_over_bare_session_p99": ratio}
+    e2e_p99 = base.summary_ms("end_to_end")["p99"]
+    return {
+        "rounds": ROUNDS,
+        "variants": rows,
+        "end_to_end_p99_over_bare_session_p99": _over_bare(e2e_p99, chosen, BARE),
+        "end_to_end_p99_over_paced_bare_session_p99": _over_bare(e2e_p99, chosen, BARE_PACED),
+    }
+
+
+def _over_bare(e2e_p99: float | None, chosen: list[Variant], bare_name: str) -> float | None:
+    bare = next(v.record for v in chosen if v.name == bare_name).summary_ms("infer")["p99"]
+    return None if e2e_p99 is None or not bare else round(e2e_p99 / bare, 3)
 
 
 def format_table(result: dict[str, Any]) -> str:
@@ -148,9 +166,11 @@ def format_table(result: dict[str, Any]) -> str:
     for row in result["variants"]:
         cells = [cell(row[s], row[f"{s}_p99_ratio"]) for s in ("end_to_end", "infer", "preprocess")]
         lines.append(f"| {row['variant']} | " + " | ".join(cells) + " |")
-    ratio = result["end_to_end_p99_over_bare_session_p99"]
-    if ratio is not None:
-        lines.append(f"\nthe loop's end-to-end p99 is {ratio:.2f}x the bare session's p99")
+    lines.append("")
+    for key, bare in (("paced_bare", "paced at the loop's rate"), ("bare", "back to back")):
+        ratio = result[f"end_to_end_p99_over_{key}_session_p99"]
+        if ratio is not None:
+            lines.append(f"the loop's end-to-end p99 is {ratio:.2f}x the p99 of the bare session {bare}")
     return "\n".join(lines)
 
 
@@ -163,19 +183,24 @@ def _frame(profile: Profile) -> np.ndarray:
     return frame.pixels
 
 
-def _bare_session(runner: ModelRunner, frame: np.ndarray, profile: Profile) -> Callable[[int], list[int]]:
+def _bare_session(
+    runner: ModelRunner, frame: np.ndarray, profile: Profile, period_ns: int | None
+) -> Callable[[int], list[int]]:
     """session.run on a preprocessed frame, and nothing else: the session navrun itself made."""
     preprocess = preprocessor_for(runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
     feed = {runner.contract.input.name: preprocess(frame).copy()}
-    return _timed(lambda: runner.session.run(None, feed))
+    return _timed(lambda: runner.session.run(None, feed), period_ns)
 
 
-def _timed(call: Callable[[], object]) -> Callable[[int], list[int]]:
-    """n calls, each timed alone, in ns."""
+def _timed(call: Callable[[], object], period_ns: int | None = None) -> Callable[[int], list[int]]:
+    """n calls, each timed alone, in ns: back to back, or one per period_ns, woken as the loop is."""
 
     def timed(n: int) -> list[int]:
+        keeper = None if period_ns is None else Ratekeeper(period_ns, spin_ns=SPIN_NS)
         samples = []
         for _ in range(n):
+            if keeper is not None:
+                keeper.wait()
             start = time.perf_counter_ns()
             call()
             samples.append(time.perf_counter_ns() - start)

@@ -37,7 +37,6 @@ from runtime.timing import Ratekeeper
 log = logging.getLogger("navrun")
 DEPTH_UNIT = {"bgr8": "mm", "depth16_mm": "mm", "depth32f_m": "m"}
 SPIN_NS = 200_000  # busy-wait the last 0.2 ms before each release (see Ratekeeper)
-PHASE_AFTER_FRAME_NS = 300_000  # release ticks this long after the camera's frame times
 STARTUP_TIMEOUT_S = 3.0  # how long start-up, and `navrun check`, wait for the first frame and telemetry
 
 
@@ -92,9 +91,10 @@ def camera_phase_ns(camera: Camera, timeout_s: float) -> int:
     A loop whose releases fall just after frame arrival reads each frame within a fraction of a
     millisecond of its capture; an unaligned one reads it up to a whole period old. A camera whose
     rate drifts against the loop's slowly walks out of phase again: docs/latency.md. A frame
-    arrives its camera's delivery time after its capture time: a rendered one, after its render.
+    arrives its camera's delivery time after its capture time (a rendered one, after its render),
+    give or take its arrival margin.
     """
-    return first_frame(camera, timeout_s).t_capture_ns + camera.delivery_ns + PHASE_AFTER_FRAME_NS
+    return first_frame(camera, timeout_s).t_capture_ns + camera.delivery_ns + camera.arrival_margin_ns
 
 
 def drive(options: DriveOptions) -> int:
@@ -274,6 +274,7 @@ def _run(loop: ControlLoop, options: DriveOptions, sources: Sources, hooks: RunH
             loop.tick()
             hooks.watchdog.tick_completed()
             hooks.events.observe()
+            status.observe(loop)
             if options.observer is not None:
                 options.observer.after_tick(loop)
             now = time.monotonic_ns()

@@ -1,9 +1,9 @@
 """The tick: capture -> preprocess -> infer -> median filter -> actuate, on absolute deadlines.
 
 It knows interfaces only; cli.py builds the concrete objects. Every stage is timed in monotonic ns.
-The budget policy lives here and in supervisor.py: a stage over its budget is counted, a tick that
-ends past release + budget.total_ms is a deadline miss, and the supervisor turns runs of misses,
-stale frames, non-finite outputs and link faults into safe stops.
+The budget policy lives here and in supervisor.py: a stage over its budget is counted, a tick whose
+command goes out after release + budget.total_ms is a deadline miss, and the supervisor turns runs
+of misses, stale frames, non-finite outputs and link faults into safe stops.
 """
 
 import time
@@ -24,8 +24,10 @@ from runtime.supervisor import Action, Supervisor, TickStatus
 from runtime.timing import LatencyRecord, Ratekeeper
 
 STAGES = ("capture", "preprocess", "infer", "filter", "actuate")
-# wake_up: how late the tick started after its scheduled release (the Ratekeeper's lag)
-SERIES = (*STAGES, "end_to_end", "from_release", "wake_up")
+# wake_up: how late the tick started after its scheduled release (the Ratekeeper's lag).
+# telemetry: reading the controller's telemetry, after the command is on the wire, so that it
+# delays no command; what it reads is the next tick's news.
+SERIES = (*STAGES, "end_to_end", "from_release", "wake_up", "telemetry")
 MS = 1_000_000
 
 
@@ -158,16 +160,20 @@ class ControlLoop:
         )
         action = self.supervisor.decide(status)
         self._act(action)
+        sent = self.clock()
+        self._stage("actuate", after_filter, sent)
+        if action is Action.DRIVE and self._command_frame is not None:
+            self._record("end_to_end", sent - self._command_frame.t_capture_ns)
+        self._record("from_release", sent - release)
+        for missed_release in skipped:  # releases that never ran: their wait counts too
+            self.latency.add("from_release", sent - missed_release)
         link.poll()
         end = self.clock()
-        self._stage("actuate", after_filter, end)
-        if action is Action.DRIVE and self._command_frame is not None:
-            self._record("end_to_end", end - self._command_frame.t_capture_ns)
-        self._record("from_release", end - release)
-        for missed_release in skipped:  # releases that never ran: their wait counts too
-            self.latency.add("from_release", end - missed_release)
+        self._record("telemetry", end - sent)
         c.skipped_releases += len(skipped)
-        self._missed = end > release + self._total_ns
+        # The deadline is the command's. A poll that runs long makes the next tick late, and that
+        # tick's from_release counts it.
+        self._missed = sent > release + self._total_ns
         c.deadline_misses += self._missed + len(skipped)
         c.ticks += 1
 

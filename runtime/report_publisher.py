@@ -56,7 +56,7 @@ class ReportPublisher:
 
     def publish(self) -> None:
         report = self.make_report()
-        log.info("%s", summary_line(report))
+        log.info("so far, %s", summary_line(report))  # "so far": not the final line, which has none
         if self.path is not None:
             write_report(report, self.path)
         self.published += 1

@@ -60,8 +60,8 @@ class LatencyRecord:
 
     A sample is one counter increment: no allocation in the loop. Samples of LIMIT_US or more are
     kept one by one, in full: there are few of them, and each is worth its exact value. On the
-    2-core development VM a sample costs about 0.4 us, and a summary of the loop's eight series
-    1.9 ms, however long the run.
+    2-core development VM a sample costs about 0.4 us, and a summary of one series about
+    0.24 ms, however long the run.
     """
 
     LIMIT_US = 100_000  # 100 ms: ten periods of the fastest profile

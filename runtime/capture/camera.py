@@ -31,6 +31,9 @@ class Camera(ABC):
     error: str | None = None  # why a device failed, for the report
     reopens = 0  # times a failed device was opened again
     delivery_ns = 0  # how long after its capture time a frame can first be read
+    # How much later than that a frame may still arrive: the loop's releases wait this long after
+    # the frame times, so that a frame that is a little late is read on its own tick, not the next.
+    arrival_margin_ns = 300_000
 
     @abstractmethod
     def open(self) -> None: ...

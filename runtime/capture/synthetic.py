@@ -34,6 +34,8 @@ def _corridor(rng: np.random.Generator, width: int, height: int, offset: float, 
 
 
 class SyntheticCamera(Camera):
+    arrival_margin_ns = 0  # frame n exists at its time exactly: computed from the clock, never late
+
     def __init__(
         self, fmt: str, width: int, height: int, fps: float, clock: Callable[[], int] = time.monotonic_ns
     ) -> None:

@@ -90,6 +90,8 @@ class FakeLink:
     stats: LinkStats = field(default_factory=LinkStats)
     decode_stats: DecodeStats = field(default_factory=DecodeStats)
     arm_succeeds: bool = True
+    clock: FakeClock | None = None  # set, with poll_ms, for a poll that takes fake time
+    poll_ms: float = 0.0
 
     @property
     def needs_arm(self) -> bool:
@@ -136,6 +138,8 @@ class FakeLink:
 
     def poll(self) -> None:
         self.calls.append("poll")
+        if self.clock is not None:
+            self.clock.advance_ms(self.poll_ms)
 
     def counters(self) -> dict[str, int]:
         return {}

@@ -66,13 +66,20 @@ def test_compare_gives_every_variant_a_ratio_against_the_default(tmp_path):
     assert result.returncode == 0, result.stderr
     rows = json.loads(report.read_text())["compare"]["variants"]
     names = [row["variant"] for row in rows]
-    assert names[0] == "default (the profile's)" and "bare InferenceSession.run (infer)" in names
+    bare_names = (
+        "bare InferenceSession.run, back to back (infer)",
+        "bare InferenceSession.run, at the loop's rate (infer)",
+    )
+    assert names[0] == "default (the profile's)" and set(bare_names) <= set(names)
     assert {"2 threads, spinning off", "1 thread, spinning on", "preprocess alone, linear (preprocess)"} <= set(names)
     assert rows[0]["infer_p99_ratio"] == 1.0 and rows[0]["preprocess_p99_ratio"] == 1.0
     # A block that never armed in time (a loaded machine) has no end-to-end samples, and no ratio.
     assert rows[0]["end_to_end_p99_ratio"] in (1.0, None)
-    bare = rows[names.index("bare InferenceSession.run (infer)")]
-    assert bare["infer_p99_ratio"] > 0 and bare["end_to_end"]["p50"] is None  # a stage alone has no loop
+    for name in bare_names:
+        bare = rows[names.index(name)]
+        assert bare["infer_p99_ratio"] > 0 and bare["end_to_end"]["p50"] is None  # a stage alone has no loop
     assert "| default (the profile's) |" in result.stdout
-    ratio = json.loads(report.read_text())["compare"]["end_to_end_p99_over_bare_session_p99"]
-    assert ratio is None or (ratio > 0 and f"{ratio:.2f}x the bare session's p99" in result.stdout)
+    compared = json.loads(report.read_text())["compare"]
+    for key, words in (("bare", "back to back"), ("paced_bare", "paced at the loop's rate")):
+        ratio = compared[f"end_to_end_p99_over_{key}_session_p99"]
+        assert ratio is None or (ratio > 0 and f"{ratio:.2f}x the p99 of the bare session {words}" in result.stdout)

@@ -151,7 +151,8 @@ def test_a_requested_report_is_logged_in_one_line_and_replaces_the_file_whole(tm
     assert json.loads(path.read_text())["frames"] == 100
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
     assert [m for _, m in messages(caplog)] == [
-        "spherical: 100 ticks in 1.0 s (100.0 fps), e2e p50 1.0 p99 2.0 ms, deadline misses 0, safe stops 0, "
+        "so far, spherical: 100 ticks in 1.0 s (100.0 fps), e2e p50 1.0 p99 2.0 ms, deadline misses 0, "
+        "safe stops 0, "
         "telemetry 50, ARMED"
     ]
 

@@ -8,7 +8,7 @@ from firmware_bridge.protocol import ControllerState, StopReason
 from runtime.actuate import Actuator
 from runtime.supervisor import Action, State
 
-from .fakes import PROFILE, arm, run
+from .fakes import MS, PROFILE, arm, run
 
 
 def test_a_healthy_run_drives_at_the_rate_with_no_misses(rig):
@@ -177,6 +177,22 @@ def test_end_to_end_latency_is_measured_from_capture_and_from_release(rig):
     e2e = loop.latency.summary_ms("end_to_end")
     release = loop.latency.summary_ms("from_release")
     assert e2e["p50"] == pytest.approx(release["p50"] + 2.0, abs=0.01)
+
+
+def test_telemetry_is_read_after_the_command_is_sent_and_a_slow_read_makes_the_next_tick_late(rig):
+    loop, clock, _, runner, link = rig
+    arm(loop)
+    link.calls.clear()
+    link.clock, link.poll_ms = clock, 4.0
+    runner.infer_ms = 8.0  # the command leaves inside the 10 ms deadline; the poll ends 2 ms past it
+    run(loop, 1)
+    assert link.calls == ["send", "poll"]
+    assert loop.counters.deadline_misses == 0
+    assert loop.last_tick["telemetry"] == 4 * MS and loop.last_tick["from_release"] == 8 * MS
+    link.poll_ms, runner.infer_ms = 0.0, 1.0
+    run(loop, 1)
+    assert loop.last_tick["wake_up"] == 2 * MS  # the next release found the poll still running
+    assert loop.last_tick["from_release"] == 3 * MS
 
 
 def test_frame_age_is_judged_when_the_command_is_sent_not_when_the_frame_was_read(rig):

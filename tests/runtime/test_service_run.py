@@ -115,7 +115,8 @@ def test_a_run_under_systemd_is_ready_pings_reports_and_stops_safely_on_sigterm(
     assert ready["STATUS"].startswith("driving spherical")
     running = [m["STATUS"] for _, m in listener.messages[1:stopping] if "STATUS" in m]
     assert all(" fps, " in s and "deadline misses" in s for s in running), running
-    assert "spherical:" in stderr and "ticks in" in stderr  # SIGUSR1's summary line, then the final one
+    assert "so far, spherical:" in stderr  # SIGUSR1's summary line
+    assert "navrun: spherical:" in stderr and "ticks in" in stderr  # and the final one
 
     # The safe stop reached the controller after STOPPING=1, and the report says so.
     controller_proc.send_signal(signal.SIGTERM)
