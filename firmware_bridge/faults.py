@@ -1,7 +1,7 @@
 """Fault SPEC parsing and byte-level fault injection for the simulated controller and the HIL harness.
 
 SPEC is comma-separated key=value items, e.g. 'flip=0.01,drop=0.01,disconnect=2+1,reset=5'.
-Window keys (T+D: at T seconds for D seconds) and reset may repeat.
+Window keys (T+D: at T seconds for D seconds), reset and trip may repeat.
 """
 
 import difflib
@@ -10,6 +10,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from firmware_bridge.errors import FaultSpecError
+from firmware_bridge.protocol import PROTOCOL_VERSION
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,6 +35,8 @@ class FaultSpec:
     jitter_ms: float = 0.0  # a further random delay per frame, 0..jitter_ms, both directions, order kept
     disconnect: tuple[Window, ...] = ()  # the serial device vanishes, as on a USB unplug
     reset: tuple[float, ...] = ()  # the controller reboots: state, counters and uptime restart
+    trip: tuple[float, ...] = ()  # the controller's own protection trips: outputs off, FAILSAFE, DRIVER_FAULT
+    version: int = 0  # the controller speaks this protocol version instead (0: the host's)
     stall: tuple[Window, ...] = ()  # the controller stops reading its port
     burst: tuple[Window, ...] = ()  # the line holds every byte, both directions, then releases them at once
     host_stall: tuple[Window, ...] = ()  # the host stops sending, as if hung
@@ -49,13 +52,14 @@ class FaultSpec:
 _PROBABILITIES = ("flip", "drop", "garbage")
 _WINDOWS = ("disconnect", "stall", "burst", "host_stall")
 _DELAYS = ("latency", "jitter")
-_KEYS = (*_PROBABILITIES, *_DELAYS, "reset", *_WINDOWS)
+_INSTANTS = ("reset", "trip")
+_KEYS = (*_PROBABILITIES, *_DELAYS, *_INSTANTS, "version", *_WINDOWS)
 
 
 def parse_fault_spec(spec: str) -> FaultSpec:
     """Raises FaultSpecError with one line naming the bad item."""
     scalars: dict[str, float] = {}
-    resets: list[float] = []
+    instants: dict[str, list[float]] = {key: [] for key in _INSTANTS}
     windows: dict[str, list[Window]] = {key: [] for key in _WINDOWS}
     for item in (part.strip() for part in spec.split(",")):
         if not item:
@@ -70,10 +74,12 @@ def parse_fault_spec(spec: str) -> FaultSpec:
             raise FaultSpecError(f"unknown fault key {key!r}{hint}")
         if key in _WINDOWS:
             windows[key].append(_parse_window(key, value))
-        elif key == "reset":
-            resets.append(_parse_number(key, value, minimum=0.0))
+        elif key in _INSTANTS:
+            instants[key].append(_parse_number(key, value, minimum=0.0))
         elif key in scalars:
             raise FaultSpecError(f"fault key {key!r} given twice")
+        elif key == "version":
+            scalars[key] = _parse_version(value)
         elif key in _DELAYS:
             scalars[key] = _parse_number(key, value, minimum=0.0)
         else:
@@ -88,7 +94,9 @@ def parse_fault_spec(spec: str) -> FaultSpec:
         latency_ms=scalars.get("latency", 0.0),
         jitter_ms=scalars.get("jitter", 0.0),
         disconnect=tuple(windows["disconnect"]),
-        reset=tuple(resets),
+        reset=tuple(instants["reset"]),
+        trip=tuple(instants["trip"]),
+        version=int(scalars.get("version", 0)),
         stall=tuple(windows["stall"]),
         burst=tuple(windows["burst"]),
         host_stall=tuple(windows["host_stall"]),
@@ -99,7 +107,8 @@ def format_fault_spec(faults: FaultSpec) -> str:
     """The inverse of parse_fault_spec, so the simulator can be handed the same faults."""
     items = [f"{key}={getattr(faults, key)}" for key in _PROBABILITIES if getattr(faults, key)]
     items += [f"{key}={getattr(faults, f'{key}_ms')}" for key in _DELAYS if getattr(faults, f"{key}_ms")]
-    items += [f"reset={t}" for t in faults.reset]
+    items += [f"{key}={t}" for key in _INSTANTS for t in getattr(faults, key)]
+    items += [f"version={faults.version}"] if faults.version else []
     for key in _WINDOWS:
         items += [f"{key}={w.start_s}+{w.duration_s}" for w in getattr(faults, key)]
     return ",".join(items)
@@ -113,6 +122,12 @@ def _parse_number(key: str, value: str, minimum: float) -> float:
     if not number >= minimum or number != number or number == float("inf"):
         raise FaultSpecError(f"{key}={value}: must be a finite number >= {minimum:g}")
     return number
+
+
+def _parse_version(value: str) -> int:
+    if not value.isdigit() or not 1 <= int(value) <= 15 or int(value) == PROTOCOL_VERSION:
+        raise FaultSpecError(f"version={value}: a protocol version 1..15 other than {PROTOCOL_VERSION}, the host's")
+    return int(value)
 
 
 def _parse_window(key: str, value: str) -> Window:

@@ -44,6 +44,7 @@ class StopReason(IntEnum):
     TTL_EXPIRED = 3
     ESTOP = 4
     DISARM = 5
+    DRIVER_FAULT = 6  # the controller's own protection: over-current, a motor driver fault, low voltage
 
 
 class EventCode(IntEnum):
@@ -174,11 +175,12 @@ class Packet:
     message: Message
 
 
-def encode_frame(message: Message, seq: int) -> bytes:
-    """The bytes to put on the wire for one message, trailing 0x00 included."""
+def encode_frame(message: Message, seq: int, version: int = PROTOCOL_VERSION) -> bytes:
+    """The bytes to put on the wire for one message, trailing 0x00 included. Another version is
+    for simulating a controller that speaks it (a host must refuse to arm with it)."""
     layout = _LAYOUT_BY_TYPE[type(message)]
     try:
-        body = HEADER.pack(PROTOCOL_VERSION << 4, layout.cls.MSG_ID, seq) + layout.payload.pack(
+        body = HEADER.pack(version << 4, layout.cls.MSG_ID, seq) + layout.payload.pack(
             *[getattr(message, name) for name in layout.field_names]
         )
     except struct.error as exc:

@@ -9,7 +9,8 @@ from firmware_bridge.protocol import ControllerState
 from profiles import Profile
 from runtime.capture.camera import first_frame
 from runtime.capture.factory import open_camera
-from runtime.drive import DEPTH_UNIT, STARTUP_TIMEOUT_S, DriveOptions, resolve_profile
+from runtime.drive import DEPTH_UNIT, STARTUP_TIMEOUT_S, DriveOptions, frame_spec, resolve_profile
+from runtime.errors import CameraError
 from runtime.infer import ModelRunner, model_path
 from runtime.options import add_profile_arguments
 from runtime.preprocess import preprocessor_for
@@ -56,6 +57,9 @@ def _check_model(profile: Profile, options: DriveOptions) -> str:
 def _check_camera(profile: Profile) -> str:
     with open_camera(profile.camera) as camera:
         frame = first_frame(camera, STARTUP_TIMEOUT_S)
+    mismatch = frame_spec(profile).mismatch(frame.pixels)
+    if mismatch:
+        raise CameraError(f"{profile.camera.uri}: {mismatch}")
     preprocessor_for(profile.preprocess, DEPTH_UNIT[profile.camera.format])(frame.pixels)
     return f"{profile.camera.uri}: frame {frame.pixels.shape} {frame.pixels.dtype}, preprocesses"
 

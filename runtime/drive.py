@@ -17,7 +17,7 @@ from firmware_bridge.link import LinkConfig, MotorLink
 from firmware_bridge.protocol import EstopReason
 from profiles import Profile, load_profile
 from runtime.actuate import Actuator
-from runtime.capture.camera import Camera, first_frame
+from runtime.capture.camera import Camera, FrameSpec, first_frame
 from runtime.errors import ContractError
 from runtime.events import EventLog
 from runtime.filters import MedianFilter
@@ -78,11 +78,8 @@ def resolve_profile(options: DriveOptions) -> Profile:
     return load_profile(options.profile, options.configs, sets)
 
 
-def _zero_frame(profile: Profile) -> np.ndarray:
-    camera = profile.camera
-    if camera.format == "bgr8":
-        return np.zeros((camera.height, camera.width, 3), np.uint8)
-    return np.zeros((camera.height, camera.width), np.uint16 if camera.format == "depth16_mm" else np.float32)
+def frame_spec(profile: Profile) -> FrameSpec:
+    return FrameSpec.of(profile.camera.format, profile.camera.width, profile.camera.height)
 
 
 def camera_phase_ns(camera: Camera, timeout_s: float) -> int:
@@ -219,7 +216,8 @@ def _load_model(profile: Profile, options: DriveOptions) -> tuple[ModelRunner, C
             )
         log.warning("model %s is UNTRAINED (its contract says so): its steering means nothing", runner.path.name)
     preprocess = preprocessor_for(runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
-    runner.warm_up(preprocess(_zero_frame(profile)).copy(), profile.model.warmup_runs)
+    spec = frame_spec(profile)
+    runner.warm_up(preprocess(np.zeros(spec.shape, spec.dtype)).copy(), profile.model.warmup_runs)
     return runner, preprocess
 
 
@@ -241,6 +239,7 @@ def _control_loop(
         supervisor=Supervisor(profile.deadline),
         budget=profile.budget,
         deadline=profile.deadline,
+        frame_spec=frame_spec(profile),
         ratekeeper=Ratekeeper(
             profile.period_ns,
             clock=sources.clock,

@@ -37,6 +37,7 @@ class EventLog:
         self._reconnects = 0
         self._reopens = 0
         self._camera_error: str | None = None
+        self._frame_fault = ""
         self._late_cause = ""
 
     def observe(self) -> None:
@@ -57,6 +58,9 @@ class EventLog:
             self._camera_error = camera.error
             if camera.error:
                 log.error("camera fault: %s", camera.error)
+        if loop.frame_fault != self._frame_fault:  # a new kind of bad frame: the counters count the rest
+            self._frame_fault = loop.frame_fault
+            log.error("camera fault: %s; such frames are never acted on", loop.frame_fault)
         if camera.reopens != self._reopens:
             self._reopens = camera.reopens
             log.warning("camera reopened (%d so far)", camera.reopens)

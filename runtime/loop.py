@@ -17,7 +17,7 @@ from firmware_bridge.link import DriveCommand, MotorLink
 from firmware_bridge.protocol import ControllerState, StopReason
 from profiles.schema import Budget, Deadline
 from runtime.actuate import Actuator
-from runtime.capture.camera import Camera, Frame
+from runtime.capture.camera import Camera, Frame, FrameSpec
 from runtime.filters import MedianFilter
 from runtime.infer import decide
 from runtime.supervisor import Action, Supervisor, TickStatus
@@ -42,6 +42,8 @@ class LoopCounters:
     deadline_misses: int = 0
     skipped_releases: int = 0
     stale_frames_rejected: int = 0
+    malformed_frames: int = 0  # not the profile's shape or dtype
+    repeated_frames: int = 0  # a capture time no later than the last frame's: a camera handing out the same frame
     ticks_without_new_frame: int = 0
     nonfinite_outputs: int = 0
     stage_overruns: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STAGES, 0))
@@ -61,6 +63,7 @@ class ControlLoop:
         supervisor: Supervisor,
         budget: Budget,
         deadline: Deadline,
+        frame_spec: FrameSpec,
         ratekeeper: Ratekeeper,
         clock: Callable[[], int] = time.monotonic_ns,
     ) -> None:
@@ -73,6 +76,8 @@ class ControlLoop:
         self.supervisor = supervisor
         self.ratekeeper = ratekeeper
         self.clock = clock
+        self.frame_spec = frame_spec
+        self.frame_fault = ""  # why the latest rejected frame was rejected ('' if none was)
         self.counters = LoopCounters()
         self.latency = LatencyRecord(SERIES)
         self.last_tick = dict.fromkeys(SERIES, -1)  # this tick's samples in ns; -1: not taken this tick
@@ -105,7 +110,7 @@ class ControlLoop:
             self.last_tick[series] = -1
         self._record("wake_up", self.ratekeeper.lag_ns)
         t0 = self.clock()
-        frame = self.camera.read_latest()
+        frame = self._accept(self.camera.read_latest())
         t1 = self.clock()
         self._stage("capture", t0, t1)
         if frame is None:
@@ -176,6 +181,23 @@ class ControlLoop:
         self._missed = sent > release + self._total_ns
         c.deadline_misses += self._missed + len(skipped)
         c.ticks += 1
+
+    def _accept(self, frame: Frame | None) -> Frame | None:
+        """The frame, or None if it must not be acted on: the wrong shape or dtype, or a frame that
+        is not newer than the last one (a frozen driver handing out the same buffer). A rejected
+        frame is no new frame: a run of them is a fault, as a silent camera is."""
+        if frame is None:
+            return None
+        mismatch = self.frame_spec.mismatch(frame.pixels)
+        if mismatch:
+            self.counters.malformed_frames += 1
+            self.frame_fault = mismatch
+            return None
+        if self._frame is not None and frame.t_capture_ns <= self._frame.t_capture_ns:
+            self.counters.repeated_frames += 1
+            self.frame_fault = "the camera delivers the same frame again (its capture time does not advance)"
+            return None
+        return frame
 
     def _act(self, action: Action) -> None:
         self.counters.actions[action.value] += 1

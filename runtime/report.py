@@ -50,6 +50,8 @@ def build_report(
         "deadline_misses": c.deadline_misses,
         "dropped_frames": loop.camera.dropped,
         "stale_frames_rejected": c.stale_frames_rejected,
+        "malformed_frames": c.malformed_frames,
+        "repeated_frames": c.repeated_frames,
         "safe_stops": loop.supervisor.safe_stops,
         "link": {
             "commands_sent": stats.commands_sent,

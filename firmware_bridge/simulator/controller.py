@@ -6,6 +6,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from firmware_bridge.faults import ByteCorruptor, DelayLine, FaultSpec, Window
+from firmware_bridge.protocol import PROTOCOL_VERSION
 from firmware_bridge.simulator.firmware import MS, ControllerFirmware
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import Plant, plant_for
@@ -41,9 +42,11 @@ class SimulatedController:
         jitter_ns = round(f.jitter_ms * MS)
         self.rx_delay = DelayLine(round(f.latency_ms * MS), jitter_ns, random.Random(rng.getrandbits(64)))
         self.tx_delay = DelayLine(round(f.latency_ms * MS), jitter_ns, random.Random(rng.getrandbits(64)))
-        self.firmware: ControllerFirmware | None = ControllerFirmware(self.plant, self.history, self.clock())
+        self._version = f.version or PROTOCOL_VERSION
+        self.firmware: ControllerFirmware | None = self._boot(self.clock())
         self._boot_at_ns = 0
         self._pending_resets = sorted(f.reset)
+        self._pending_trips = sorted(f.trip)
         self._stopping = False
         self._active_windows: set[str] = set()  # the stall and burst windows in force
 
@@ -90,12 +93,16 @@ class SimulatedController:
         self.rx_delay.push(now_ns, self.rx_noise.apply(received))
         incoming = b"" if holding else self.rx_delay.pop_ready(now_ns)
         if self.firmware is None and now_ns >= self._boot_at_ns:
-            self.firmware = ControllerFirmware(self.plant, self.history, now_ns)
+            self.firmware = self._boot(now_ns)
         if self.firmware is not None:
-            self.firmware.feed(incoming, now_ns)
+            if self._version == PROTOCOL_VERSION:  # firmware of another version discards every frame of this one
+                self.firmware.feed(incoming, now_ns)
             self.tx_delay.push(now_ns, self.tx_noise.apply(self.firmware.tick(now_ns)))
         if not holding:
             self.port.write(self.tx_delay.pop_ready(now_ns))
+
+    def _boot(self, now_ns: int) -> ControllerFirmware:
+        return ControllerFirmware(self.plant, self.history, now_ns, self._version)
 
     def _stalled(self, now_ns: int) -> bool:
         return self._in(self.faults.stall, now_ns)
@@ -121,6 +128,11 @@ class SimulatedController:
             self.history.record("fault", now_ns, fault="reset")
             self.firmware = None
             self._boot_at_ns = now_ns + BOOT_DELAY_NS
+        if self._pending_trips and t_s >= self._pending_trips[0]:
+            self._pending_trips.pop(0)
+            self.history.record("fault", now_ns, fault="trip")
+            if self.firmware is not None:
+                self.firmware.trip(now_ns)
         for kind in ("stall", "burst"):
             active = self._in(getattr(self.faults, kind), now_ns)
             if active != (kind in self._active_windows):

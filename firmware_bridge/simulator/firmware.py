@@ -13,6 +13,7 @@ from firmware_bridge.protocol import (
     MAX_STEER_CDEG,
     MAX_TTL_MS,
     NO_AGE,
+    PROTOCOL_VERSION,
     Arm,
     ControllerState,
     Disarm,
@@ -38,8 +39,10 @@ TELEMETRY_PERIOD_NS = 20 * MS
 
 
 class ControllerFirmware:
-    def __init__(self, plant: Plant, history: SimHistory, boot_ns: int) -> None:
+    def __init__(self, plant: Plant, history: SimHistory, boot_ns: int, version: int = PROTOCOL_VERSION) -> None:
+        """version: the protocol version it sends; another than the host's simulates foreign firmware."""
         self.plant = plant
+        self.version = version
         self.history = history
         self.boot_ns = boot_ns
         self.decoder = StreamDecoder()
@@ -169,6 +172,11 @@ class ControllerFirmware:
         self._outbox.clear()
         return out
 
+    def trip(self, now_ns: int) -> None:
+        """Its own protection (over-current, a driver fault) cuts the outputs: FAILSAFE, DRIVER_FAULT."""
+        if self.state in (ControllerState.ARMING, ControllerState.ARMED):
+            self._stop(StopReason.DRIVER_FAULT, now_ns, ControllerState.FAILSAFE)
+
     def power_off(self, now_ns: int) -> None:
         """A reset cuts the outputs at once; the firmware that boots next starts with them off."""
         if self.state is ControllerState.ARMED:
@@ -221,7 +229,7 @@ class ControllerFirmware:
         )
 
     def _emit(self, message: Message) -> None:
-        self._outbox += encode_frame(message, self._tx_seq)
+        self._outbox += encode_frame(message, self._tx_seq, self.version)
         self._tx_seq = (self._tx_seq + 1) & 0xFF
 
 

@@ -23,6 +23,31 @@ class Frame:
     source: str
 
 
+@dataclass(frozen=True)
+class FrameSpec:
+    """The frames a profile's camera section promises: anything else is never acted on."""
+
+    shape: tuple[int, ...]
+    dtype: np.dtype
+
+    @classmethod
+    def of(cls, fmt: str, width: int, height: int) -> "FrameSpec":
+        if fmt == "bgr8":
+            return cls((height, width, 3), np.dtype(np.uint8))
+        return cls((height, width), np.dtype(np.uint16 if fmt == "depth16_mm" else np.float32))
+
+    def mismatch(self, pixels: np.ndarray) -> str:
+        """'' if pixels fit, else one line on how they differ."""
+        if pixels.shape == self.shape and pixels.dtype == self.dtype:
+            return ""
+        return (
+            f"the camera delivers {'x'.join(map(str, pixels.shape))} {pixels.dtype} frames, and the profile's "
+            f"camera section says {'x'.join(map(str, self.shape))} {self.dtype} (height x width"
+            f"{' x channels' if len(self.shape) == 3 else ''}): set camera.width, .height and .format to the "
+            "camera's mode"
+        )
+
+
 class Camera(ABC):
     """open(); read_latest() -> the newest frame not yet handed out, or None; close()."""
 

@@ -31,10 +31,15 @@ def test_parses_every_key():
     )
 
 
-def test_windows_and_resets_may_repeat():
-    spec = parse_fault_spec("disconnect=1+1,disconnect=4+0.5,reset=2,reset=6")
+def test_windows_resets_and_trips_may_repeat():
+    spec = parse_fault_spec("disconnect=1+1,disconnect=4+0.5,reset=2,reset=6,trip=1,trip=3")
     assert [w.start_s for w in spec.disconnect] == [1.0, 4.0]
-    assert spec.reset == (2.0, 6.0)
+    assert spec.reset == (2.0, 6.0) and spec.trip == (1.0, 3.0)
+
+
+def test_a_foreign_protocol_version_round_trips():
+    spec = parse_fault_spec("version=1,trip=0.5")
+    assert spec.version == 1 and parse_fault_spec(format_fault_spec(spec)) == spec
 
 
 def test_empty_spec_is_no_faults():
@@ -60,6 +65,9 @@ def test_format_round_trips():
         ("stall=1+0", "duration must be positive"),
         ("flip=0.1,flip=0.2", "given twice"),
         ("qqq=1", "valid keys"),
+        ("version=2", "other than 2, the host's"),
+        ("version=16", "1..15"),
+        ("version=x", "1..15"),
     ],
 )
 def test_bad_specs_give_one_clear_line(spec, message):

@@ -164,6 +164,30 @@ def test_estop_latches_failsafe_from_armed(harness):
     assert harness.history.of_kind("apply")[-1]["t_ns"] < harness.now
 
 
+def test_a_trip_of_its_own_protection_stops_and_latches_failsafe_until_rearmed(harness):
+    _armed(harness)
+    harness.fw.trip(harness.now)
+    assert (harness.fw.state, harness.fw.reason) == (ControllerState.FAILSAFE, StopReason.DRIVER_FAULT)
+    assert harness.history.of_kind("stop")[-1]["reason"] == "DRIVER_FAULT"
+    applied = len(harness.applies())
+    harness.stream(DRIVE, 100, 62.5)  # the host keeps streaming: refused until ARM and 0.5 s of stream
+    assert len(harness.applies()) == applied
+    harness.advance(2000)
+    assert (harness.fw.plant.speed_mps, harness.fw.plant.steer_deg) == (0.0, 0.0)
+
+
+def test_a_trip_while_disarmed_changes_nothing(harness):
+    harness.fw.trip(harness.now)
+    assert (harness.fw.state, harness.fw.reason) == (ControllerState.DISARMED, StopReason.POWER_ON)
+
+
+def test_firmware_of_another_version_sends_frames_a_host_refuses(harness):
+    foreign = ControllerFirmware(harness.fw.plant, harness.history, harness.now, version=1)
+    decoder = StreamDecoder()
+    assert list(decoder.feed(foreign.tick(harness.now))) == []
+    assert decoder.stats.foreign_version == 1 and decoder.stats.bad_version == 2  # the boot event and telemetry
+
+
 def test_disarm(harness):
     _armed(harness)
     harness.send(Disarm())

@@ -9,7 +9,7 @@ from firmware_bridge.link import DriveCommand, LinkStats
 from firmware_bridge.protocol import NO_AGE, ControllerState, DecodeStats, StopReason, Telemetry
 from profiles import load_profile
 from runtime.actuate import Actuator
-from runtime.capture.camera import Camera, Frame
+from runtime.capture.camera import Camera, Frame, FrameSpec
 from runtime.filters import MedianFilter
 from runtime.loop import ControlLoop
 from runtime.supervisor import State, Supervisor
@@ -41,6 +41,8 @@ class FakeCamera(Camera):
         self.age_ms = 0.5
         self.deliver = True
         self.seq = 0
+        self.pixels = np.zeros((4, 4, 3), np.uint8)
+        self.frozen_at_ns: int | None = None  # set: every frame has this capture time, as a frozen driver's
 
     def open(self) -> None:
         pass
@@ -49,7 +51,8 @@ class FakeCamera(Camera):
         if not self.deliver:
             return None
         self.seq += 1
-        return Frame(np.zeros((4, 4, 3), np.uint8), self.clock.now - round(self.age_ms * MS), self.seq, "fake")
+        t_capture_ns = self.clock.now - round(self.age_ms * MS) if self.frozen_at_ns is None else self.frozen_at_ns
+        return Frame(self.pixels, t_capture_ns, self.seq, "fake")
 
     def close(self) -> None:
         pass
@@ -163,6 +166,7 @@ def fake_loop(clock: FakeClock, camera: Camera, runner: FakeRunner, link: FakeLi
         ),
         budget=PROFILE.budget,
         deadline=PROFILE.deadline,
+        frame_spec=FrameSpec((4, 4, 3), np.dtype(np.uint8)),
         ratekeeper=Ratekeeper(PROFILE.period_ns, clock=clock, sleep=clock.sleep),
         clock=clock,
     )

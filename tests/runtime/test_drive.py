@@ -174,7 +174,7 @@ def _folder(tmp_path, frames: int) -> Path:
     folder = tmp_path / "frames"
     folder.mkdir()
     for i in range(frames):
-        cv2.imwrite(str(folder / f"{i:04d}.png"), np.full((120, 120, 3), (i * 7) % 255, np.uint8))
+        cv2.imwrite(str(folder / f"{i:04d}.png"), np.full((202, 202, 3), (i * 7) % 255, np.uint8))  # the profile's size
     return folder
 
 

@@ -2,6 +2,7 @@
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from firmware_bridge.protocol import ControllerState, StopReason
@@ -197,9 +198,9 @@ def test_telemetry_is_read_after_the_command_is_sent_and_a_slow_read_makes_the_n
 
 def test_frame_age_is_judged_when_the_command_is_sent_not_when_the_frame_was_read(rig):
     loop, _, camera, runner, link = rig
+    camera.age_ms, runner.infer_ms = 29.0, 0.5
     arm(loop)
-    camera.age_ms = 29.0  # young enough when read (max 30 ms)...
-    runner.infer_ms = 2.0  # ...but 31 ms old by the time a command could leave
+    runner.infer_ms = 2.0  # a frame young enough when read (max 30 ms), 31 ms old when a command could leave
     run(loop, 1)
     assert runner.calls > 0 and loop.last_action is Action.HOLD and link.sent[-1].speed_mps == 0.0
 
@@ -308,3 +309,29 @@ def test_the_end_of_the_camera_source_stops_the_run(rig):
     assert loop.supervisor.state is State.STOPPED and loop.supervisor.finished
     assert loop.supervisor.stopped_because == "the camera source ended"
     assert link.calls.count("safe_stop") == 1
+
+
+def test_a_frame_of_the_wrong_shape_or_dtype_is_never_acted_on_and_says_why(rig):
+    loop, _, camera, runner, link = rig
+    arm(loop)
+    calls = runner.calls
+    camera.pixels = np.zeros((4, 4), np.uint8)  # one channel where the profile says three
+    run(loop, 1)
+    assert loop.counters.malformed_frames == 1 and runner.calls == calls
+    assert loop.frame_fault.startswith("the camera delivers 4x4 uint8 frames, and the profile's camera section says 4x4x3")
+    camera.pixels = np.zeros((4, 4, 3), np.float32)
+    run(loop, 4)  # the last good frame ages past 30 ms, then miss_limit (3) ticks without a fresh one
+    assert loop.counters.malformed_frames == 5 and runner.calls == calls
+    assert loop.supervisor.state is State.DEGRADED and link.calls[-2:] == ["safe_stop", "poll"]
+    assert "without a fresh frame" in loop.supervisor.last_fault
+
+
+def test_a_frame_that_is_not_newer_than_the_last_is_a_repeat_never_acted_on(rig):
+    loop, clock, camera, runner, link = rig
+    arm(loop)
+    calls = runner.calls
+    camera.frozen_at_ns = clock.now  # from now on the driver hands out the same capture time
+    run(loop, 6)  # the first is new; it ages past 30 ms by the 4th tick, and 3 stale ticks are a fault
+    assert loop.counters.repeated_frames == 5 and runner.calls == calls + 1
+    assert loop.frame_fault == "the camera delivers the same frame again (its capture time does not advance)"
+    assert loop.supervisor.state is State.DEGRADED and link.calls.count("safe_stop") == 1
