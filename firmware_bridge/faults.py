@@ -31,6 +31,8 @@ class FaultSpec:
     flip: float = 0.0  # probability per byte of one flipped bit, both directions
     drop: float = 0.0  # probability per byte of losing it, both directions
     garbage: float = 0.0  # probability per frame of a burst of random bytes after it
+    duplicate: float = 0.0  # probability per host frame of its arriving twice
+    replay: float = 0.0  # probability per host frame of an earlier one (up to 32 back) arriving again after it
     latency_ms: float = 0.0  # added one-way delay, both directions
     jitter_ms: float = 0.0  # a further random delay per frame, 0..jitter_ms, both directions, order kept
     disconnect: tuple[Window, ...] = ()  # the serial device vanishes, as on a USB unplug
@@ -43,13 +45,13 @@ class FaultSpec:
 
     @property
     def corrupts_bytes(self) -> bool:
-        return self.flip > 0 or self.drop > 0 or self.garbage > 0
+        return self.flip > 0 or self.drop > 0 or self.garbage > 0 or self.duplicate > 0 or self.replay > 0
 
     def describe(self) -> str:
         return format_fault_spec(self)
 
 
-_PROBABILITIES = ("flip", "drop", "garbage")
+_PROBABILITIES = ("flip", "drop", "garbage", "duplicate", "replay")
 _WINDOWS = ("disconnect", "stall", "burst", "host_stall")
 _DELAYS = ("latency", "jitter")
 _INSTANTS = ("reset", "trip")
@@ -91,6 +93,8 @@ def parse_fault_spec(spec: str) -> FaultSpec:
         flip=scalars.get("flip", 0.0),
         drop=scalars.get("drop", 0.0),
         garbage=scalars.get("garbage", 0.0),
+        duplicate=scalars.get("duplicate", 0.0),
+        replay=scalars.get("replay", 0.0),
         latency_ms=scalars.get("latency", 0.0),
         jitter_ms=scalars.get("jitter", 0.0),
         disconnect=tuple(windows["disconnect"]),
@@ -142,16 +146,23 @@ def _parse_window(key: str, value: str) -> Window:
 
 @dataclass
 class ByteCorruptor:
-    """One direction of a noisy line: drops bytes, flips bits, and inserts garbage after frames."""
+    """One direction of a noisy line: drops bytes, flips bits, inserts garbage after frames, and
+    (when duplicate or replay are set) delivers whole frames twice or again later."""
 
     flip: float
     drop: float
     garbage: float
     rng: random.Random
-    counts: dict[str, int] = field(default_factory=lambda: {"flipped": 0, "dropped": 0, "garbage_bursts": 0})
+    duplicate: float = 0.0
+    replay: float = 0.0
+    counts: dict[str, int] = field(
+        default_factory=lambda: {"flipped": 0, "dropped": 0, "garbage_bursts": 0, "duplicated": 0, "replayed": 0}
+    )
+    _frame: bytearray = field(default_factory=bytearray)
+    _recent: deque[bytes] = field(default_factory=lambda: deque(maxlen=32))
 
     def apply(self, data: bytes) -> bytes:
-        if not data or not (self.flip or self.drop or self.garbage):
+        if not data or not (self.flip or self.drop or self.garbage or self.duplicate or self.replay):
             return data
         rng = self.rng
         out = bytearray()
@@ -163,10 +174,25 @@ class ByteCorruptor:
                 byte ^= 1 << rng.randrange(8)
                 self.counts["flipped"] += 1
             out.append(byte)
-            if byte == 0 and self.garbage and rng.random() < self.garbage:
-                out += rng.randbytes(rng.randint(1, 32))
-                self.counts["garbage_bursts"] += 1
+            self._frame.append(byte)
+            if byte == 0:
+                out += self._after_frame(bytes(self._frame))
+                self._frame.clear()
         return bytes(out)
+
+    def _after_frame(self, frame: bytes) -> bytes:
+        rng, extra = self.rng, bytearray()
+        if self.garbage and rng.random() < self.garbage:
+            extra += rng.randbytes(rng.randint(1, 32))
+            self.counts["garbage_bursts"] += 1
+        if self.duplicate and rng.random() < self.duplicate:
+            extra += frame
+            self.counts["duplicated"] += 1
+        if self.replay and len(self._recent) > 1 and rng.random() < self.replay:
+            extra += self._recent[rng.randrange(len(self._recent) - 1)]  # any but the newest
+            self.counts["replayed"] += 1
+        self._recent.append(frame)
+        return bytes(extra)
 
 
 class DelayLine:

@@ -20,9 +20,10 @@ from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, FrameSpec, first_frame
 from runtime.errors import ContractError
 from runtime.events import EventLog
+from runtime.faults.inject import Injection
 from runtime.filters import MedianFilter
 from runtime.infer import ModelRunner, model_path
-from runtime.loop import ControlLoop
+from runtime.loop import ControlLoop, Runner
 from runtime.notify import Notifier, Watchdog, watchdog_interval_ns
 from runtime.preprocess import preprocessor_for
 from runtime.realtime import apply_realtime
@@ -56,6 +57,7 @@ class DriveOptions:
     sim: bool = False  # shorthand for --camera sim:// --port sim://: drive the simulated world
     world: WorldOptions = field(default_factory=WorldOptions)
     observer: "TickObserver | None" = None  # navrun bench's per-tick record
+    inject: Injection | None = None  # navrun faults' camera and model faults; never from the command line
 
 
 class TickObserver(Protocol):
@@ -104,6 +106,9 @@ def drive(options: DriveOptions) -> int:
     with contextlib.ExitStack() as stack:
         stack.callback(notifier.close)
         sources = open_sources(stack, profile, options.world, options.configs, options.sets, options.replay)
+        loop_runner: Runner = runner
+        if options.inject is not None:  # navrun faults: a faulty camera driver or model, on purpose
+            sources.camera, loop_runner = options.inject.wrap(sources.camera, runner)
         camera, clock = sources.camera, sources.clock
         link = MotorLink(LinkConfig.from_profile(profile, sources.url), clock=clock)
         link.open()
@@ -111,7 +116,7 @@ def drive(options: DriveOptions) -> int:
         link.wait_for_controller(STARTUP_TIMEOUT_S)
         camera.open()
         stack.callback(camera.close)
-        loop = _control_loop(profile, options, sources, runner, preprocess, link)
+        loop = _control_loop(profile, options, sources, loop_runner, preprocess, link)
         # On SIGINT/SIGTERM the next tick commands the safe stop; the loop ends after it.
         stack.callback(link.safe_stop, EstopReason.SHUTDOWN)
         realtime: dict[str, str] = {}  # what apply_realtime did, for the report
@@ -225,7 +230,7 @@ def _control_loop(
     profile: Profile,
     options: DriveOptions,
     sources: Sources,
-    runner: ModelRunner,
+    runner: Runner,
     preprocess: Callable[[np.ndarray], np.ndarray],
     link: MotorLink,
 ) -> ControlLoop:

@@ -37,7 +37,10 @@ class SimulatedController:
         self.port = PtyPort(link_path)
         rng = random.Random(seed)
         f = self.faults
-        self.rx_noise = ByteCorruptor(f.flip, f.drop, f.garbage, random.Random(rng.getrandbits(64)))
+        # Duplicates and replays are of the host's frames: they are what could drive the plant.
+        self.rx_noise = ByteCorruptor(
+            f.flip, f.drop, f.garbage, random.Random(rng.getrandbits(64)), f.duplicate, f.replay
+        )
         self.tx_noise = ByteCorruptor(f.flip, f.drop, f.garbage, random.Random(rng.getrandbits(64)))
         jitter_ns = round(f.jitter_ms * MS)
         self.rx_delay = DelayLine(round(f.latency_ms * MS), jitter_ns, random.Random(rng.getrandbits(64)))

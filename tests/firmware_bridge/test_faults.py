@@ -141,3 +141,16 @@ def test_jitter_keeps_a_partial_frame_apart_from_the_next():
     line.push(0, b"\x01\x00\x02")
     line.push(1, b"\x03\x00")
     assert line.pop_ready(100) == b"\x01\x00\x02\x03\x00"
+
+
+def test_duplicates_and_replays_are_whole_earlier_frames_after_the_frame():
+    frames = [bytes([i + 1, i + 2, 0]) for i in range(40)]
+    noisy = ByteCorruptor(0.0, 0.0, 0.0, random.Random(3), duplicate=0.2, replay=0.2)
+    out = noisy.apply(b"".join(frames))
+    delivered = [piece + b"\x00" for piece in out.split(b"\x00")[:-1]]
+    originals = [frame for frame in delivered if frame in frames]
+    assert noisy.counts["duplicated"] > 0 and noisy.counts["replayed"] > 0
+    assert len(delivered) == 40 + noisy.counts["duplicated"] + noisy.counts["replayed"]
+    assert set(delivered) <= set(frames)  # nothing but frames that were sent
+    first_seen = [frames.index(frame) for frame in dict.fromkeys(originals)]
+    assert first_seen == sorted(first_seen)  # each new frame still arrives in order

@@ -318,7 +318,8 @@ def test_a_frame_of_the_wrong_shape_or_dtype_is_never_acted_on_and_says_why(rig)
     camera.pixels = np.zeros((4, 4), np.uint8)  # one channel where the profile says three
     run(loop, 1)
     assert loop.counters.malformed_frames == 1 and runner.calls == calls
-    assert loop.frame_fault.startswith("the camera delivers 4x4 uint8 frames, and the profile's camera section says 4x4x3")
+    said = "the camera delivers 4x4 uint8 frames, and the profile's camera section says 4x4x3 uint8"
+    assert loop.frame_fault.startswith(said)
     camera.pixels = np.zeros((4, 4, 3), np.float32)
     run(loop, 4)  # the last good frame ages past 30 ms, then miss_limit (3) ticks without a fresh one
     assert loop.counters.malformed_frames == 5 and runner.calls == calls

@@ -1,0 +1,1 @@
+"""`navrun faults`: the fault matrix, scenario by scenario, against the real loop and HIL setup."""

@@ -1,0 +1,241 @@
+"""What every fault scenario stands on: the simulated controller on a real pty, with its history,
+and navrun driving it, in this process (drive(), so that sent commands can be audited) or as a
+child process (for signals, exit codes and start-up errors)."""
+
+import contextlib
+import json
+import logging
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from firmware_bridge.faults import parse_fault_spec
+from firmware_bridge.hil_checks import CommandAudit, SentCommand, audit_commands
+from firmware_bridge.simulator.history import SimHistory
+from firmware_bridge.simulator.process import SimulatorProcess, simulator_command
+from runtime.drive import DriveOptions, drive
+from runtime.faults.inject import Injection
+from runtime.loop import ControlLoop
+
+MS = 1_000_000
+NAVRUN = [sys.executable, "-m", "runtime.cli"]
+
+
+@dataclass
+class Outcome:
+    passed: bool
+    observed: str
+    measurements: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    group: str  # camera, model, link or host
+    fault: str
+    expected: str
+    run: Callable[["Context"], Outcome]
+    fast: bool = False  # in the subset CI runs
+
+
+class Controller:
+    """The simulated controller as a child process, with the faults of a SPEC; history() after stop()."""
+
+    def __init__(self, workdir: Path, profile: str, faults: str) -> None:
+        self.workdir = workdir
+        self.epoch_ns = time.monotonic_ns()  # fault times count from here
+        command = simulator_command(profile, workdir, parse_fault_spec(faults), 0, self.epoch_ns)
+        self.process = SimulatorProcess(command, workdir)
+        self.pty = ""
+
+    def start(self) -> "Controller":
+        self.pty = self.process.start()
+        return self
+
+    def stop(self) -> None:
+        self.process.stop()
+
+    def history(self) -> SimHistory:
+        return SimHistory.load(self.workdir / "history.json")
+
+    def at(self, t_s: float) -> int:
+        """A fault time of its SPEC, in CLOCK_MONOTONIC ns."""
+        return self.epoch_ns + round(t_s * 1e9)
+
+
+class SentRecorder:
+    """Every DRIVE the loop put on the wire, for the audit against what the controller applied."""
+
+    def __init__(self) -> None:
+        self.sent: list[SentCommand] = []
+
+    def after_tick(self, loop: ControlLoop) -> None:
+        command = loop.last_command
+        if command is not None:
+            key = (round(command.steer_deg * 100), round(command.speed_mps * 1000), command.ttl_ms)
+            self.sent.append(SentCommand(loop.link.last_sent_ns, loop.link.last_sent_seq, *key))
+
+    def report(self, loop: ControlLoop) -> dict[str, Any]:
+        return {}
+
+
+@dataclass
+class DriveRun:
+    """An in-process run: its exit status or error, report, log, and the controller's side of it."""
+
+    status: int | None
+    error: str
+    report: dict[str, Any]
+    log: list[str]
+    history: SimHistory
+    audit: CommandAudit
+
+    def stops(self, reason: str = "") -> list[dict[str, Any]]:
+        return [e for e in self.history.of_kind("stop") if not reason or e["reason"] == reason]
+
+    def applies_after(self, t_ns: int) -> int:
+        return sum(e["t_ns"] > t_ns for e in self.history.of_kind("apply"))
+
+    def arms(self) -> int:
+        return sum(e["state"] == "ARMED" for e in self.history.of_kind("state"))
+
+
+class LogCapture(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.INFO)
+        self.lines: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append(record.getMessage())
+
+
+class Context:
+    def __init__(self, profile: str, workdir: Path) -> None:
+        self.profile = profile
+        self.workdir = workdir
+        self._runs = 0
+
+    def folder(self) -> Path:
+        self._runs += 1
+        path = self.workdir / f"run{self._runs}"
+        path.mkdir()
+        return path
+
+    @contextlib.contextmanager
+    def controller(self, faults: str = "") -> Iterator[Controller]:
+        controller = Controller(self.folder(), self.profile, faults)
+        try:
+            yield controller.start()
+        finally:
+            controller.stop()
+
+    def drive(
+        self,
+        faults: str = "",
+        *,
+        duration_s: float,
+        camera: str = "synthetic://",
+        inject: Injection | None = None,
+        sets: Sequence[str] = (),
+        during: Callable[[Controller], None] | None = None,
+    ) -> tuple[DriveRun, Controller]:
+        """navrun in this process, against a fresh simulated controller; `during` runs on a thread
+        beside the drive (to kill a device, say)."""
+        recorder = SentRecorder()
+        capture = LogCapture()
+        logger = logging.getLogger("navrun")
+        logger.addHandler(capture)
+        scheduler = _Scheduler()
+        with self.controller(faults) as controller:
+            report_path = controller.workdir / "report.json"
+            options = DriveOptions(
+                profile=self.profile,
+                sets=list(sets),
+                camera=camera,
+                port=controller.pty,
+                duration_s=duration_s,
+                report=report_path,
+                quiet=True,
+                observer=recorder,
+                inject=inject,
+            )
+            status, error = None, ""
+            helper = _Helper(during, controller)
+            try:
+                helper.start()
+                status = drive(options)
+            except Exception as exc:  # a scenario may expect drive() to refuse to start
+                error = f"{type(exc).__name__}: {exc}"
+            finally:
+                helper.join()
+                logger.removeHandler(capture)
+                scheduler.restore()  # drive() applied the profile's SCHED_FIFO to this process
+        report = json.loads(report_path.read_text()) if report_path.exists() else {}
+        history = controller.history()
+        return DriveRun(
+            status, error, report, capture.lines, history, audit_commands(recorder.sent, history)
+        ), controller
+
+    def navrun(self, args: Sequence[str], timeout_s: float = 60.0) -> subprocess.CompletedProcess[str]:
+        """navrun as a user runs it, to completion."""
+        return subprocess.run(
+            [*NAVRUN, *args], capture_output=True, text=True, timeout=timeout_s, stdin=subprocess.DEVNULL
+        )
+
+    def spawn_navrun(self, args: Sequence[str], stderr_path: Path) -> subprocess.Popen[bytes]:
+        with stderr_path.open("wb") as stderr:
+            return subprocess.Popen(
+                [*NAVRUN, *args], stdout=subprocess.DEVNULL, stderr=stderr, stdin=subprocess.DEVNULL
+            )
+
+
+def wait_for_line(path: Path, text: str, timeout_s: float) -> bool:
+    """Whether text appears in the file within timeout_s (a child's stderr)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def one_line(text: str) -> str:
+    """The last non-empty line of a child's stderr."""
+    lines = [line for line in text.strip().splitlines() if line.strip()]
+    return lines[-1] if lines else ""
+
+
+class _Helper:
+    def __init__(self, action: Callable[[Controller], None] | None, controller: Controller) -> None:
+        self._thread = None if action is None else threading.Thread(target=action, args=(controller,), daemon=True)
+
+    def start(self) -> None:
+        if self._thread is not None:
+            self._thread.start()
+
+    def join(self) -> None:
+        if self._thread is not None:
+            self._thread.join()
+
+
+class _Scheduler:
+    """This process's scheduling policy, put back after an in-process drive."""
+
+    def __init__(self) -> None:
+        self._policy = os.sched_getscheduler(0)
+        self._param = os.sched_getparam(0)
+
+    def restore(self) -> None:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, self._policy, self._param)
+
+
+def temporary_workdir() -> tempfile.TemporaryDirectory[str]:
+    return tempfile.TemporaryDirectory(prefix="navrun-faults-")

@@ -1,0 +1,119 @@
+"""Faults injected inside navrun's own process, for `navrun faults`: the camera and the model.
+
+The link's faults are injected on the wire by the simulated controller (docs/protocol.md, section
+12), and a vanishing camera by a camera device that goes away (ip_camera.py). What is left has no
+wire to cut: a camera driver that hands out the same frame or frames of the wrong shape, and a
+model whose outputs are not finite or whose inference overruns. These wrap the real camera and the
+real session, so the loop, the supervisor and the link see exactly what they would see in service.
+
+Times count from the first frame asked for, at start-up, just before the loop's first tick.
+Nothing here is reachable from the command line: only the harness builds an Injection.
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from firmware_bridge.faults import Window
+from runtime.capture.camera import Camera, Frame
+from runtime.loop import Runner
+
+
+@dataclass(frozen=True)
+class Injection:
+    frozen: tuple[Window, ...] = ()  # the camera hands out its last frame again, capture time and all
+    malformed: tuple[Window, ...] = ()  # the camera's frames lose their colour channels (HxW, not HxWx3)
+    nonfinite: tuple[Window, ...] = ()  # every model output is NaN
+    overrun: tuple[Window, ...] = ()  # each inference takes overrun_ms longer
+    overrun_ms: float = 0.0
+
+    def wrap(self, camera: Camera, runner: Runner) -> tuple[Camera, Runner]:
+        """The camera and the model with these faults, on one clock."""
+        clock = Clock()
+        if self.frozen or self.malformed:
+            camera = InjectedCamera(camera, self, clock)
+        if self.nonfinite or self.overrun:
+            runner = InjectedRunner(runner, self, clock)
+        return camera, runner
+
+
+class Clock:
+    """Seconds since it was first asked."""
+
+    def __init__(self) -> None:
+        self._start_ns: int | None = None
+
+    def in_any(self, windows: tuple[Window, ...]) -> bool:
+        now = time.monotonic_ns()
+        if self._start_ns is None:
+            self._start_ns = now
+        t_s = (now - self._start_ns) / 1e9
+        return any(window.contains(t_s) for window in windows)
+
+
+class InjectedCamera(Camera):
+    def __init__(self, camera: Camera, injection: Injection, clock: Clock) -> None:
+        self.inner = camera
+        self.injection = injection
+        self.clock = clock
+        self._last: Frame | None = None
+
+    def open(self) -> None:
+        self.inner.open()
+
+    def read_latest(self) -> Frame | None:
+        frame = self.inner.read_latest()
+        if self.clock.in_any(self.injection.frozen):
+            return self._last  # the same frame, every time it is asked for one
+        if frame is None:
+            return None
+        self._last = frame
+        if self.clock.in_any(self.injection.malformed) and frame.pixels.ndim == 3:
+            return Frame(np.ascontiguousarray(frame.pixels[:, :, 0]), frame.t_capture_ns, frame.seq, frame.source)
+        return frame
+
+    def close(self) -> None:
+        self.inner.close()
+
+    @property
+    def dropped(self) -> int:  # type: ignore[override]
+        return self.inner.dropped
+
+    @property
+    def ended(self) -> bool:  # type: ignore[override]
+        return self.inner.ended
+
+    @property
+    def error(self) -> str | None:  # type: ignore[override]
+        return self.inner.error
+
+    @property
+    def reopens(self) -> int:  # type: ignore[override]
+        return self.inner.reopens
+
+    @property
+    def delivery_ns(self) -> int:  # type: ignore[override]
+        return self.inner.delivery_ns
+
+    @property
+    def arrival_margin_ns(self) -> int:  # type: ignore[override]
+        return self.inner.arrival_margin_ns
+
+
+class InjectedRunner:
+    def __init__(self, runner: Runner, injection: Injection, clock: Clock) -> None:
+        self.inner = runner
+        self.injection = injection
+        self.clock = clock
+
+    def run(self, tensor: np.ndarray) -> np.ndarray:
+        if self.clock.in_any(self.injection.overrun):
+            # Busy, as a slow model is: a sleep would hand the CPU to the rest of the process.
+            end = time.monotonic_ns() + round(self.injection.overrun_ms * 1e6)
+            while time.monotonic_ns() < end:
+                pass
+        logits = self.inner.run(tensor)
+        if self.clock.in_any(self.injection.nonfinite):
+            return np.full_like(logits, np.nan)
+        return logits

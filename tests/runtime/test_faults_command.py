@@ -1,0 +1,36 @@
+"""`navrun faults`: the fast subset of the fault matrix, as CI runs it, end to end."""
+
+import json
+import subprocess
+
+from .test_drive import NAVRUN
+
+
+def test_the_fast_subset_of_the_fault_matrix_passes_and_reports_each_scenario(tmp_path):
+    report = tmp_path / "faults.json"
+    result = subprocess.run(
+        [NAVRUN, "faults", "--fast", "--report", str(report)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        stdin=subprocess.DEVNULL,
+    )
+    scenarios = json.loads(report.read_text())["scenarios"]
+    failed = {s["name"]: s["observed"] for s in scenarios if not s["passed"]}
+    assert result.returncode == 0 and not failed, (failed, result.stderr[-2000:])
+    names = {s["name"] for s in scenarios}
+    assert {"camera-frozen", "model-nonfinite", "link-corruption", "link-version", "host-sigterm"} <= names
+    corruption = next(s for s in scenarios if s["name"] == "link-corruption")["measurements"]
+    assert corruption["forged_commands"] == 0 and corruption["errors_detected"] > 0
+    assert "| link-corruption |" in result.stdout
+    assert f"{len(scenarios)}/{len(scenarios)} scenarios passed" in result.stdout
+
+
+def test_an_unknown_scenario_is_one_line_and_exit_2():
+    result = subprocess.run(
+        [NAVRUN, "faults", "--only", "link-nope"], capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL
+    )
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        "navrun faults: unknown scenario link-nope; navrun faults --list names them"
+    ]
