@@ -14,7 +14,7 @@ from firmware_bridge.hil_checks import HostRecord, SentCommand, evaluate
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
 from firmware_bridge.protocol import EstopReason
 from firmware_bridge.simulator.history import SimHistory
-from firmware_bridge.simulator.process import simulator_command, spawn_simulator
+from firmware_bridge.simulator.process import HISTORY, simulator_command, spawn_simulator
 from profiles import Profile, load_profile
 
 STARTUP_TIMEOUT_S = 5.0  # a loaded CI machine can be slow to start the simulator's first telemetry
@@ -118,7 +118,7 @@ def run_hil(
     profile = load_profile(profile_ref)
     controller_faults = replace(faults, host_stall=())
     with tempfile.TemporaryDirectory(prefix="navrun-hil-") as tmp:
-        history_path = Path(tmp) / "history.json"
+        history_path = Path(tmp) / HISTORY
         epoch_ns = time.monotonic_ns()
         command = simulator_command(profile_ref, Path(tmp), controller_faults, seed, epoch_ns)
         with spawn_simulator(command, Path(tmp)) as pty_path:

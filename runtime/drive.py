@@ -20,6 +20,7 @@ from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, FrameSpec, first_frame
 from runtime.errors import ContractError
 from runtime.events import EventLog
+from runtime.faults.inject import Clock as InjectionClock
 from runtime.faults.inject import Injection
 from runtime.filters import MedianFilter
 from runtime.infer import ModelRunner, model_path
@@ -58,6 +59,7 @@ class DriveOptions:
     world: WorldOptions = field(default_factory=WorldOptions)
     observer: "TickObserver | None" = None  # navrun bench's per-tick record
     inject: Injection | None = None  # navrun faults' camera and model faults; never from the command line
+    inject_clock: InjectionClock | None = None  # what inject's times count from (None: the first frame)
 
 
 class TickObserver(Protocol):
@@ -108,7 +110,7 @@ def drive(options: DriveOptions) -> int:
         sources = open_sources(stack, profile, options.world, options.configs, options.sets, options.replay)
         loop_runner: Runner = runner
         if options.inject is not None:  # navrun faults: a faulty camera driver or model, on purpose
-            sources.camera, loop_runner = options.inject.wrap(sources.camera, runner)
+            sources.camera, loop_runner = options.inject.wrap(sources.camera, runner, options.inject_clock)
         camera, clock = sources.camera, sources.clock
         link = MotorLink(LinkConfig.from_profile(profile, sources.url), clock=clock)
         link.open()
@@ -141,9 +143,13 @@ def drive(options: DriveOptions) -> int:
         report.update(options.observer.report(loop))
     if sources.world is not None:
         report["sim"] = sources.sim_section
-    if options.report:
-        write_report(report, options.report)
     log.info("%s", summary_line(report))
+    if options.report:
+        try:
+            write_report(report, options.report)
+        except OSError as exc:  # the drive is over and went as it went; only its record is lost
+            log.error("could not write the report %s: %s", options.report, exc.strerror or exc)
+            return 1
     if camera.ended and camera.error:  # a recording that broke, rather than one that ran to its end
         log.error("the camera failed: %s", camera.error)
         return 1

@@ -18,7 +18,7 @@ from firmware_bridge.frame_channel import FrameChannel
 from firmware_bridge.hil_checks import SentCommand, audit_commands
 from firmware_bridge.link import DriveCommand, MotorLink
 from firmware_bridge.simulator.history import SimHistory
-from firmware_bridge.simulator.process import SimulatorProcess
+from firmware_bridge.simulator.process import HISTORY, SimulatorProcess
 from runtime.capture.world_camera import WorldCamera
 from runtime.sim_port import is_sim_url, parse_sim_url
 
@@ -102,7 +102,7 @@ class SimWorld:
     def stop(self) -> dict[str, Any]:
         """Stop the world; returns the report's sim section (empty if the world left no summary)."""
         self.process.stop()
-        summary_path, history_path = self.workdir / "summary.json", self.workdir / "history.json"
+        summary_path, history_path = self.workdir / "summary.json", self.workdir / HISTORY
         if not summary_path.exists():
             return {
                 "error": "the world process left no summary",

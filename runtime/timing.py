@@ -67,7 +67,9 @@ class LatencyRecord:
     LIMIT_US = 100_000  # 100 ms: ten periods of the fastest profile
 
     def __init__(self, series: tuple[str, ...]) -> None:
-        self._bins = {name: np.zeros(self.LIMIT_US, np.int64) for name in series}
+        # Written, not just allocated: np.zeros' pages would be committed one by one as new
+        # latencies first land in them, and that would look like a leak for hours.
+        self._bins = {name: np.full(self.LIMIT_US, 0, np.int64) for name in series}
         self._beyond: dict[str, list[int]] = {name: [] for name in series}  # ns, at or past the limit
         self._count = dict.fromkeys(series, 0)
         self._max_ns = dict.fromkeys(series, 0)

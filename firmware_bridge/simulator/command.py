@@ -10,6 +10,7 @@ from types import FrameType
 
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.simulator.controller import SimulatedController
+from firmware_bridge.simulator.history import SimHistory
 from profiles import load_profile
 
 HELP = "emulate the motor controller on a pty (prints 'PTY <path>' first)"
@@ -20,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fault", default="", metavar="SPEC", help="e.g. 'flip=0.01,disconnect=2+1,reset=5'")
     parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
     parser.add_argument("--link", type=Path, help="where to put the pty symlink (default: a temp dir)")
-    parser.add_argument("--history", type=Path, help="write the timestamped history as JSON on exit")
+    parser.add_argument("--history", type=Path, help="write the timestamped history here, a JSON line per event")
     parser.add_argument("--duration", type=float, help="exit after this many seconds (default: until SIGTERM)")
     parser.add_argument("--epoch-ns", type=int, help="CLOCK_MONOTONIC time that fault times count from")
     parser.add_argument("--config", type=Path, action="append", default=[], help="TOML overriding the profile")
@@ -33,12 +34,13 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         if args.link is None:
             args.link = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="navrun-sim-"))) / "tty"
-        sim = SimulatedController(profile, args.link, faults, seed=args.seed, epoch_ns=args.epoch_ns)
-        _serve(sim, args.duration, args.history)
+        history = SimHistory.counting() if args.history is None else SimHistory.to_file(args.history)
+        sim = SimulatedController(profile, args.link, faults, seed=args.seed, epoch_ns=args.epoch_ns, history=history)
+        _serve(sim, args.duration)
     return 0
 
 
-def _serve(sim: SimulatedController, duration_s: float | None, history: Path | None) -> None:
+def _serve(sim: SimulatedController, duration_s: float | None) -> None:
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         sim.stop()
@@ -51,6 +53,5 @@ def _serve(sim: SimulatedController, duration_s: float | None, history: Path | N
         sim.run(duration_s)
     finally:
         sim.close()
-        if history:
-            sim.history.save(history)
-    print(f"sim-controller: stopped after {len(sim.history.of_kind('apply'))} applied commands", file=sys.stderr)
+        sim.history.close()
+    print(f"sim-controller: stopped after {sim.history.counts['apply']} applied commands", file=sys.stderr)

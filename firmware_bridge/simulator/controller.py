@@ -27,12 +27,14 @@ class SimulatedController:
         epoch_ns: int | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
         plant: Plant | None = None,
+        history: SimHistory | None = None,
     ) -> None:
-        """plant: what the firmware drives; by default the profile's, standing still."""
+        """plant: what the firmware drives; by default the profile's, standing still.
+        history: where its events go; by default kept in memory, which only a short run can afford."""
         self.faults = faults or FaultSpec()
         self.clock = clock
         self.epoch_ns = clock() if epoch_ns is None else epoch_ns
-        self.history = SimHistory()
+        self.history = SimHistory() if history is None else history
         self.plant = plant or plant_for(profile.plant)
         self.port = PtyPort(link_path)
         rng = random.Random(seed)

@@ -12,6 +12,7 @@ from firmware_bridge.errors import SimulatorError
 from firmware_bridge.faults import FaultSpec, format_fault_spec
 
 START_TIMEOUT_S = 15.0
+HISTORY = "history.jsonl"  # in the workdir of a simulator or world process
 
 
 def simulator_command(
@@ -23,7 +24,7 @@ def simulator_command(
     configs: Sequence[Path] = (),
     sets: Sequence[str] = (),
 ) -> list[str]:
-    """The command line; it writes its history to workdir/history.json when it exits. The profile's
+    """The command line; it writes its history to workdir/history.jsonl as it runs. The profile's
     override layers go along, so the simulated plant is the one the host was configured for."""
     layers = [arg for config in configs for arg in ("--config", str(config))]
     layers += [arg for assignment in sets for arg in ("--set", assignment)]
@@ -33,7 +34,7 @@ def simulator_command(
         "--fault", format_fault_spec(faults),
         "--seed", str(seed),
         "--link", str(workdir / "tty"),
-        "--history", str(workdir / "history.json"),
+        "--history", str(workdir / HISTORY),
         "--epoch-ns", str(epoch_ns),
         *layers,
     ]  # fmt: skip

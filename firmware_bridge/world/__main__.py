@@ -2,7 +2,7 @@
 
 It prints 'PTY <path>' once its controller's pty and its frame channel (DIR/frames) exist, runs
 until SIGTERM, and then writes DIR/summary.json (the run's result and driven path) and
-DIR/history.json (the simulated controller's history).
+DIR/history.jsonl (the simulated controller's history).
 """
 
 import argparse
@@ -13,6 +13,8 @@ from types import FrameType
 
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.frame_channel import FrameChannel, shape_of
+from firmware_bridge.simulator.history import SimHistory
+from firmware_bridge.simulator.process import HISTORY
 from firmware_bridge.world.process import World
 from firmware_bridge.world.scene import build_scene
 from firmware_bridge.world.style import load_style
@@ -22,7 +24,7 @@ from profiles import load_profile
 def main() -> int:
     parser = argparse.ArgumentParser(prog="python -m firmware_bridge.world", description=__doc__.splitlines()[0])
     parser.add_argument("--profile", required=True)
-    parser.add_argument("--dir", type=Path, required=True, help="folder for tty, frames, summary.json, history.json")
+    parser.add_argument("--dir", type=Path, required=True, help="folder for tty, frames, summary.json, history.jsonl")
     parser.add_argument("--seed", type=int, default=0, help="course seed")
     parser.add_argument("--style", default="default", help="default, alt, or the path of a style file")
     parser.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
@@ -43,7 +45,10 @@ def main() -> int:
         print(f"navrun world: {exc}", file=sys.stderr)
         return 2
     channel = FrameChannel(args.dir / "frames", create_with=shape_of(scene.render(*scene.start)))
-    world = World(profile, scene, style.name, channel, args.dir / "tty", args.lockstep, faults, args.fault_seed)
+    history = SimHistory.to_file(args.dir / HISTORY)
+    world = World(
+        profile, scene, style.name, channel, args.dir / "tty", args.lockstep, faults, args.fault_seed, history
+    )
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         world.stop()
@@ -55,7 +60,7 @@ def main() -> int:
     try:
         world.run()
     finally:
-        world.save(args.dir / "summary.json", args.dir / "history.json")
+        world.save(args.dir / "summary.json")
         channel.close()
     return 0
 

@@ -20,6 +20,7 @@ import numpy as np
 from firmware_bridge.faults import FaultSpec
 from firmware_bridge.frame_channel import FrameChannel
 from firmware_bridge.simulator.controller import TICK_NS, SimulatedController
+from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import plant_for
 from firmware_bridge.world.body import Body
 from firmware_bridge.world.course import Result
@@ -54,14 +55,15 @@ class WorldRun:
 
 class World:
     def __init__(self, profile: Profile, scene: Scene, style: str, channel: FrameChannel, link_path: Path,
-                 lockstep: bool, faults: FaultSpec | None = None, fault_seed: int = 0) -> None:  # fmt: skip
+                 lockstep: bool, faults: FaultSpec | None = None, fault_seed: int = 0,
+                 history: SimHistory | None = None) -> None:  # fmt: skip
         self.profile = profile
         self.scene = scene
         self.channel = channel
         x, y, yaw = scene.start
         self.body = Body(plant_for(profile.plant), x, y, yaw)
         self.controller = SimulatedController(profile, link_path, faults, fault_seed, clock=channel.now_ns,
-                                              plant=self.body)  # fmt: skip
+                                              plant=self.body, history=history)  # fmt: skip
         self.referee = referee_for(profile, scene)
         self.run_record = WorldRun(style, lockstep)
         self.period_ns = round(1e9 / profile.camera.fps)
@@ -188,6 +190,6 @@ class World:
             "path": [(round(p.x, 3), round(p.y, 3), round(p.steer_deg, 2)) for p in record.path],
         }
 
-    def save(self, summary_path: Path, history_path: Path) -> None:
+    def save(self, summary_path: Path) -> None:
         summary_path.write_text(json.dumps(self.summary()), encoding="utf-8")
-        self.controller.history.save(history_path)
+        self.controller.history.close()

@@ -47,11 +47,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"faults: [{index}/{len(chosen)}] {scenario.name}: {scenario.fault}", file=sys.stderr, flush=True)
             results.append(_run_one(scenario, context))
     print(format_table(results))
-    failed = [r["name"] for r in results if not r["passed"]]
-    print(
-        f"\n{len(results) - len(failed)}/{len(results)} scenarios passed"
-        + (f"; failed: {', '.join(failed)}" if failed else "")
-    )
+    failed = [r["name"] for r in results if r["applicable"] and not r["passed"]]
+    ran = sum(r["applicable"] for r in results)
+    summary = f"\n{ran - len(failed)}/{ran} scenarios passed"
+    if ran < len(results):
+        summary += f", {len(results) - ran} not applicable to {args.profile}"
+    print(summary + (f"; failed: {', '.join(failed)}" if failed else ""))
     if args.report is not None:
         write_report({"profile": args.profile, "scenarios": results, "failed": failed}, args.report)
     return 1 if failed else 0
@@ -83,6 +84,7 @@ def _run_one(scenario: Scenario, context: Context) -> dict[str, Any]:
         "expected": scenario.expected,
         "observed": outcome.observed,
         "passed": outcome.passed,
+        "applicable": outcome.applicable,
         "seconds": round(time.monotonic() - start, 1),
         "measurements": outcome.measurements,
     }
@@ -91,6 +93,6 @@ def _run_one(scenario: Scenario, context: Context) -> dict[str, Any]:
 def format_table(results: list[dict[str, Any]]) -> str:
     lines = ["| scenario | fault | expected | observed | result |", "|---|---|---|---|---|"]
     for r in results:
-        verdict = "pass" if r["passed"] else "**FAIL**"
+        verdict = "n/a" if not r["applicable"] else "pass" if r["passed"] else "**FAIL**"
         lines.append(f"| {r['name']} | {r['fault']} | {r['expected']} | {r['observed']} | {verdict} |")
     return "\n".join(lines)

@@ -19,7 +19,7 @@ from typing import Any
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.hil_checks import CommandAudit, SentCommand, audit_commands
 from firmware_bridge.simulator.history import SimHistory
-from firmware_bridge.simulator.process import SimulatorProcess, simulator_command
+from firmware_bridge.simulator.process import HISTORY, SimulatorProcess, simulator_command
 from runtime.drive import DriveOptions, drive
 from runtime.faults.inject import Injection
 from runtime.loop import ControlLoop
@@ -33,6 +33,11 @@ class Outcome:
     passed: bool
     observed: str
     measurements: dict[str, Any] = field(default_factory=dict)
+    applicable: bool = True  # False: this profile has nothing the fault can hit; observed says why
+
+    @classmethod
+    def not_applicable(cls, why: str) -> "Outcome":
+        return cls(False, why, applicable=False)
 
 
 @dataclass(frozen=True)
@@ -63,7 +68,7 @@ class Controller:
         self.process.stop()
 
     def history(self) -> SimHistory:
-        return SimHistory.load(self.workdir / "history.json")
+        return SimHistory.load(self.workdir / HISTORY)
 
     def at(self, t_s: float) -> int:
         """A fault time of its SPEC, in CLOCK_MONOTONIC ns."""

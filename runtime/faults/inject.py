@@ -23,14 +23,15 @@ from runtime.loop import Runner
 @dataclass(frozen=True)
 class Injection:
     frozen: tuple[Window, ...] = ()  # the camera hands out its last frame again, capture time and all
-    malformed: tuple[Window, ...] = ()  # the camera's frames lose their colour channels (HxW, not HxWx3)
+    malformed: tuple[Window, ...] = ()  # colour frames lose their channels; depth frames come as float64
     nonfinite: tuple[Window, ...] = ()  # every model output is NaN
     overrun: tuple[Window, ...] = ()  # each inference takes overrun_ms longer
     overrun_ms: float = 0.0
 
-    def wrap(self, camera: Camera, runner: Runner) -> tuple[Camera, Runner]:
-        """The camera and the model with these faults, on one clock."""
-        clock = Clock()
+    def wrap(self, camera: Camera, runner: Runner, clock: "Clock | None" = None) -> tuple[Camera, Runner]:
+        """The camera and the model with these faults, on one clock: by default, one that starts
+        when it is first asked."""
+        clock = clock or Clock()
         if self.frozen or self.malformed:
             camera = InjectedCamera(camera, self, clock)
         if self.nonfinite or self.overrun:
@@ -39,10 +40,10 @@ class Injection:
 
 
 class Clock:
-    """Seconds since it was first asked."""
+    """Seconds since start_ns, or since it was first asked."""
 
-    def __init__(self) -> None:
-        self._start_ns: int | None = None
+    def __init__(self, start_ns: int | None = None) -> None:
+        self._start_ns = start_ns
 
     def in_any(self, windows: tuple[Window, ...]) -> bool:
         now = time.monotonic_ns()
@@ -69,8 +70,9 @@ class InjectedCamera(Camera):
         if frame is None:
             return None
         self._last = frame
-        if self.clock.in_any(self.injection.malformed) and frame.pixels.ndim == 3:
-            return Frame(np.ascontiguousarray(frame.pixels[:, :, 0]), frame.t_capture_ns, frame.seq, frame.source)
+        if self.clock.in_any(self.injection.malformed):
+            pixels = frame.pixels[:, :, 0] if frame.pixels.ndim == 3 else frame.pixels.astype(np.float64)
+            return Frame(np.ascontiguousarray(pixels), frame.t_capture_ns, frame.seq, frame.source)
         return frame
 
     def close(self) -> None:

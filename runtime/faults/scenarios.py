@@ -69,7 +69,7 @@ def link_replay(ctx: Context) -> Outcome:
 
 
 def link_late(ctx: Context) -> Outcome:
-    run, _ = ctx.drive("latency=80", duration_s=4)
+    run, _ = ctx.drive(f"latency={load_profile(ctx.profile).actuation.ttl_ms + 30}", duration_s=4)
     link = run.report["link"]
     m = {**_safety(run), "late_rejected": link["late_rejected"], "late_cause": link["late_cause"]}
     passed = _safe(run) and m["applies"] == 0 and link["late_rejected"] > 0 and "exceeds ttl" in link["late_cause"]
@@ -211,6 +211,8 @@ def model_overrun(ctx: Context) -> Outcome:
 # -- camera ------------------------------------------------------------------------------------------
 def camera_vanish(ctx: Context) -> Outcome:
     profile = load_profile(ctx.profile)
+    if profile.camera.format != "bgr8":
+        return Outcome.not_applicable(f"an MJPEG network camera carries no {profile.camera.format} depth")
     port = _free_port()
     command = [
         sys.executable, "-m", "runtime.faults.ip_camera", "--port", str(port),
@@ -348,7 +350,9 @@ def host_report_lost(ctx: Context) -> Outcome:
     applies_after = sum(e["t_ns"] > gone for e in controller.history().of_kind("apply"))
     line = one_line(stderr.read_text(errors="replace"))
     m = {"armed": armed, "exit_code": code, "applies_after_loss": applies_after, "error": line}
-    passed = armed and applies_after > 50 and code != 0 and "r.json" in line
+    rate_hz = load_profile(ctx.profile).rate_hz
+    # Half the second it drove on, at the profile's rate: the drive was not held up by the lost folder.
+    passed = armed and applies_after >= 0.5 * rate_hz and code != 0 and "could not write the report" in line
     return Outcome(passed, f"drove on ({applies_after} applied after), then exit {code}: {line}", m)
 
 
@@ -385,7 +389,7 @@ def scenarios(sigstop_trials: int = 10) -> list[Scenario]:
           camera_vanish),
         S("camera-frozen", "camera", "the driver hands out the same frame (same capture time) for 0.5 s",
           "detected as stale (repeated_frames), safe stop, re-arm", camera_frozen, fast=True),
-        S("camera-malformed", "camera", "frames lose their colour channels for 0.3 s",
+        S("camera-malformed", "camera", "for 0.3 s, colour frames lose their channels, depth frames come as float64",
           "one clear error line, never inferred (malformed_frames), safe stop", camera_malformed, fast=True),
         S("model-missing", "model", "--model names a file that does not exist",
           "one clear error at start, exit 2, never arms", model_missing, fast=True),
@@ -401,7 +405,7 @@ def scenarios(sigstop_trials: int = 10) -> list[Scenario]:
           "0 forged commands, the errors counted", link_corruption, fast=True),
         S("link-replay", "link", "5% of frames duplicated, 5% replayed from earlier",
           "0 forged, refused by sequence number", link_replay),
-        S("link-late", "link", "80 ms one-way latency, over the 50 ms TTL",
+        S("link-late", "link", "one-way latency 30 ms over the profile's TTL",
           "0 stale applies, late rejects counted, the cause reported", link_late),
         S("link-jitter-burst", "link", "0-30 ms jitter, and a 0.4 s burst (the line holds everything)",
           "0 stale applies, drives again after", link_jitter_burst),
@@ -421,7 +425,7 @@ def scenarios(sigstop_trials: int = 10) -> list[Scenario]:
         S("host-sigterm", "host", "SIGTERM mid-run", "ESTOP, the report written, exit 0", host_sigterm, fast=True),
         S("host-sigkill", "host", "SIGKILL mid-run",
           f"the controller's own expiry stops the motors within {STOP_LATENCY_LIMIT_MS:g} ms", host_sigkill),
-        S("host-report-lost", "host", "the report's folder disappears mid-run",
+        S("host-report-lost", "host", "the report's folder disappears mid-run (a removed USB stick)",
           "the drive goes on; a clear error at the end, exit non-zero", host_report_lost),
         S("host-bad-profile", "host", "--set rate_hz=-5", "exit 2 with one line", host_bad_profile, fast=True),
     ]  # fmt: skip

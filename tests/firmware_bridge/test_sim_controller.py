@@ -109,3 +109,25 @@ def test_what_is_read_is_stamped_after_the_read(make):
     (arming,) = sim.history.of_kind("state")
     assert arming["state"] == "ARMING"
     assert (arming["t_ns"] - EPOCH) // MS % 2 == 1  # the second stamp of its step: after the read
+
+
+def test_a_history_to_a_file_keeps_nothing_in_memory_and_loads_whole(tmp_path):
+    from firmware_bridge.simulator.history import SimHistory
+
+    path = tmp_path / "history.jsonl"
+    history = SimHistory.to_file(path)
+    for i in range(1000):
+        history.record("apply", i, seq=i % 256)
+    history.record("stop", 1000, reason="WATCHDOG")
+    history.close()
+    assert history.events == [] and history.counts == {"apply": 1000, "stop": 1}
+    loaded = SimHistory.load(path)
+    assert len(loaded.of_kind("apply")) == 1000 and loaded.of_kind("stop")[0]["reason"] == "WATCHDOG"
+
+
+def test_a_history_cut_off_mid_line_loads_up_to_the_cut(tmp_path):
+    from firmware_bridge.simulator.history import SimHistory
+
+    path = tmp_path / "history.jsonl"
+    path.write_text('{"t_ns": 1, "kind": "boot"}\n{"t_ns": 2, "ki')  # a controller killed mid-write
+    assert [e["kind"] for e in SimHistory.load(path).events] == ["boot"]

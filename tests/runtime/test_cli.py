@@ -46,7 +46,7 @@ def test_bad_fault_spec_is_one_line_and_exit_2():
 
 
 def test_sim_controller_prints_its_pty_first_and_stops_on_sigterm(tmp_path):
-    history = tmp_path / "history.json"
+    history = tmp_path / "history.jsonl"
     proc = subprocess.Popen(
         [NAVRUN, "sim-controller", "--profile", "scooter", "--history", str(history)],
         stdout=subprocess.PIPE,
@@ -62,7 +62,7 @@ def test_sim_controller_prints_its_pty_first_and_stops_on_sigterm(tmp_path):
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
     assert not path.exists()  # the link is removed with the simulator
-    assert json.loads(history.read_text())["events"][0]["kind"] == "boot"
+    assert json.loads(history.read_text().splitlines()[0])["kind"] == "boot"  # a JSON line per event
 
 
 def test_the_issue_scenario_passes_every_safety_check(tmp_path):

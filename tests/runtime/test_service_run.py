@@ -60,7 +60,7 @@ class NotifyListener:
 
 @pytest.fixture
 def controller(tmp_path):
-    history = tmp_path / "history.json"
+    history = tmp_path / "history.jsonl"
     proc = subprocess.Popen(
         [NAVRUN, "sim-controller", "--profile", "spherical", "--history", str(history)],
         stdout=subprocess.PIPE,
