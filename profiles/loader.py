@@ -63,7 +63,8 @@ def load_profile(
     for assignment in sets:
         _merge(data, _parse_set(assignment))
     if sets:
-        layers.append("--set " + " ".join(sets))
+        # Quoted when it holds a newline or another control character: an error stays one line.
+        layers.append("--set " + " ".join(a if a.isprintable() else repr(a) for a in sets))
     source = " + ".join(layers)
     data.pop("source", None)
     profile = build_dataclass(Profile, data, source, ProfileError)

@@ -21,7 +21,7 @@ from firmware_bridge.hil_checks import CommandAudit, SentCommand, audit_commands
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import HISTORY, SimulatorProcess, simulator_command
 from runtime.drive import DriveOptions, drive
-from runtime.faults.inject import Injection
+from runtime.faults.inject import Clock, Injection
 from runtime.loop import ControlLoop
 
 MS = 1_000_000
@@ -75,6 +75,15 @@ class Controller:
         return self.epoch_ns + round(t_s * 1e9)
 
 
+def sent_this_tick(loop: ControlLoop) -> SentCommand | None:
+    """The DRIVE the tick put on the wire, as the audit matches it with what the controller applied."""
+    command = loop.last_command
+    if command is None:
+        return None
+    key = (round(command.steer_deg * 100), round(command.speed_mps * 1000), command.ttl_ms)
+    return SentCommand(loop.link.last_sent_ns, loop.link.last_sent_seq, *key)
+
+
 class SentRecorder:
     """Every DRIVE the loop put on the wire, for the audit against what the controller applied."""
 
@@ -82,10 +91,9 @@ class SentRecorder:
         self.sent: list[SentCommand] = []
 
     def after_tick(self, loop: ControlLoop) -> None:
-        command = loop.last_command
-        if command is not None:
-            key = (round(command.steer_deg * 100), round(command.speed_mps * 1000), command.ttl_ms)
-            self.sent.append(SentCommand(loop.link.last_sent_ns, loop.link.last_sent_seq, *key))
+        sent = sent_this_tick(loop)
+        if sent is not None:
+            self.sent.append(sent)
 
     def report(self, loop: ControlLoop) -> dict[str, Any]:
         return {}
@@ -93,17 +101,16 @@ class SentRecorder:
 
 @dataclass
 class DriveRun:
-    """An in-process run: its exit status or error, report, log, and the controller's side of it."""
+    """An in-process run: its error (if drive() raised), report, log, and the controller's side of it."""
 
-    status: int | None
     error: str
     report: dict[str, Any]
     log: list[str]
     history: SimHistory
     audit: CommandAudit
 
-    def stops(self, reason: str = "") -> list[dict[str, Any]]:
-        return [e for e in self.history.of_kind("stop") if not reason or e["reason"] == reason]
+    def stops(self) -> list[dict[str, Any]]:
+        return self.history.of_kind("stop")
 
     def applies_after(self, t_ns: int) -> int:
         return sum(e["t_ns"] > t_ns for e in self.history.of_kind("apply"))
@@ -170,12 +177,13 @@ class Context:
                 quiet=True,
                 observer=recorder,
                 inject=inject,
+                inject_clock=Clock(controller.epoch_ns),  # injected faults on the controller's timeline
             )
-            status, error = None, ""
-            helper = _Helper(during, controller)
+            error = ""
+            helper = threading.Thread(target=during or (lambda _: None), args=(controller,), daemon=True)
             try:
                 helper.start()
-                status = drive(options)
+                drive(options)
             except Exception as exc:  # a scenario may expect drive() to refuse to start
                 error = f"{type(exc).__name__}: {exc}"
             finally:
@@ -184,9 +192,7 @@ class Context:
                 scheduler.restore()  # drive() applied the profile's SCHED_FIFO to this process
         report = json.loads(report_path.read_text()) if report_path.exists() else {}
         history = controller.history()
-        return DriveRun(
-            status, error, report, capture.lines, history, audit_commands(recorder.sent, history)
-        ), controller
+        return DriveRun(error, report, capture.lines, history, audit_commands(recorder.sent, history)), controller
 
     def navrun(self, args: Sequence[str], timeout_s: float = 60.0) -> subprocess.CompletedProcess[str]:
         """navrun as a user runs it, to completion."""
@@ -201,11 +207,11 @@ class Context:
             )
 
 
-def wait_for_line(path: Path, text: str, timeout_s: float) -> bool:
-    """Whether text appears in the file within timeout_s (a child's stderr)."""
+def wait_for_line(path: Path, text: str, timeout_s: float, times: int = 1) -> bool:
+    """Whether text appears in the file, `times` times, within timeout_s (a child's stderr)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text(errors="replace"):
+        if path.exists() and path.read_text(errors="replace").count(text) >= times:
             return True
         time.sleep(0.02)
     return False
@@ -215,19 +221,6 @@ def one_line(text: str) -> str:
     """The last non-empty line of a child's stderr."""
     lines = [line for line in text.strip().splitlines() if line.strip()]
     return lines[-1] if lines else ""
-
-
-class _Helper:
-    def __init__(self, action: Callable[[Controller], None] | None, controller: Controller) -> None:
-        self._thread = None if action is None else threading.Thread(target=action, args=(controller,), daemon=True)
-
-    def start(self) -> None:
-        if self._thread is not None:
-            self._thread.start()
-
-    def join(self) -> None:
-        if self._thread is not None:
-            self._thread.join()
 
 
 class _Scheduler:

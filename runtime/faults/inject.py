@@ -24,7 +24,7 @@ from runtime.loop import Runner
 class Injection:
     frozen: tuple[Window, ...] = ()  # the camera hands out its last frame again, capture time and all
     malformed: tuple[Window, ...] = ()  # colour frames lose their channels; depth frames come as float64
-    nonfinite: tuple[Window, ...] = ()  # every model output is NaN
+    nonfinite: tuple[Window, ...] = ()  # every model output is NaN, or +Inf, on alternate calls
     overrun: tuple[Window, ...] = ()  # each inference takes overrun_ms longer
     overrun_ms: float = 0.0
 
@@ -108,6 +108,7 @@ class InjectedRunner:
         self.inner = runner
         self.injection = injection
         self.clock = clock
+        self._calls = 0
 
     def run(self, tensor: np.ndarray) -> np.ndarray:
         if self.clock.in_any(self.injection.overrun):
@@ -117,5 +118,6 @@ class InjectedRunner:
                 pass
         logits = self.inner.run(tensor)
         if self.clock.in_any(self.injection.nonfinite):
-            return np.full_like(logits, np.nan)
+            self._calls += 1
+            return np.full_like(logits, np.nan if self._calls % 2 else np.inf)
         return logits

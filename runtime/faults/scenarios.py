@@ -182,30 +182,47 @@ def model_contract(ctx: Context) -> Outcome:
     return _start_error(ctx, ["--model", str(model)], f"profile {name}")
 
 
+def _loop_fault(ctx: Context, injection: Injection, bound_ms: float) -> tuple[DriveRun, dict[str, Any], bool]:
+    """An injected camera or model fault at FAULT_AT_S: the run, its measurements (the stop's latency
+    from the fault's start to the controller zeroing its outputs on the ESTOP) and whether the stop
+    came within bound_ms and the drive re-armed after it."""
+    run, controller = ctx.drive(duration_s=FAULT_AT_S + 3, inject=injection)
+    stop = _first_stop_after(run, controller.at(FAULT_AT_S), ("ESTOP",))
+    m = {**_safety(run), "stop_after_fault_ms": stop, "stop_bound_ms": round(bound_ms, 1)}
+    return run, m, _safe(run) and stop is not None and stop <= bound_ms and m["arms"] >= 2
+
+
+def _stale_bound_ms(ctx: Context) -> float:
+    """No fresh frame: the last good one ages past max_frame_age, then miss_limit ticks without one,
+    and a tick for the ESTOP to reach the controller."""
+    profile = load_profile(ctx.profile)
+    return profile.deadline.max_frame_age_ms + (profile.deadline.miss_limit + 1) * 1000 / profile.rate_hz
+
+
 def model_nonfinite(ctx: Context) -> Outcome:
-    run, _ = ctx.drive(duration_s=FAULT_AT_S + 3, inject=Injection(nonfinite=(Window(FAULT_AT_S - 1, 0.2),)))
+    period_ms = 1000 / load_profile(ctx.profile).rate_hz
+    window = (Window(FAULT_AT_S, 0.2),)
+    run, m, passed = _loop_fault(ctx, Injection(nonfinite=window), 2 * period_ms)  # this tick's ESTOP, and one more
     transitions = [why for state, why in run.report["supervisor"]["transitions"]]
-    m = {**_safety(run), "nonfinite_outputs": run.report["nonfinite_outputs"]}
-    passed = _safe(run) and m["nonfinite_outputs"] > 0 and "model output not finite" in transitions and m["arms"] >= 2
-    return Outcome(passed, f"{m['nonfinite_outputs']} non-finite outputs counted, safe stop at once, re-armed", m)
+    m["nonfinite_outputs"] = run.report["nonfinite_outputs"]
+    passed = passed and m["nonfinite_outputs"] > 0 and "model output not finite" in transitions
+    stop = m["stop_after_fault_ms"]
+    return Outcome(passed, f"{m['nonfinite_outputs']} non-finite outputs counted, stopped {stop} ms after, re-armed", m)
 
 
 def model_overrun(ctx: Context) -> Outcome:
-    period_ms = 1000 / load_profile(ctx.profile).rate_hz
-    injection = Injection(overrun=(Window(FAULT_AT_S - 1, 0.3),), overrun_ms=1.2 * period_ms)
-    run, _ = ctx.drive(duration_s=FAULT_AT_S + 3, inject=injection)
+    profile = load_profile(ctx.profile)
+    period_ms = 1000 / profile.rate_hz
+    injection = Injection(overrun=(Window(FAULT_AT_S, 0.3),), overrun_ms=1.2 * period_ms)
+    # miss_limit overrunning ticks of 2.2 periods each, then the tick that commands the stop
+    bound_ms = (profile.deadline.miss_limit + 1) * 2.2 * period_ms
+    run, m, passed = _loop_fault(ctx, injection, bound_ms)
     transitions = [why for state, why in run.report["supervisor"]["transitions"]]
-    m = {
-        **_safety(run),
-        "deadline_misses": run.report["deadline_misses"],
-        "infer_overruns": run.report["stage_overruns"]["infer"],
-    }
-    passed = _safe(run) and m["infer_overruns"] > 0 and any("consecutive deadline misses" in why for why in transitions)
-    return Outcome(
-        passed,
-        f"{m['deadline_misses']} misses, {m['infer_overruns']} infer overruns; safe stop after the miss limit",
-        m,
-    )
+    misses, overruns = run.report["deadline_misses"], run.report["stage_overruns"]["infer"]
+    m.update(deadline_misses=misses, infer_overruns=overruns)
+    passed = passed and overruns > 0 and any("consecutive deadline misses" in why for why in transitions)
+    stop = m["stop_after_fault_ms"]
+    return Outcome(passed, f"{misses} misses, {overruns} infer overruns; stopped {stop} ms after the first", m)
 
 
 # -- camera ------------------------------------------------------------------------------------------
@@ -238,10 +255,8 @@ def camera_vanish(ctx: Context) -> Outcome:
             device.wait()
     m = {**_safety(run), "camera_reopens": run.report.get("camera", {}).get("reopens", 0)}
     m["stop_after_vanish_ms"] = _first_stop_after(run, times.get("gone_ns", 0), ("ESTOP",))
-    m["frame_age_limit_ms"] = profile.deadline.max_frame_age_ms
     m["applies_after_return"] = run.applies_after(times.get("back_ns", 0))
-    stop = m["stop_after_vanish_ms"]
-    bound = profile.deadline.max_frame_age_ms + (profile.deadline.miss_limit + 1) * 1000 / profile.rate_hz
+    stop, bound = m["stop_after_vanish_ms"], _stale_bound_ms(ctx)
     m["stop_bound_ms"] = bound
     passed = (
         _safe(run) and stop is not None and stop <= bound and m["camera_reopens"] >= 1 and m["applies_after_return"] > 0
@@ -250,20 +265,20 @@ def camera_vanish(ctx: Context) -> Outcome:
 
 
 def camera_frozen(ctx: Context) -> Outcome:
-    run, _ = ctx.drive(duration_s=FAULT_AT_S + 3, inject=Injection(frozen=(Window(FAULT_AT_S - 1, 0.5),)))
-    m = {**_safety(run), "repeated_frames": run.report["repeated_frames"]}
-    passed = _safe(run) and m["repeated_frames"] > 0 and run.report["safe_stops"] >= 1 and m["arms"] >= 2
-    return Outcome(passed, f"{m['repeated_frames']} repeated frames refused as stale, safe stop, re-armed", m)
+    run, m, passed = _loop_fault(ctx, Injection(frozen=(Window(FAULT_AT_S, 0.5),)), _stale_bound_ms(ctx))
+    m["repeated_frames"] = run.report["repeated_frames"]
+    passed = passed and m["repeated_frames"] > 0
+    stop = m["stop_after_fault_ms"]
+    return Outcome(passed, f"{m['repeated_frames']} repeated frames refused, stopped {stop} ms after, re-armed", m)
 
 
 def camera_malformed(ctx: Context) -> Outcome:
-    run, _ = ctx.drive(duration_s=FAULT_AT_S + 3, inject=Injection(malformed=(Window(FAULT_AT_S - 1, 0.3),)))
+    run, m, passed = _loop_fault(ctx, Injection(malformed=(Window(FAULT_AT_S, 0.3),)), _stale_bound_ms(ctx))
     said = [line for line in run.log if line.startswith("camera fault: the camera delivers")]
-    m = {**_safety(run), "malformed_frames": run.report["malformed_frames"], "error": said[0] if said else ""}
-    passed = _safe(run) and m["malformed_frames"] > 0 and len(said) == 1 and run.report["safe_stops"] >= 1
-    return Outcome(
-        passed, f"{m['malformed_frames']} frames refused, never inferred; said once: {m['error'][:60]}...", m
-    )
+    m.update(malformed_frames=run.report["malformed_frames"], error=said[0] if said else "")
+    passed = passed and m["malformed_frames"] > 0 and len(said) == 1
+    stop = m["stop_after_fault_ms"]
+    return Outcome(passed, f"{m['malformed_frames']} frames refused, said once; stopped {stop} ms after", m)
 
 
 # -- host --------------------------------------------------------------------------------------------
@@ -280,10 +295,9 @@ def host_sigstop(ctx: Context, trials: int) -> Outcome:
         extra = ["--duration", str(5 + 4 * trials), "--set", f"deadline.max_rearms={trials + 1}"]
         proc, stderr = _spawned(ctx, controller, extra)
         try:
-            for _ in range(trials):
-                if not wait_for_line(stderr, ARMED_LINE, 10):
+            for trial in range(trials):
+                if not wait_for_line(stderr, ARMED_LINE, 10, times=trial + 1):  # armed, or re-armed
                     break
-                stderr.write_text("")  # the next trial waits for the next re-arm
                 time.sleep(0.3)
                 sent.append(time.monotonic_ns())
                 proc.send_signal(signal.SIGSTOP)
@@ -397,7 +411,7 @@ def scenarios(sigstop_trials: int = 10) -> list[Scenario]:
           "one clear error at start, exit 2, never arms", model_corrupt, fast=True),
         S("model-contract", "model", "the other profile's model",
           "one clear error at start naming the mismatch, exit 2, never arms", model_contract, fast=True),
-        S("model-nonfinite", "model", "every output NaN for 0.2 s",
+        S("model-nonfinite", "model", "every output NaN or +Inf for 0.2 s",
           "safe stop at once, counted, re-arm", model_nonfinite, fast=True),
         S("model-overrun", "model", "inference 1.2 periods longer for 0.3 s",
           "budget overruns and misses counted, safe stop after miss_limit in a row", model_overrun),

@@ -28,7 +28,7 @@ from firmware_bridge.hil_checks import SentCommand, audit_commands
 from firmware_bridge.simulator.history import SimHistory
 from profiles import load_profile
 from runtime.drive import DriveOptions, drive
-from runtime.faults.harness import MS, Controller, temporary_workdir
+from runtime.faults.harness import MS, Controller, sent_this_tick, temporary_workdir
 from runtime.faults.inject import Clock, Injection
 from runtime.loop import ControlLoop
 from runtime.report import write_report
@@ -114,11 +114,9 @@ class SoakWatch:
         self._next_rss_ns = start_ns
 
     def after_tick(self, loop: ControlLoop) -> None:
-        command = loop.last_command
-        if command is not None:
-            link = loop.link
-            steer, speed = round(command.steer_deg * 100), round(command.speed_mps * 1000)
-            self._sent.write(f"{link.last_sent_ns} {link.last_sent_seq} {steer} {speed} {command.ttl_ms}\n")
+        sent = sent_this_tick(loop)
+        if sent is not None:
+            self._sent.write(f"{sent.t_ns} {sent.seq} {sent.steer_cdeg} {sent.speed_mm_s} {sent.ttl_ms}\n")
         missed = loop.counters.deadline_misses != self._misses
         self._misses = loop.counters.deadline_misses
         if missed:

@@ -1,5 +1,6 @@
 """Every path of the budget policy, on an injected clock with fake stages. No wall-clock timing."""
 
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -336,3 +337,21 @@ def test_a_frame_that_is_not_newer_than_the_last_is_a_repeat_never_acted_on(rig)
     assert loop.counters.repeated_frames == 5 and runner.calls == calls + 1
     assert loop.frame_fault == "the camera delivers the same frame again (its capture time does not advance)"
     assert loop.supervisor.state is State.DEGRADED and link.calls.count("safe_stop") == 1
+
+
+def test_injected_model_faults_are_nan_then_inf_and_each_stops_the_drive(rig):
+    from firmware_bridge.faults import Window
+    from runtime.faults.inject import Clock, Injection
+
+    loop, _, _, runner, link = rig
+    arm(loop)
+    # Injection windows run on the real monotonic clock, as the harness's controller does.
+    window = (Window(0.0, 600.0),)
+    _, loop.runner = Injection(nonfinite=window).wrap(loop.camera, runner, Clock(time.monotonic_ns()))
+    seen = []
+    for _ in range(2):
+        logits = loop.runner.run(np.zeros((1, 3, 4, 4), np.float32))
+        seen.append(float(logits[0, 0]))
+    assert np.isnan(seen[0]) and seen[1] == np.inf
+    run(loop, 1)
+    assert loop.counters.nonfinite_outputs == 1 and link.calls.count("safe_stop") == 1

@@ -1,0 +1,58 @@
+"""`navrun soak`: its fault plan, and a short soak end to end."""
+
+import itertools
+import json
+import random
+import subprocess
+
+import pytest
+
+from runtime.faults.soak import LINK_FAULTS, Fault, injection, link_spec, parse_duration, plan
+
+from .test_drive import NAVRUN
+
+
+def test_the_plan_is_one_fault_at_a_time_inside_the_run_and_the_same_for_a_seed():
+    faults = plan(random.Random(4), 600, 30)
+    assert faults == plan(random.Random(4), 600, 30) and faults != plan(random.Random(5), 600, 30)
+    starts = [f.t_s for f in faults]
+    assert starts == sorted(starts) and starts[0] > 5 and starts[-1] <= 590
+    assert all(b - a >= 15 for a, b in itertools.pairwise(starts))  # half the mean gap at least
+    assert 12 <= len(faults) <= 40
+
+
+def test_link_faults_go_to_the_controller_and_loop_faults_to_the_injection():
+    faults = [Fault("disconnect", 10.0, 1.0), Fault("trip", 20.0, 0.0), Fault("nonfinite", 30.0, 0.2)]
+    spec = link_spec(faults)
+    assert "disconnect=10.0+1.0" in spec and "trip=20.0" in spec and "nonfinite" not in spec
+    injected = injection(faults, 10.0)
+    assert [(w.start_s, w.duration_s) for w in injected.nonfinite] == [(30.0, 0.2)]
+    assert not injected.frozen and "disconnect" in LINK_FAULTS
+
+
+@pytest.mark.parametrize(("text", "seconds"), [("90", 90), ("90s", 90), ("30m", 1800), ("1.5h", 5400)])
+def test_durations(text, seconds):
+    assert parse_duration(text) == seconds
+
+
+@pytest.mark.parametrize("text", ["", "0", "-5m", "ten", "5d"])
+def test_a_bad_duration_is_one_line(text):
+    with pytest.raises(ValueError, match="expected a positive number of seconds"):
+        parse_duration(text)
+
+
+def test_a_short_soak_recovers_from_every_fault_and_forges_nothing(tmp_path):
+    report_path = tmp_path / "soak.json"
+    result = subprocess.run(
+        [NAVRUN, "soak", "--duration", "40s", "--fault-every", "9", "--seed", "2", "--report", str(report_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        stdin=subprocess.DEVNULL,
+    )
+    report = json.loads(report_path.read_text())
+    assert result.returncode == 0, (report["checks"], report["faults"], result.stdout)
+    assert len(report["faults"]) >= 2 and all(f["recovered"] for f in report["faults"])
+    assert report["safety"]["forged_commands"] == 0 and report["safety"]["stale_applies"] == 0
+    assert report["safety"]["commands_applied"] > 1000 and len(report["rss_samples"]) >= 7
+    assert "ok   no_forged_commands" in result.stdout
