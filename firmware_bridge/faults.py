@@ -43,13 +43,6 @@ class FaultSpec:
     burst: tuple[Window, ...] = ()  # the line holds every byte, both directions, then releases them at once
     host_stall: tuple[Window, ...] = ()  # the host stops sending, as if hung
 
-    @property
-    def corrupts_bytes(self) -> bool:
-        return self.flip > 0 or self.drop > 0 or self.garbage > 0 or self.duplicate > 0 or self.replay > 0
-
-    def describe(self) -> str:
-        return format_fault_spec(self)
-
 
 _PROBABILITIES = ("flip", "drop", "garbage", "duplicate", "replay")
 _WINDOWS = ("disconnect", "stall", "burst", "host_stall")

@@ -44,7 +44,7 @@ def test_a_foreign_protocol_version_round_trips():
 
 def test_empty_spec_is_no_faults():
     assert parse_fault_spec("") == FaultSpec()
-    assert not FaultSpec().corrupts_bytes
+    assert format_fault_spec(FaultSpec()) == ""
 
 
 def test_format_round_trips():
