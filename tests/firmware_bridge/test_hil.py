@@ -23,7 +23,7 @@ def test_clean_link_drives(profile):
     report = hil(profile, "", 2.0)
     assert report["commands_applied"] > 0
     # A trip needs the host or the simulator to stall for its whole command lifetime, about 40 ms on
-    # spherical (ttl 50 ms less one period and the round trip), 130 ms on the scooter.
+    # spherical (ttl 50 ms less one period and the round trip), 110 ms on the scooter (ttl 180 ms).
     assert report["failsafe_trips"] == 0
     assert report["crc_errors"] == 0
     # Only the 0.5 s arming stream is sent and not acted on, give or take 3 ticks of phase.

@@ -42,7 +42,7 @@ def _error(path: Path) -> str:
 
 
 def test_unknown_key_suggests_the_nearest(tmp_path):
-    message = _error(_replace(tmp_path, "ttl_ms = 200", "ttl_msec = 200"))
+    message = _error(_replace(tmp_path, "ttl_ms = 180", "ttl_msec = 180"))
     assert "unknown key 'actuation.ttl_msec'" in message and "did you mean 'actuation.ttl_ms'" in message
 
 
@@ -59,15 +59,15 @@ def test_bool_is_not_an_int(tmp_path):
 
 
 def test_missing_key(tmp_path):
-    assert "missing key 'actuation.ttl_ms'" in _error(_replace(tmp_path, "ttl_ms = 200", ""))
+    assert "missing key 'actuation.ttl_ms'" in _error(_replace(tmp_path, "ttl_ms = 180", ""))
 
 
 def test_ttl_over_the_protocol_cap(tmp_path):
-    assert "protocol cap" in _error(_replace(tmp_path, "ttl_ms = 200", "ttl_ms = 250"))
+    assert "protocol cap" in _error(_replace(tmp_path, "ttl_ms = 180", "ttl_ms = 250"))
 
 
 def test_ttl_shorter_than_a_period(tmp_path):
-    assert "must exceed one period" in _error(_replace(tmp_path, "ttl_ms = 200", "ttl_ms = 50"))
+    assert "must exceed one period" in _error(_replace(tmp_path, "ttl_ms = 180", "ttl_ms = 50"))
 
 
 def test_steering_beyond_the_limit(tmp_path):

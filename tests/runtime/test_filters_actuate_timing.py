@@ -39,7 +39,7 @@ def test_actuator_maps_classes_to_steering_with_a_slew_limit():
     steps = [actuator.command(10).steer_deg for _ in range(5)]  # class 10 = +5 deg (left)
     assert steps == pytest.approx([1.25, 2.5, 3.75, 5.0, 5.0])
     command = actuator.command(10)
-    assert command.speed_mps == profile.actuation.speed_mps and command.ttl_ms == 200
+    assert command.speed_mps == profile.actuation.speed_mps and command.ttl_ms == 180
     holds = [actuator.hold() for _ in range(5)]  # speed 0 at once; the handlebar back at the slew rate
     assert [h.speed_mps for h in holds] == [0.0] * 5
     assert [h.steer_deg for h in holds] == pytest.approx([3.75, 2.5, 1.25, 0.0, 0.0])
