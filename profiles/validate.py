@@ -84,7 +84,7 @@ def _matches(hint: type, value: Any) -> bool:
 def _pick_variant(variants: tuple[type, ...], value: Any, source: str, error: type[ValueError], key: str) -> type:
     kinds = {get_args(get_type_hints(v)["kind"])[0]: v for v in variants}
     kind = value.get("kind") if isinstance(value, dict) else None
-    if kind not in kinds:
+    if not isinstance(kind, str) or kind not in kinds:  # a list or table would not even hash
         raise error(f"{source}: {_dotted(key, 'kind')} must be one of {sorted(kinds)}, got {kind!r}")
     return kinds[kind]
 

@@ -1,6 +1,6 @@
 """The profile loader under arbitrary overrides: a valid profile, or one ProfileError line, never a crash."""
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from profiles import ProfileError, load_profile
@@ -35,6 +35,8 @@ assignments = st.lists(
 
 @settings(max_examples=400, deadline=None)
 @given(assignments)
+@example(['actuation.max_speed_mps="\n"'])  # found here: the error echoed the newline, two lines
+@example(["preprocess.kind=[]"])  # found here: a list where a variant's kind goes did not hash (TypeError)
 def test_any_overrides_give_a_profile_or_one_error_line(sets):
     try:
         profile = load_profile("spherical", sets=sets, system_dir=None)
