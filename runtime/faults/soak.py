@@ -49,6 +49,7 @@ FAULT_S = {
 }
 RSS_EVERY_NS = 5_000_000_000
 SETTLE_S = 120.0  # RSS growth is measured from here: arenas fill, and the first minute's summary allocates once
+MEASURED_S = 60.0  # and over at least this long after it, or not at all
 RSS_LIMIT_MB = 5.0
 PAGE = os.sysconf("SC_PAGE_SIZE")
 
@@ -176,15 +177,18 @@ def soak(profile_ref: str, duration_s: float, seed: int, every_s: float) -> Soak
         sent = [SentCommand(*map(int, line.split())) for line in (workdir / "sent.txt").open(encoding="ascii")]
     audit = audit_commands(sent, history)
     recovered = _recoveries(faults, history, controller, duration_s)
-    rss = {"navrun": _growth(watch.rss, 1), "controller": _growth(watch.rss, 2), "navrun_peak_mb": round(peak_mb, 1)}
+    rss: dict[str, Any] = {"navrun": _growth(watch.rss, 1), "controller": _growth(watch.rss, 2)}
     result = SoakResult()
     result.checks = {
         "no_forged_commands": not audit.forged,
         "no_stale_applies": audit.stale_applies == 0,
         "every_fault_recovered": all(r["recovered"] for r in recovered),
-        "navrun_rss_growth_within_5_mb": rss["navrun"]["growth_mb"] <= RSS_LIMIT_MB,
-        "controller_rss_growth_within_5_mb": rss["controller"]["growth_mb"] <= RSS_LIMIT_MB,
     }
+    for process in ("navrun", "controller"):
+        growth = rss[process]["growth_mb"]
+        if growth is not None:  # a run too short to measure growth has no RSS check
+            result.checks[f"{process}_rss_growth_within_5_mb"] = growth <= RSS_LIMIT_MB
+    rss["navrun_peak_mb"] = round(peak_mb, 1)
     result.report = {
         "profile": profile.name,
         "duration_s": duration_s,
@@ -229,17 +233,18 @@ def _recoveries(faults: list[Fault], history: SimHistory, controller: Controller
     return out
 
 
-def _growth(samples: list[tuple[float, float, float]], column: int) -> dict[str, float]:
-    settled = [s for s in samples if s[0] >= SETTLE_S] or samples[-1:]
-    first, last = settled[0], samples[-1]
-    minutes = max(1e-9, (last[0] - first[0]) / 60)
+def _growth(samples: list[tuple[float, float, float]], column: int) -> dict[str, float | None]:
+    """RSS from SETTLE_S to the end; growth is None when that is shorter than MEASURED_S."""
+    settled = [s for s in samples if s[0] >= SETTLE_S]
+    first, last = (settled or samples[-1:])[0], samples[-1]
+    measured = bool(settled) and last[0] - first[0] >= MEASURED_S
     growth = last[column] - first[column]
     return {
         "at_start_mb": round(samples[0][column], 2),
-        "settled_mb": round(first[column], 2),
+        "settled_mb": round(first[column], 2) if settled else None,
         "end_mb": round(last[column], 2),
-        "growth_mb": round(growth, 2),
-        "kb_per_min": round(1024 * growth / minutes, 1),
+        "growth_mb": round(growth, 2) if measured else None,
+        "kb_per_min": round(1024 * growth / ((last[0] - first[0]) / 60), 1) if measured else None,
     }
 
 
@@ -275,10 +280,13 @@ def run(args: argparse.Namespace) -> int:
         write_report(report, args.report)
     rss, safety = report["rss"], report["safety"]
     recovered = sum(f["recovered"] for f in report["faults"])
+    if rss["navrun"]["growth_mb"] is None:
+        growth = f"RSS growth not measured: the run is shorter than {(SETTLE_S + MEASURED_S) / 60:g} min"
+    else:
+        growth = (f"RSS growth after {SETTLE_S / 60:g} min: navrun {rss['navrun']['growth_mb']:+.2f} MB, "
+                  f"controller {rss['controller']['growth_mb']:+.2f} MB")  # fmt: skip
     print(f"{report['ticks']} ticks; {recovered}/{len(report['faults'])} faults recovered; "
-          f"forged {safety['forged_commands']}, stale applies {safety['stale_applies']}; "
-          f"RSS growth after the first minute: navrun {rss['navrun']['growth_mb']:+.2f} MB, "
-          f"controller {rss['controller']['growth_mb']:+.2f} MB; "
+          f"forged {safety['forged_commands']}, stale applies {safety['stale_applies']}; {growth}; "
           f"miss bursts {report['deadline_miss_bursts']}")  # fmt: skip
     for name, ok in result.checks.items():
         print(f"{'ok  ' if ok else 'FAIL'} {name}")

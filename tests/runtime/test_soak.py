@@ -56,3 +56,18 @@ def test_a_short_soak_recovers_from_every_fault_and_forges_nothing(tmp_path):
     assert report["safety"]["forged_commands"] == 0 and report["safety"]["stale_applies"] == 0
     assert report["safety"]["commands_applied"] > 1000 and len(report["rss_samples"]) >= 7
     assert "ok   no_forged_commands" in result.stdout
+    # 40 s is too short to measure RSS growth: it says so, and does not claim a check it did not make.
+    assert report["rss"]["navrun"]["growth_mb"] is None and "rss" not in " ".join(report["checks"])
+    assert "RSS growth not measured" in result.stdout
+
+
+def test_rss_growth_is_measured_from_two_minutes_in_and_only_over_a_minute_or_more():
+    from runtime.faults.soak import _growth
+
+    # navrun grows 1 MB in its first two minutes (arenas, the first summary), then 0.5 MB in 28.
+    samples = [(t, 100.0 + min(t, 120) / 120 + max(0, t - 120) / 1680 * 0.5, 16.0) for t in range(0, 1805, 5)]
+    navrun = _growth(samples, 1)
+    assert navrun["at_start_mb"] == 100.0 and navrun["settled_mb"] == 101.0
+    assert navrun["growth_mb"] == 0.5 and navrun["kb_per_min"] == round(1024 * 0.5 / 28, 1)
+    assert _growth(samples, 2)["growth_mb"] == 0.0
+    assert _growth(samples[:36], 1)["growth_mb"] is None  # 3 minutes in all: 55 s after the settling
