@@ -23,9 +23,11 @@ from firmware_bridge.simulator.process import HISTORY, SimulatorProcess, simulat
 from runtime.drive import DriveOptions, drive
 from runtime.faults.inject import Clock, Injection
 from runtime.loop import ControlLoop
+from runtime.supervisor import State
 
 MS = 1_000_000
 NAVRUN = [sys.executable, "-m", "runtime.cli"]
+ARMED_FOR_S = 0.5  # a drive is settled once ARMED this long
 
 
 @dataclass
@@ -84,16 +86,32 @@ def sent_this_tick(loop: ControlLoop) -> SentCommand | None:
     return SentCommand(loop.link.last_sent_ns, loop.link.last_sent_seq, *key)
 
 
-class SentRecorder:
-    """Every DRIVE the loop put on the wire, for the audit against what the controller applied."""
+class DriveWatch:
+    """Every DRIVE the loop put on the wire, for the audit against what the controller applied; and
+    the moment the drive had been ARMED for ARMED_FOR_S, when the scenario's fault may begin. On a
+    loaded machine a drive can stop for a missed deadline before any fault: a fault at a fixed time
+    could then find it stopped already, with nothing left to show."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Clock) -> None:
         self.sent: list[SentCommand] = []
+        self.clock = clock  # the injected faults' clock: started at that moment
+        self.armed = threading.Event()
+        self._armed_since: int | None = None
 
     def after_tick(self, loop: ControlLoop) -> None:
         sent = sent_this_tick(loop)
         if sent is not None:
             self.sent.append(sent)
+        if self.armed.is_set():
+            return
+        now = time.monotonic_ns()
+        if loop.supervisor.state is not State.ARMED:
+            self._armed_since = None
+        elif self._armed_since is None:
+            self._armed_since = now
+        elif now - self._armed_since >= ARMED_FOR_S * 1e9:
+            self.clock.start(now)
+            self.armed.set()
 
     def report(self, loop: ControlLoop) -> dict[str, Any]:
         return {}
@@ -104,6 +122,7 @@ class DriveRun:
     """An in-process run: its error (if drive() raised), report, log, and the controller's side of it."""
 
     error: str
+    armed_ns: int | None  # when it had been ARMED for ARMED_FOR_S: what injected faults count from
     report: dict[str, Any]
     log: list[str]
     history: SimHistory
@@ -156,11 +175,12 @@ class Context:
         camera: str = "synthetic://",
         inject: Injection | None = None,
         sets: Sequence[str] = (),
-        during: Callable[[Controller], None] | None = None,
+        during: Callable[[Controller, threading.Event], None] | None = None,
     ) -> tuple[DriveRun, Controller]:
-        """navrun in this process, against a fresh simulated controller; `during` runs on a thread
-        beside the drive (to kill a device, say)."""
-        recorder = SentRecorder()
+        """navrun in this process, against a fresh simulated controller. `inject`'s times, and
+        `during` (on a thread beside the drive, to kill a device, say, given an event set at that
+        moment) count from when the drive has been ARMED for ARMED_FOR_S."""
+        watch = DriveWatch(Clock(wait_for_start=True))
         capture = LogCapture()
         logger = logging.getLogger("navrun")
         logger.addHandler(capture)
@@ -175,12 +195,12 @@ class Context:
                 duration_s=duration_s,
                 report=report_path,
                 quiet=True,
-                observer=recorder,
+                observer=watch,
                 inject=inject,
-                inject_clock=Clock(controller.epoch_ns),  # injected faults on the controller's timeline
+                inject_clock=watch.clock,
             )
             error = ""
-            helper = threading.Thread(target=during or (lambda _: None), args=(controller,), daemon=True)
+            helper = threading.Thread(target=during or (lambda *_: None), args=(controller, watch.armed), daemon=True)
             try:
                 helper.start()
                 drive(options)
@@ -192,7 +212,8 @@ class Context:
                 scheduler.restore()  # drive() applied the profile's SCHED_FIFO to this process
         report = json.loads(report_path.read_text()) if report_path.exists() else {}
         history = controller.history()
-        return DriveRun(error, report, capture.lines, history, audit_commands(recorder.sent, history)), controller
+        audit = audit_commands(watch.sent, history)
+        return DriveRun(error, watch.clock.start_ns, report, capture.lines, history, audit), controller
 
     def navrun(self, args: Sequence[str], timeout_s: float = 60.0) -> subprocess.CompletedProcess[str]:
         """navrun as a user runs it, to completion."""

@@ -40,16 +40,23 @@ class Injection:
 
 
 class Clock:
-    """Seconds since start_ns, or since it was first asked."""
+    """Seconds since start_ns; or, without one, since it was first asked, or (when told to wait)
+    since start(), with no window in force before."""
 
-    def __init__(self, start_ns: int | None = None) -> None:
-        self._start_ns = start_ns
+    def __init__(self, start_ns: int | None = None, wait_for_start: bool = False) -> None:
+        self.start_ns = start_ns
+        self._wait = wait_for_start
+
+    def start(self, now_ns: int) -> None:
+        self.start_ns = now_ns
 
     def in_any(self, windows: tuple[Window, ...]) -> bool:
         now = time.monotonic_ns()
-        if self._start_ns is None:
-            self._start_ns = now
-        t_s = (now - self._start_ns) / 1e9
+        if self.start_ns is None:
+            if self._wait:
+                return False
+            self.start_ns = now
+        t_s = (now - self.start_ns) / 1e9
         return any(window.contains(t_s) for window in windows)
 
 

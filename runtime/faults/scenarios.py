@@ -2,7 +2,9 @@
 against a precise expectation, with the bound it measured. docs/reliability.md has the results.
 
 Link faults are times on the simulated controller's clock, which starts just before navrun does:
-navrun takes about a second to load, arm and drive, so faults start at 3 s.
+navrun takes about a second to load, arm and drive, so they start at 3 s. Faults in navrun's own
+process, and a camera or controller process made to vanish or hang, start LEAD_S after the drive
+has settled, ARMED (harness.ARMED_FOR_S), so that a fault never lands on a drive already stopped.
 """
 
 import contextlib
@@ -11,6 +13,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -22,7 +25,9 @@ from runtime.faults.harness import MS, Context, Controller, DriveRun, Outcome, S
 from runtime.faults.inject import Injection
 
 FAULT_AT_S = 3.0
+LEAD_S = 0.5
 ARMED_LINE = "armed, driving"
+SETTLE_TIMEOUT_S = 10.0  # a helper gives up on a drive that never settled; the scenario then fails
 
 
 def _safety(run: DriveRun) -> dict[str, Any]:
@@ -122,19 +127,24 @@ def link_deaf(ctx: Context) -> Outcome:
 
 
 def link_hang(ctx: Context) -> Outcome:
-    def hang(controller: Controller) -> None:
-        _sleep_until(controller.at(FAULT_AT_S))
+    times: dict[str, int] = {}
+
+    def hang(controller: Controller, armed: threading.Event) -> None:
+        if not armed.wait(SETTLE_TIMEOUT_S):
+            return
+        time.sleep(LEAD_S)
+        times["start_ns"] = time.monotonic_ns()
         pid = controller.process.pid
         assert pid is not None
         os.kill(pid, signal.SIGSTOP)  # the firmware hangs: it neither reads nor sends
         time.sleep(1.0)
         os.kill(pid, signal.SIGCONT)
 
-    run, controller = ctx.drive(duration_s=FAULT_AT_S + 4, during=hang)
+    run, _ = ctx.drive(duration_s=FAULT_AT_S + 4, during=hang)
     transitions = [why for state, why in run.report["supervisor"]["transitions"]]
     m = {**_safety(run), "stale_flushes": _counters(run).get("stale_flushes", 0)}
     m["link_declared_down"] = "link unhealthy" in transitions
-    m["applies_after_hang"] = run.applies_after(controller.at(FAULT_AT_S + 1))
+    m["applies_after_hang"] = run.applies_after(times["start_ns"] + 1_000_000_000) if times else 0
     passed = _safe(run) and m["link_declared_down"] and m["applies_after_hang"] > 0
     return Outcome(passed, f"link declared down, {m['stale_flushes']} stale flushes, 0 stale applies, drove again", m)
 
@@ -183,11 +193,12 @@ def model_contract(ctx: Context) -> Outcome:
 
 
 def _loop_fault(ctx: Context, injection: Injection, bound_ms: float) -> tuple[DriveRun, dict[str, Any], bool]:
-    """An injected camera or model fault at FAULT_AT_S: the run, its measurements (the stop's latency
+    """An injected camera or model fault, LEAD_S after the drive settled: the run, its measurements (the stop's latency
     from the fault's start to the controller zeroing its outputs on the ESTOP) and whether the stop
     came within bound_ms and the drive re-armed after it."""
-    run, controller = ctx.drive(duration_s=FAULT_AT_S + 3, inject=injection)
-    stop = _first_stop_after(run, controller.at(FAULT_AT_S), ("ESTOP",))
+    run, _ = ctx.drive(duration_s=FAULT_AT_S + 3, inject=injection)
+    start = None if run.armed_ns is None else run.armed_ns + round(LEAD_S * 1e9)
+    stop = None if start is None else _first_stop_after(run, start, ("ESTOP",))
     m = {**_safety(run), "stop_after_fault_ms": stop, "stop_bound_ms": round(bound_ms, 1)}
     return run, m, _safe(run) and stop is not None and stop <= bound_ms and m["arms"] >= 2
 
@@ -201,7 +212,7 @@ def _stale_bound_ms(ctx: Context) -> float:
 
 def model_nonfinite(ctx: Context) -> Outcome:
     period_ms = 1000 / load_profile(ctx.profile).rate_hz
-    window = (Window(FAULT_AT_S, 0.2),)
+    window = (Window(LEAD_S, 0.2),)
     run, m, passed = _loop_fault(ctx, Injection(nonfinite=window), 2 * period_ms)  # this tick's ESTOP, and one more
     transitions = [why for state, why in run.report["supervisor"]["transitions"]]
     m["nonfinite_outputs"] = run.report["nonfinite_outputs"]
@@ -213,7 +224,7 @@ def model_nonfinite(ctx: Context) -> Outcome:
 def model_overrun(ctx: Context) -> Outcome:
     profile = load_profile(ctx.profile)
     period_ms = 1000 / profile.rate_hz
-    injection = Injection(overrun=(Window(FAULT_AT_S, 0.3),), overrun_ms=1.2 * period_ms)
+    injection = Injection(overrun=(Window(LEAD_S, 0.3),), overrun_ms=1.2 * period_ms)
     # miss_limit overrunning ticks of 2.2 periods each, then the tick that commands the stop
     bound_ms = (profile.deadline.miss_limit + 1) * 2.2 * period_ms
     run, m, passed = _loop_fault(ctx, injection, bound_ms)
@@ -238,8 +249,10 @@ def camera_vanish(ctx: Context) -> Outcome:
     times: dict[str, int] = {}
     devices: list[subprocess.Popen[bytes]] = [_start_device(command)]
 
-    def unplug(controller: Controller) -> None:
-        _sleep_until(controller.at(FAULT_AT_S))
+    def unplug(controller: Controller, armed: threading.Event) -> None:
+        if not armed.wait(SETTLE_TIMEOUT_S):
+            return
+        time.sleep(LEAD_S)
         times["gone_ns"] = time.monotonic_ns()
         devices[0].kill()
         devices[0].wait()
@@ -254,8 +267,8 @@ def camera_vanish(ctx: Context) -> Outcome:
             device.kill()
             device.wait()
     m = {**_safety(run), "camera_reopens": run.report.get("camera", {}).get("reopens", 0)}
-    m["stop_after_vanish_ms"] = _first_stop_after(run, times.get("gone_ns", 0), ("ESTOP",))
-    m["applies_after_return"] = run.applies_after(times.get("back_ns", 0))
+    m["stop_after_vanish_ms"] = _first_stop_after(run, times["gone_ns"], ("ESTOP",)) if times else None
+    m["applies_after_return"] = run.applies_after(times["back_ns"]) if times else 0
     stop, bound = m["stop_after_vanish_ms"], _stale_bound_ms(ctx)
     m["stop_bound_ms"] = bound
     passed = (
@@ -265,7 +278,7 @@ def camera_vanish(ctx: Context) -> Outcome:
 
 
 def camera_frozen(ctx: Context) -> Outcome:
-    run, m, passed = _loop_fault(ctx, Injection(frozen=(Window(FAULT_AT_S, 0.5),)), _stale_bound_ms(ctx))
+    run, m, passed = _loop_fault(ctx, Injection(frozen=(Window(LEAD_S, 0.5),)), _stale_bound_ms(ctx))
     m["repeated_frames"] = run.report["repeated_frames"]
     passed = passed and m["repeated_frames"] > 0
     stop = m["stop_after_fault_ms"]
@@ -273,7 +286,7 @@ def camera_frozen(ctx: Context) -> Outcome:
 
 
 def camera_malformed(ctx: Context) -> Outcome:
-    run, m, passed = _loop_fault(ctx, Injection(malformed=(Window(FAULT_AT_S, 0.3),)), _stale_bound_ms(ctx))
+    run, m, passed = _loop_fault(ctx, Injection(malformed=(Window(LEAD_S, 0.3),)), _stale_bound_ms(ctx))
     said = [line for line in run.log if line.startswith("camera fault: the camera delivers")]
     m.update(malformed_frames=run.report["malformed_frames"], error=said[0] if said else "")
     passed = passed and m["malformed_frames"] > 0 and len(said) == 1
@@ -389,10 +402,6 @@ def _free_port() -> int:
     with contextlib.closing(socket.socket()) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
-
-
-def _sleep_until(t_ns: int) -> None:
-    time.sleep(max(0.0, (t_ns - time.monotonic_ns()) / 1e9))
 
 
 def scenarios(sigstop_trials: int = 10) -> list[Scenario]:
