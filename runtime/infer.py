@@ -108,11 +108,20 @@ class ModelRunner:
         )
 
     def run(self, tensor: np.ndarray) -> np.ndarray:
-        """Logits for one preprocessed frame; recurrent state, if any, carries over to the next call."""
+        """Logits for one preprocessed frame; recurrent state, if any, carries over to the next call.
+
+        A state that comes out non-finite would be fed back for ever, whatever the frames. So it is
+        never kept: the state starts again from zero, and this call's logits are NaN, which the
+        loop treats as any non-finite output (a safe stop), even where the logits themselves were
+        finite."""
         feed = self._feed
         feed[self._input] = tensor
         feed.update(self._state)
         outputs = self.session.run(None, feed)
+        for _, index in self._state_outputs:
+            if not np.isfinite(outputs[index]).all():
+                self.reset_state()
+                return np.full_like(outputs[0], np.nan)
         for name, index in self._state_outputs:
             self._state[name] = outputs[index]
         return outputs[0]

@@ -34,6 +34,8 @@ MS = 1_000_000
 class Runner(Protocol):
     def run(self, tensor: np.ndarray) -> np.ndarray: ...
 
+    def reset_state(self) -> None: ...
+
 
 @dataclass
 class LoopCounters:
@@ -134,6 +136,7 @@ class ControlLoop:
                 c.nonfinite_outputs += 1
                 self._filtered = None
                 self.median.reset()
+                self.runner.reset_state()
             after_filter = self.clock()
             self._stage("preprocess", t1, t2)
             self._stage("infer", t2, t3)
@@ -208,6 +211,7 @@ class ControlLoop:
             return
         if action is Action.SAFE_STOP:
             link.safe_stop()
+            self.runner.reset_state()  # recurrent state from before a fault never steers after it
             self.median.reset()
             self._filtered = None
             self.actuator.reset()  # the controller centres the steering itself on an ESTOP
@@ -215,4 +219,5 @@ class ControlLoop:
             return
         if action is Action.ARM:
             link.arm()
+            self.runner.reset_state()  # a re-arm starts from a clean state too
         self.last_command = link.send(self.actuator.hold())

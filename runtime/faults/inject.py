@@ -128,3 +128,6 @@ class InjectedRunner:
             self._calls += 1
             return np.full_like(logits, np.nan if self._calls % 2 else np.inf)
         return logits
+
+    def reset_state(self) -> None:
+        self.inner.reset_state()

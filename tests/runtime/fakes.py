@@ -68,6 +68,7 @@ class FakeRunner:
         self.infer_ms = 1.0
         self.nan = False
         self.calls = 0
+        self.resets = 0  # reset_state() calls
 
     def run(self, tensor: np.ndarray) -> np.ndarray:
         self.calls += 1
@@ -77,6 +78,9 @@ class FakeRunner:
         if self.nan:
             logits[0, 0] = np.nan
         return logits
+
+    def reset_state(self) -> None:
+        self.resets += 1
 
 
 @dataclass

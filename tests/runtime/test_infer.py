@@ -6,7 +6,7 @@ import pytest
 
 from profiles import load_profile
 from profiles.loader import PROFILE_DIR
-from runtime.contract import CONTRACT_KEY
+from runtime.contract import CONTRACT_KEY, StateSpec
 from runtime.errors import ContractError, ModelError
 from runtime.infer import ModelRunner, check_contract, decide, model_path
 
@@ -91,3 +91,53 @@ def test_a_model_whose_output_width_differs_from_the_steering_table_is_refused_a
     with pytest.raises(ContractError, match=r"gives 7 class scores, but profile spherical steers with 5") as info:
         ModelRunner(_without_contract(tmp_path), profile)
     assert "\n" not in str(info.value)
+
+
+def _stateful_model(tmp_path):
+    """Spherical's contract plus a state h (1, 4): h_out = h_in + sqrt(mean(input)), and logits =
+    mean(input) for each class. A negative frame makes the state NaN while the logits stay finite."""
+    from onnx import TensorProto, helper
+
+    profile = load_profile("spherical")
+    contract = replace(ModelRunner(model_path(profile), profile).contract, state=(StateSpec("h_in", "h_out", (1, 4)),))
+    nodes = [
+        helper.make_node("ReduceMean", ["input"], ["m4"], axes=[1, 2, 3], keepdims=1),
+        helper.make_node("Reshape", ["m4", "shape11"], ["m"]),
+        helper.make_node("Expand", ["m", "shape17"], ["logits"]),
+        helper.make_node("Sqrt", ["m"], ["root"]),
+        helper.make_node("Add", ["h_in", "root"], ["h_out"]),
+    ]
+    constants = [
+        helper.make_tensor("shape11", TensorProto.INT64, [2], [1, 1]),
+        helper.make_tensor("shape17", TensorProto.INT64, [2], [1, 7]),
+    ]
+    graph = helper.make_graph(
+        nodes,
+        "stateful",
+        [
+            helper.make_tensor_value_info("input", TensorProto.FLOAT, [1, 3, 101, 101]),
+            helper.make_tensor_value_info("h_in", TensorProto.FLOAT, [1, 4]),
+        ],
+        [
+            helper.make_tensor_value_info("logits", TensorProto.FLOAT, [1, 7]),
+            helper.make_tensor_value_info("h_out", TensorProto.FLOAT, [1, 4]),
+        ],
+        initializer=constants,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    helper.set_model_props(model, {CONTRACT_KEY: contract.to_json()})
+    path = tmp_path / "stateful.onnx"
+    onnx.save(model, path)
+    return ModelRunner(path, profile)
+
+
+def test_a_non_finite_recurrent_state_is_never_fed_back(tmp_path):
+    runner = _stateful_model(tmp_path)
+    frame = np.full((1, 3, 101, 101), 4.0, np.float32)
+    assert np.allclose(runner.run(frame), 4.0) and np.allclose(runner._state["h_in"], 2.0)  # sqrt(4)
+    # A frame that makes the state NaN: the logits alone (-1) would look fine, and the NaN state
+    # would then be fed back on every later tick. Instead this call's output is NaN: a safe stop.
+    assert np.isnan(runner.run(-frame)).all()
+    assert np.all(runner._state["h_in"] == 0.0)  # the state starts again from zero
+    assert np.allclose(runner.run(frame), 4.0) and np.allclose(runner._state["h_in"], 2.0)

@@ -355,3 +355,17 @@ def test_injected_model_faults_are_nan_then_inf_and_each_stops_the_drive(rig):
     assert np.isnan(seen[0]) and seen[1] == np.inf
     run(loop, 1)
     assert loop.counters.nonfinite_outputs == 1 and link.calls.count("safe_stop") == 1
+
+
+def test_recurrent_state_is_reset_on_every_safe_stop_rearm_and_non_finite_output(rig):
+    loop, _, _, runner, link = rig
+    run(loop, 1)  # STARTING: ARM
+    assert link.calls[0] == "arm" and runner.resets == 1
+    run(loop, 1)
+    assert loop.supervisor.state is State.ARMED
+    runner.nan = True
+    run(loop, 1)  # non-finite: the output's own reset, then the safe stop's
+    assert loop.counters.nonfinite_outputs == 1 and runner.resets == 3
+    runner.nan = False
+    run(loop, 5)  # the supervisor's recover_ticks, then the re-arm
+    assert link.calls.count("arm") == 2 and runner.resets == 4
