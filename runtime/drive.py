@@ -20,7 +20,6 @@ from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, FrameSpec, first_frame
 from runtime.errors import ContractError
 from runtime.events import EventLog
-from runtime.faults.inject import Clock as InjectionClock
 from runtime.faults.inject import Injection
 from runtime.filters import MedianFilter
 from runtime.infer import ModelRunner, model_path
@@ -59,7 +58,6 @@ class DriveOptions:
     world: WorldOptions = field(default_factory=WorldOptions)
     observer: "TickObserver | None" = None  # navrun bench's per-tick record
     inject: Injection | None = None  # navrun faults' camera and model faults; never from the command line
-    inject_clock: InjectionClock | None = None  # what inject's times count from (None: the first frame)
 
 
 class TickObserver(Protocol):
@@ -110,7 +108,7 @@ def drive(options: DriveOptions) -> int:
         sources = open_sources(stack, profile, options.world, options.configs, options.sets, options.replay)
         loop_runner: Runner = runner
         if options.inject is not None:  # navrun faults: a faulty camera driver or model, on purpose
-            sources.camera, loop_runner = options.inject.wrap(sources.camera, runner, options.inject_clock)
+            sources.camera, loop_runner = options.inject.wrap(sources.camera, runner)
         camera, clock = sources.camera, sources.clock
         link = MotorLink(LinkConfig.from_profile(profile, sources.url), clock=clock)
         link.open()

@@ -3,6 +3,7 @@ and navrun driving it, in this process (drive(), so that sent commands can be au
 child process (for signals, exit codes and start-up errors)."""
 
 import contextlib
+import dataclasses
 import json
 import logging
 import os
@@ -180,7 +181,7 @@ class Context:
         """navrun in this process, against a fresh simulated controller. `inject`'s times, and
         `during` (on a thread beside the drive, to kill a device, say, given an event set at that
         moment) count from when the drive has been ARMED for ARMED_FOR_S."""
-        watch = DriveWatch(Clock(wait_for_start=True))
+        watch = DriveWatch(Clock())
         capture = LogCapture()
         logger = logging.getLogger("navrun")
         logger.addHandler(capture)
@@ -196,8 +197,7 @@ class Context:
                 report=report_path,
                 quiet=True,
                 observer=watch,
-                inject=inject,
-                inject_clock=watch.clock,
+                inject=None if inject is None else dataclasses.replace(inject, clock=watch.clock),
             )
             error = ""
             helper = threading.Thread(target=during or (lambda *_: None), args=(controller, watch.armed), daemon=True)

@@ -6,12 +6,13 @@ wire to cut: a camera driver that hands out the same frame or frames of the wron
 model whose outputs are not finite or whose inference overruns. These wrap the real camera and the
 real session, so the loop, the supervisor and the link see exactly what they would see in service.
 
-Times count from the first frame asked for, at start-up, just before the loop's first tick.
-Nothing here is reachable from the command line: only the harness builds an Injection.
+Times count from when the injection's clock is started: the harness starts it once the drive has
+settled, the soak at the controller's epoch. Nothing here is reachable from the command line: only
+the harness builds an Injection.
 """
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,36 +28,30 @@ class Injection:
     nonfinite: tuple[Window, ...] = ()  # every model output is NaN, or +Inf, on alternate calls
     overrun: tuple[Window, ...] = ()  # each inference takes overrun_ms longer
     overrun_ms: float = 0.0
+    clock: "Clock" = field(default_factory=lambda: Clock(), compare=False)  # what the windows count from
 
-    def wrap(self, camera: Camera, runner: Runner, clock: "Clock | None" = None) -> tuple[Camera, Runner]:
-        """The camera and the model with these faults, on one clock: by default, one that starts
-        when it is first asked."""
-        clock = clock or Clock()
+    def wrap(self, camera: Camera, runner: Runner) -> tuple[Camera, Runner]:
+        """The camera and the model with these faults."""
         if self.frozen or self.malformed:
-            camera = InjectedCamera(camera, self, clock)
+            camera = InjectedCamera(camera, self, self.clock)
         if self.nonfinite or self.overrun:
-            runner = InjectedRunner(runner, self, clock)
+            runner = InjectedRunner(runner, self, self.clock)
         return camera, runner
 
 
 class Clock:
-    """Seconds since start_ns; or, without one, since it was first asked, or (when told to wait)
-    since start(), with no window in force before."""
+    """Seconds since start_ns; until it is started, no window is in force."""
 
-    def __init__(self, start_ns: int | None = None, wait_for_start: bool = False) -> None:
+    def __init__(self, start_ns: int | None = None) -> None:
         self.start_ns = start_ns
-        self._wait = wait_for_start
 
     def start(self, now_ns: int) -> None:
         self.start_ns = now_ns
 
     def in_any(self, windows: tuple[Window, ...]) -> bool:
-        now = time.monotonic_ns()
         if self.start_ns is None:
-            if self._wait:
-                return False
-            self.start_ns = now
-        t_s = (now - self.start_ns) / 1e9
+            return False
+        t_s = (time.monotonic_ns() - self.start_ns) / 1e9
         return any(window.contains(t_s) for window in windows)
 
 

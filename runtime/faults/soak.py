@@ -19,7 +19,7 @@ import re
 import resource
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -165,8 +165,7 @@ def soak(profile_ref: str, duration_s: float, seed: int, every_s: float) -> Soak
                 report=workdir / "report.json",
                 quiet=True,
                 observer=watch,
-                inject=injection(faults, 1000 / profile.rate_hz),
-                inject_clock=Clock(controller.epoch_ns),
+                inject=replace(injection(faults, 1000 / profile.rate_hz), clock=Clock(controller.epoch_ns)),
             )
             drive(options)
             peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -347,7 +347,7 @@ def test_injected_model_faults_are_nan_then_inf_and_each_stops_the_drive(rig):
     arm(loop)
     # Injection windows run on the real monotonic clock, as the harness's controller does.
     window = (Window(0.0, 600.0),)
-    _, loop.runner = Injection(nonfinite=window).wrap(loop.camera, runner, Clock(time.monotonic_ns()))
+    _, loop.runner = Injection(nonfinite=window, clock=Clock(time.monotonic_ns())).wrap(loop.camera, runner)
     seen = []
     for _ in range(2):
         logits = loop.runner.run(np.zeros((1, 3, 4, 4), np.float32))
