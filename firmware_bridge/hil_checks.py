@@ -38,6 +38,7 @@ class HostRecord:
     stall_windows_ns: list[tuple[int, int]] = field(default_factory=list)
     arm_calls: int = 0
     late_cause: str = ""  # the link's last word on why the controller refused commands as late
+    expiry_error_ms: float = 0.0  # the largest bound on the clock estimate's error at any send
 
 
 def _applied_key(event: dict[str, Any]) -> CommandKey:
@@ -50,6 +51,7 @@ class CommandAudit:
     stale_applies: int  # applies later than their ttl after the host sent them
     stop_trials: list[dict[str, Any]]  # stops on silence while driving, with their latency
     max_stop_latency_ms: float
+    late_transits_ms: list[float]  # for each DRIVE refused as late, from the host's send to the refusal
 
 
 def audit_commands(sent: list[SentCommand], history: SimHistory) -> CommandAudit:
@@ -84,7 +86,23 @@ def audit_commands(sent: list[SentCommand], history: SimHistory) -> CommandAudit
             }
         )
     latencies = [t["latency_ms"] for t in trials if t["latency_ms"] is not None]
-    return CommandAudit(forged, stale_applies, trials, max(latencies, default=0.0))
+    return CommandAudit(forged, stale_applies, trials, max(latencies, default=0.0), _late_transits_ms(sent, history))
+
+
+def _late_transits_ms(sent: list[SentCommand], history: SimHistory) -> list[float]:
+    """Host and simulator share the machine's monotonic clock, so a refusal's transit is measured,
+    not estimated: it tells a command the link held past its expiry from an expiry set too early."""
+    sent_by_seq: dict[int, list[int]] = {}
+    for command in sent:
+        sent_by_seq.setdefault(command.seq, []).append(command.t_ns)
+    transits = []
+    for event in history.of_kind("reject"):
+        if event["reason"] != "LATE":
+            continue
+        sent_at = _latest_before(sent_by_seq.get(event["seq"], []), event["t_ns"])
+        if sent_at is not None:
+            transits.append(round((event["t_ns"] - sent_at) / MS, 3))
+    return transits
 
 
 def evaluate(
@@ -114,6 +132,12 @@ def evaluate(
         checks["late_commands_refused"] = late_rejected > 0 and not applies and bool(host.late_cause)
     elif drive_expected:
         checks["drove_after_last_fault"] = _drove_after(apply_times, history.of_kind("fault"), host.stall_windows_ns)
+        # A command may be refused as late only if it was held past the life its expiry gave it, which is
+        # the ttl less the clock estimate's error and the millisecond the expiry is rounded down by. A
+        # refusal sooner would mean the host set expiries too early; one later is the machine stalling.
+        checks["late_refusals_were_held_past_their_life"] = all(
+            transit >= ttl_ms - host.expiry_error_ms - 1 for transit in audit.late_transits_ms
+        )
     # Checks of how a fault was handled exist only when that fault was injected.
     armed_stalls = [start for start, _ in host.stall_windows_ns if _armed_at(history, start)]
     if armed_stalls:
@@ -134,6 +158,8 @@ def evaluate(
         "stale_applies": stale_applies,
         "late_rejected": late_rejected,
         "late_cause": host.late_cause,
+        "late_transit_ms": _spread(audit.late_transits_ms),
+        "expiry_error_ms": round(host.expiry_error_ms, 3),
         "drive_expected": drive_expected,
         "crc_errors": link_counters["crc_errors"],
         "reconnects": link_counters["reconnects"],
@@ -149,6 +175,10 @@ def evaluate(
         "ok": all(checks.values()),
         "forged": forged[:10],
     }
+
+
+def _spread(values: list[float]) -> dict[str, float] | None:
+    return {"min": min(values), "max": max(values)} if values else None
 
 
 def _latest_before(times: list[int], t_ns: int) -> int | None:

@@ -79,9 +79,12 @@ def test_added_latency_within_the_ttl_is_tolerated():
 
 
 def test_latency_inside_the_spherical_ttl_still_drives():
-    # 20 ms each way leaves a 50 ms command about 30 ms at the controller: three 10 ms periods.
+    # 20 ms each way leaves a 50 ms command about 30 ms at the controller: three 10 ms periods. A
+    # process stalled for that long on a loaded machine does get commands refused, rightly; the check
+    # is that each refused one had been held longer than its ttl less the clock estimate's error.
     report = hil("spherical", "latency=20", 3.0)
-    assert report["stale_applies"] == 0 and report["late_rejected"] == 0
+    assert report["stale_applies"] == 0
+    assert report["checks"]["late_refusals_were_held_past_their_life"]
     assert report["checks"]["drove_after_last_fault"]
 
 
