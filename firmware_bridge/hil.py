@@ -87,6 +87,8 @@ class HostScript:
         sent = link.send(command)
         self.record.late_cause = link.late_cause() or self.record.late_cause
         if sent is not None:
+            if self.record.sent and link.last_sent_ns - self.record.sent[-1].t_ns >= 2 * self.profile.period_ns:
+                self.record.send_gaps_ns.append((self.record.sent[-1].t_ns, link.last_sent_ns))
             error_ms = link.clock_sync.error_ms(link.last_sent_ns)
             self.record.expiry_error_ms = max(self.record.expiry_error_ms, error_ms)
             self.record.sent.append(

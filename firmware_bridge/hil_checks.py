@@ -14,6 +14,7 @@ MS = 1_000_000
 STOP_LATENCY_LIMIT_MS = (WATCHDOG_NS + TELEMETRY_PERIOD_NS) / MS
 SILENCE_STOPS = ("TTL_EXPIRED", "WATCHDOG")
 FAULT_ENDS = ("reconnect", "reset", "stall_end", "burst_end")
+STALL_SLACK_NS = 2 * MS  # a trip the controller notes on the tick after its gap, give or take a tick
 
 CommandKey = tuple[int, int, int, int]
 
@@ -39,6 +40,7 @@ class HostRecord:
     arm_calls: int = 0
     late_cause: str = ""  # the link's last word on why the controller refused commands as late
     expiry_error_ms: float = 0.0  # the largest bound on the clock estimate's error at any send
+    send_gaps_ns: list[tuple[int, int]] = field(default_factory=list)  # sends two periods or more apart
 
 
 def _applied_key(event: dict[str, Any]) -> CommandKey:
@@ -116,6 +118,10 @@ def evaluate(
     apply_times = [event["t_ns"] for event in applies]
 
     trips = [s for s in history.of_kind("state") if s["state"] == "FAILSAFE" and s["reason"] in SILENCE_STOPS]
+    stalls = host.send_gaps_ns + [(e["since_ns"], e["t_ns"]) for e in history.of_kind("stall_seen")]
+    unexplained_trips = [
+        t for t in trips if not any(start <= t["t_ns"] <= end + STALL_SLACK_NS for start, end in stalls)
+    ]
     limit_ns = round(STOP_LATENCY_LIMIT_MS * MS)
     late_rejected = link_counters["controller_late_rejected"]
     checks = {
@@ -165,6 +171,10 @@ def evaluate(
         "reconnects": link_counters["reconnects"],
         "controller_resets": link_counters["controller_resets"],
         "failsafe_trips": len(trips),
+        # Trips during neither a gap in the host's sends nor one in the controller's ticks: on a clean
+        # link, only these would be the link's or the firmware's doing.
+        "unexplained_trips": len(unexplained_trips),
+        "stalls_ms": sorted(round((end - start) / MS, 1) for start, end in stalls)[-5:],
         "max_stop_latency_ms": max_stop_latency,
         "stop_latency_limit_ms": STOP_LATENCY_LIMIT_MS,
         "stop_trials": trials,

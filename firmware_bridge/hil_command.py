@@ -41,6 +41,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if report["late_cause"]:
         print(f"hil: the controller refused commands as late: {report['late_cause']}")
+    if report["stalls_ms"]:
+        print(f"hil: this machine stalled a process; longest gaps {report['stalls_ms']} ms")
     failed = [name for name, ok in report["checks"].items() if not ok]
     if failed:
         print(f"hil: FAILED checks: {', '.join(failed)}", file=sys.stderr)

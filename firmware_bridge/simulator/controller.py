@@ -14,6 +14,7 @@ from firmware_bridge.simulator.pty_port import PtyPort
 from profiles.schema import Profile
 
 TICK_NS = 1 * MS
+STALL_NOTED_NS = 5 * TICK_NS  # a gap between ticks this long goes into the history
 BOOT_DELAY_NS = 50 * MS  # after a reset the controller is silent and deaf while it boots
 
 
@@ -75,8 +76,14 @@ class SimulatedController:
         waking this process on every host write would bill the host for the wake-up.
         """
         next_tick = self.clock()
+        last_step_ns = next_tick
         end_ns = None if duration_s is None else self.epoch_ns + round(duration_s * 1e9)
         while not self._stopping and (end_ns is None or next_tick < end_ns):
+            step_ns = self.clock()
+            if step_ns - last_step_ns >= STALL_NOTED_NS:
+                # The process was not scheduled: what it then does late is the machine's doing.
+                self.history.record("stall_seen", step_ns, since_ns=last_step_ns)
+            last_step_ns = step_ns
             self.step()
             next_tick += TICK_NS
             now = self.clock()

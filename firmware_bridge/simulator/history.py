@@ -16,7 +16,8 @@ class SimHistory:
     """Events are dicts with t_ns (CLOCK_MONOTONIC, shared by every process on the machine) and kind.
 
     Kinds: boot, apply (a DRIVE the firmware acted on), reject, stop (outputs zeroed, with reason),
-    state, fault (disconnect, reconnect, stall, stall_end, burst, burst_end, reset, trip).
+    state, fault (disconnect, reconnect, stall, stall_end, burst, burst_end, reset, trip), stall_seen
+    (the simulator's own process went unscheduled from since_ns).
     """
 
     def __init__(self, events: list[dict[str, Any]] | None = None) -> None:

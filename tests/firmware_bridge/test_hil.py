@@ -23,8 +23,9 @@ def test_clean_link_drives(profile):
     report = hil(profile, "", 2.0)
     assert report["commands_applied"] > 0
     # A trip needs the host or the simulator to stall for its whole command lifetime, about 40 ms on
-    # spherical (ttl 50 ms less one period and the round trip), 110 ms on the scooter (ttl 180 ms).
-    assert report["failsafe_trips"] == 0
+    # spherical (ttl 50 ms less one period and the round trip), 110 ms on the scooter (ttl 180 ms). A
+    # loaded machine can stall that long; a trip outside every stall would be the link's doing.
+    assert report["unexplained_trips"] == 0
     assert report["crc_errors"] == 0
     # Only the 0.5 s arming stream is sent and not acted on, give or take 3 ticks of phase.
     assert report["commands_sent"] - report["commands_applied"] <= report["rate_hz"] * 0.5 + 3
@@ -74,7 +75,7 @@ def test_noisy_line_forges_nothing():
 
 def test_added_latency_within_the_ttl_is_tolerated():
     report = hil("scooter", "latency=30", 2.5)
-    assert report["failsafe_trips"] == 0
+    assert report["unexplained_trips"] == 0
     assert report["commands_applied"] > 0
 
 

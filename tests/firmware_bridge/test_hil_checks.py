@@ -34,3 +34,28 @@ def test_a_refusal_inside_the_commands_life_means_the_expiry_was_set_early():
     report = _run_with_one_refusal(transit_ms=21.0)
     assert not report["checks"]["late_refusals_were_held_past_their_life"]
     assert not report["ok"]
+
+
+def _clean_run_with_a_trip(host_gap: bool) -> dict:
+    """20 commands applied, then a silence trip 60 ms after the last, with or without a host gap over it."""
+    history = SimHistory()
+    history.record("state", 0, state="ARMED", reason="NONE")
+    sent = [SentCommand(i * 10 * MS, i, 0, 500, 50) for i in range(21)]
+    for command in sent[:20]:
+        history.record("apply", command.t_ns + MS, seq=command.seq, steer_cdeg=0, speed_mm_s=500, ttl_ms=50)
+    history.record("state", 250 * MS, state="FAILSAFE", reason="TTL_EXPIRED")
+    gaps = [(190 * MS, 300 * MS)] if host_gap else []
+    host = HostRecord(epoch_ns=0, sent=sent, send_gaps_ns=gaps)
+    counters = {**COUNTERS, "controller_late_rejected": 0}
+    return evaluate(load_profile("spherical"), parse_fault_spec(""), host, history, counters)
+
+
+def test_a_trip_while_the_host_was_stalled_is_explained():
+    report = _clean_run_with_a_trip(host_gap=True)
+    assert (report["failsafe_trips"], report["unexplained_trips"]) == (1, 0)
+    assert report["stalls_ms"] == [110.0]
+
+
+def test_a_trip_with_no_stall_around_it_is_not():
+    report = _clean_run_with_a_trip(host_gap=False)
+    assert (report["failsafe_trips"], report["unexplained_trips"]) == (1, 1)
