@@ -71,6 +71,7 @@ class Model:
     trt_engine_cache: str = "/var/cache/navrun/trt"
     contract_from_profile: bool = False  # run a model without a contract using this profile's preprocess
     allow_untrained: bool = False  # drive a real port with an untrained model (sim:// always may)
+    goal_image: str = ""  # the target view of a model with a goal_image input, relative to the profile
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from runtime.capture.camera import first_frame
 from runtime.capture.factory import open_camera
 from runtime.drive import DEPTH_UNIT, STARTUP_TIMEOUT_S, DriveOptions, frame_spec, resolve_profile
 from runtime.errors import CameraError
+from runtime.goal import set_goal_from_profile
 from runtime.infer import ModelRunner, model_path
 from runtime.options import add_profile_arguments
 from runtime.preprocess import preprocessor_for
@@ -51,7 +52,10 @@ def run(args: argparse.Namespace) -> int:
 def _check_model(profile: Profile, options: DriveOptions) -> str:
     runner = ModelRunner(model_path(profile, options.model), profile)
     state = "trained" if runner.contract.provenance.trained else "UNTRAINED"
-    return f"{runner.path.name}: {runner.contract.arch}, {state}, contract matches, on {runner.providers[0]}"
+    preprocess = preprocessor_for(runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+    goal = set_goal_from_profile(runner, profile, preprocess)
+    towards = f", goal {goal.name}" if goal else ""
+    return f"{runner.path.name}: {runner.contract.arch}, {state}, contract matches{towards}, on {runner.providers[0]}"
 
 
 def _check_camera(profile: Profile) -> str:

@@ -15,7 +15,8 @@ from profiles.validate import build_dataclass, build_value
 from runtime.errors import ContractError
 
 CONTRACT_KEY = "navrun.contract"
-CONTRACT_VERSION = 1
+CONTRACT_VERSION = 2  # 2 added extra_inputs; a version 1 contract is read as one with none
+READABLE_VERSIONS = (1, CONTRACT_VERSION)
 
 STEERING_CONVENTION = "ROS REP 103: positive is counter-clockwise (a left turn), degrees"
 
@@ -46,6 +47,18 @@ class StateSpec:
 
 
 @dataclass(frozen=True)
+class ExtraInputSpec:
+    """A model input beside the frame, which the runtime fills from its source (docs/models.md):
+    previous_command, the one-hot filtered class of the tick before, all zeros when there is none;
+    goal_image, a target view preprocessed as the frames are."""
+
+    name: str
+    source: Literal["previous_command", "goal_image"]
+    shape: tuple[int | str, ...]
+    dtype: str = "float32"
+
+
+@dataclass(frozen=True)
 class Provenance:
     trained: bool
     seed: int
@@ -66,6 +79,7 @@ class ModelContract:
     output: OutputSpec
     provenance: Provenance
     state: tuple[StateSpec, ...] = ()
+    extra_inputs: tuple[ExtraInputSpec, ...] = ()
     version: int = CONTRACT_VERSION
 
     @property
@@ -81,10 +95,10 @@ class ModelContract:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ContractError(f"{source}: not valid JSON: {exc}") from exc
-        if isinstance(data, dict) and data.get("version") != CONTRACT_VERSION:
+        if isinstance(data, dict) and data.get("version") not in READABLE_VERSIONS:
             raise ContractError(
-                f"{source}: contract version {data.get('version')!r} is not {CONTRACT_VERSION}; "
-                "re-export the model with this navrun"
+                f"{source}: contract version {data.get('version')!r} is not one this navrun reads "
+                f"({', '.join(map(str, READABLE_VERSIONS))}); re-export the model, or update navrun"
             )
         contract = build_dataclass(cls, data, source, ContractError)
         contract.check()
@@ -107,8 +121,26 @@ class ModelContract:
                 problems.append("preprocess.std must be positive")
         elif pre.clip_m <= 0:
             problems.append("preprocess.clip_m must be positive")
+        problems += self._extra_input_problems()
         if problems:
             raise ContractError(f"contract for {self.arch}: {problems[0]}")
+
+    def _extra_input_problems(self) -> list[str]:
+        problems = []
+        names = [self.input.name, *(s.input for s in self.state), *(e.name for e in self.extra_inputs)]
+        if len(set(names)) != len(names):
+            problems.append(f"input names must differ, got {names}")
+        for extra in self.extra_inputs:
+            expected = {
+                "previous_command": (self.input.shape[0], self.classes),
+                "goal_image": tuple(self.input.shape),
+            }[extra.source]
+            if tuple(extra.shape) != expected or extra.dtype != "float32":
+                problems.append(
+                    f"extra input {extra.name!r} ({extra.source}) must be float32 {list(expected)}, "
+                    f"got {extra.dtype} {list(extra.shape)}"
+                )
+        return problems
 
 
 def preprocess_from_dict(data: dict[str, Any], source: str) -> ImagePreprocess | DepthPreprocess:

@@ -22,6 +22,7 @@ from runtime.errors import ContractError
 from runtime.events import EventLog
 from runtime.faults.inject import Injection
 from runtime.filters import MedianFilter
+from runtime.goal import set_goal_from_profile
 from runtime.infer import ModelRunner, model_path
 from runtime.loop import ControlLoop, Runner
 from runtime.notify import Notifier, Watchdog, watchdog_interval_ns
@@ -225,6 +226,7 @@ def _load_model(profile: Profile, options: DriveOptions) -> tuple[ModelRunner, C
             )
         log.warning("model %s is UNTRAINED (its contract says so): its steering means nothing", runner.path.name)
     preprocess = preprocessor_for(runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+    set_goal_from_profile(runner, profile, preprocess)
     spec = frame_spec(profile)
     runner.warm_up(preprocess(np.zeros(spec.shape, spec.dtype)).copy(), profile.model.warmup_runs)
     return runner, preprocess

@@ -83,6 +83,12 @@ class ModelRunner:
         if missing:
             raise ContractError(f"{path}: the contract names state outputs {missing} that the model does not have")
         self._state_outputs = [(s.input, names.index(s.output)) for s in self.contract.state]
+        self._check_inputs(path)
+        # Extra inputs live in fixed buffers the feed holds, updated in place.
+        self._extras = {e.name: np.zeros(_static(e.shape), np.float32) for e in self.contract.extra_inputs}
+        self._previous = [self._extras[e.name] for e in self.contract.extra_inputs if e.source == "previous_command"]
+        self._goals = [self._extras[e.name] for e in self.contract.extra_inputs if e.source == "goal_image"]
+        self._goal_set = False
         width = self.session.get_outputs()[0].shape[-1]
         if isinstance(width, int):  # a symbolic width is checked on the first warm-up run instead
             self._check_output_width(width, profile)
@@ -117,6 +123,7 @@ class ModelRunner:
         feed = self._feed
         feed[self._input] = tensor
         feed.update(self._state)
+        feed.update(self._extras)
         outputs = self.session.run(None, feed)
         for _, index in self._state_outputs:
             if not np.isfinite(outputs[index]).all():
@@ -127,15 +134,48 @@ class ModelRunner:
         return outputs[0]
 
     def reset_state(self) -> None:
+        """Recurrent state and the previous command start again: zeros, which mean 'none'."""
         for name in self._state:
             self._state[name][...] = 0.0
+        for previous in self._previous:
+            previous[...] = 0.0
+
+    def feed_back(self, class_index: int) -> None:
+        """The tick's filtered class, which a previous_command input sees on the next run."""
+        for previous in self._previous:
+            previous[...] = 0.0
+            previous[0, class_index] = 1.0
+
+    @property
+    def needs_goal(self) -> bool:
+        return bool(self._goals)
+
+    def set_goal(self, tensor: np.ndarray) -> None:
+        """The target view, preprocessed as a frame is; the model sees it from the next run on."""
+        for goal in self._goals:
+            if tensor.shape != goal.shape:
+                raise ModelError(f"{self.path}: a goal image must preprocess to {goal.shape}, got {tensor.shape}")
+            goal[...] = tensor
+        self._goal_set = True
 
     def warm_up(self, tensor: np.ndarray, runs: int) -> None:
         """At least one run, which also checks the output width the model really gives."""
+        if self.needs_goal and not self._goal_set:
+            raise ModelError(f"{self.path} steers towards a goal image and none is set: give one with model.goal_image")
         for _ in range(max(1, runs)):
             logits = self.run(tensor)
         self._check_output_width(logits.shape[-1], self._profile)
         self.reset_state()
+
+    def _check_inputs(self, path: Path) -> None:
+        """Every input the session has is one the contract feeds, and the reverse."""
+        fed = {self.contract.input.name, *(s.input for s in self.contract.state)}
+        fed |= {e.name for e in self.contract.extra_inputs}
+        present = {i.name for i in self.session.get_inputs()}
+        if present - fed:
+            raise ContractError(f"{path}: model inputs {sorted(present - fed)} are not in its contract")
+        if fed - present:
+            raise ContractError(f"{path}: the contract feeds inputs {sorted(fed - present)} the model does not have")
 
     def _check_output_width(self, width: int, profile: Profile) -> None:
         classes = len(profile.steering.classes_deg)
@@ -144,6 +184,11 @@ class ModelRunner:
                 f"{self.path} gives {width} class scores, but profile {profile.name} steers with "
                 f"{classes} (steering.classes_deg)"
             )
+
+
+def _static(shape: tuple[int | str, ...]) -> tuple[int, ...]:
+    """A declared shape with its dynamic (named) axes, the batch, at 1."""
+    return tuple(d if isinstance(d, int) else 1 for d in shape)
 
 
 def decide(logits: np.ndarray) -> Decision:

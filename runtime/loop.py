@@ -36,6 +36,8 @@ class Runner(Protocol):
 
     def reset_state(self) -> None: ...
 
+    def feed_back(self, class_index: int) -> None: ...
+
 
 @dataclass
 class LoopCounters:
@@ -131,6 +133,7 @@ class ControlLoop:
             if decision.finite:
                 self._filtered = self.median.update(decision.class_index)
                 self._command_frame = frame
+                self.runner.feed_back(self._filtered)
             else:
                 finite = False
                 c.nonfinite_outputs += 1

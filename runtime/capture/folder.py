@@ -39,13 +39,18 @@ class FolderCamera(GrabberCamera):
         self._next_ns += self._period_ns
         path = self.files[self._index]
         self._index += 1
-        if path.suffix == ".npy":
-            return np.load(path)
-        flag = cv2.IMREAD_COLOR if self.fmt == "bgr8" else cv2.IMREAD_UNCHANGED
-        pixels = cv2.imread(str(path), flag)
-        if pixels is None:
-            raise CameraError(f"{path}: OpenCV cannot read this image")
-        return pixels
+        return read_image(path, self.fmt)
 
     def disconnect(self) -> None:
         pass
+
+
+def read_image(path: Path, fmt: str) -> np.ndarray:
+    """One image file as a camera of format fmt would give it: BGR for bgr8, as stored for depth."""
+    if path.suffix == ".npy":
+        return np.load(path)
+    flag = cv2.IMREAD_COLOR if fmt == "bgr8" else cv2.IMREAD_UNCHANGED
+    pixels = cv2.imread(str(path), flag)
+    if pixels is None:
+        raise CameraError(f"{path}: OpenCV cannot read this image")
+    return pixels

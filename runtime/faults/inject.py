@@ -126,3 +126,6 @@ class InjectedRunner:
 
     def reset_state(self) -> None:
         self.inner.reset_state()
+
+    def feed_back(self, class_index: int) -> None:
+        self.inner.feed_back(class_index)

@@ -69,6 +69,7 @@ class FakeRunner:
         self.nan = False
         self.calls = 0
         self.resets = 0  # reset_state() calls
+        self.fed_back: list[int] = []  # the classes feed_back() was given, in order
 
     def run(self, tensor: np.ndarray) -> np.ndarray:
         self.calls += 1
@@ -81,6 +82,9 @@ class FakeRunner:
 
     def reset_state(self) -> None:
         self.resets += 1
+
+    def feed_back(self, class_index: int) -> None:
+        self.fed_back.append(class_index)
 
 
 @dataclass

@@ -6,7 +6,7 @@ import pytest
 
 from profiles import load_profile
 from profiles.loader import PROFILE_DIR
-from runtime.contract import CONTRACT_KEY, StateSpec
+from runtime.contract import CONTRACT_KEY, ExtraInputSpec, StateSpec
 from runtime.errors import ContractError, ModelError
 from runtime.infer import ModelRunner, check_contract, decide, model_path
 
@@ -141,3 +141,101 @@ def test_a_non_finite_recurrent_state_is_never_fed_back(tmp_path):
     assert np.isnan(runner.run(-frame)).all()
     assert np.all(runner._state["h_in"] == 0.0)  # the state starts again from zero
     assert np.allclose(runner.run(frame), 4.0) and np.allclose(runner._state["h_in"], 2.0)
+
+
+PREVIOUS = ExtraInputSpec("previous_command", "previous_command", ("batch", 7))
+GOAL = ExtraInputSpec("goal", "goal_image", ("batch", 3, 101, 101))
+
+
+def _model_with_extra_inputs(tmp_path, extras=(PREVIOUS, GOAL), graph_inputs=("previous_command", "goal")):
+    """Spherical's contract with extra inputs: logits = previous_command + mean(goal) for each class.
+    The frame is read (its mean times 0), so the graph takes it as the runtime feeds it."""
+    from onnx import TensorProto, helper
+
+    profile = load_profile("spherical")
+    contract = replace(ModelRunner(model_path(profile), profile).contract, extra_inputs=tuple(extras))
+    nodes = [
+        helper.make_node("ReduceMean", ["goal"], ["g4"], axes=[1, 2, 3], keepdims=1),
+        helper.make_node("Reshape", ["g4", "shape11"], ["g"]),
+        helper.make_node("ReduceMean", ["input"], ["f4"], axes=[1, 2, 3], keepdims=1),
+        helper.make_node("Reshape", ["f4", "shape11"], ["f"]),
+        helper.make_node("Mul", ["f", "zero"], ["f0"]),
+        helper.make_node("Add", ["previous_command", "g"], ["pg"]),
+        helper.make_node("Add", ["pg", "f0"], ["logits"]),
+    ]
+    constants = [
+        helper.make_tensor("shape11", TensorProto.INT64, [2], [1, 1]),
+        helper.make_tensor("zero", TensorProto.FLOAT, [], [0.0]),
+    ]
+    shapes = {"input": [1, 3, 101, 101], "previous_command": [1, 7], "goal": [1, 3, 101, 101]}
+    graph = helper.make_graph(
+        nodes,
+        "extra_inputs",
+        [helper.make_tensor_value_info(n, TensorProto.FLOAT, shapes[n]) for n in ("input", *graph_inputs)],
+        [helper.make_tensor_value_info("logits", TensorProto.FLOAT, [1, 7])],
+        initializer=constants,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    helper.set_model_props(model, {CONTRACT_KEY: contract.to_json()})
+    path = tmp_path / "extra.onnx"
+    onnx.save(model, path)
+    return ModelRunner(path, profile)
+
+
+def test_the_previous_command_is_fed_one_hot_and_reset_to_none(tmp_path):
+    runner = _model_with_extra_inputs(tmp_path)
+    frame = np.zeros((1, 3, 101, 101), np.float32)
+    runner.set_goal(np.full_like(frame, 0.5))
+    runner.warm_up(frame, 1)
+    assert np.allclose(runner.run(frame), 0.5)  # no previous command: all zeros
+    runner.feed_back(2)
+    expected = np.full((1, 7), 0.5, np.float32)
+    expected[0, 2] = 1.5
+    assert np.allclose(runner.run(frame), expected)
+    runner.feed_back(6)
+    assert int(np.argmax(runner.run(frame))) == 6  # one-hot: the old class is gone
+    runner.reset_state()
+    assert np.allclose(runner.run(frame), 0.5)
+
+
+def test_a_model_that_needs_a_goal_refuses_to_start_without_one(tmp_path):
+    runner = _model_with_extra_inputs(tmp_path)
+    with pytest.raises(ModelError, match="goal image and none is set"):
+        runner.warm_up(np.zeros((1, 3, 101, 101), np.float32), 1)
+    with pytest.raises(ModelError, match="must preprocess to"):
+        runner.set_goal(np.zeros((1, 1, 101, 101), np.float32))
+
+
+def test_inputs_the_contract_and_the_model_disagree_on_are_refused(tmp_path):
+    with pytest.raises(ContractError, match=r"model inputs \['goal'\] are not in its contract"):
+        _model_with_extra_inputs(tmp_path, extras=(PREVIOUS,))
+    unfed = ExtraInputSpec("goal2", "goal_image", ("batch", 3, 101, 101))
+    with pytest.raises(ContractError, match=r"the contract feeds inputs \['goal2'\] the model does not have"):
+        _model_with_extra_inputs(tmp_path, extras=(PREVIOUS, GOAL, unfed))
+    bad = ExtraInputSpec("previous_command", "previous_command", ("batch", 5))
+    with pytest.raises(ContractError, match=r"must be float32 \['batch', 7\], got float32 \['batch', 5\]"):
+        _model_with_extra_inputs(tmp_path, extras=(bad, GOAL))
+
+
+def test_the_profiles_goal_image_is_preprocessed_as_a_frame_is(tmp_path):
+    import cv2
+
+    from runtime.goal import set_goal_from_profile
+    from runtime.preprocess import preprocessor_for
+
+    runner = _model_with_extra_inputs(tmp_path)
+    profile = replace(load_profile("spherical"), source=str(tmp_path / "p.toml"))
+    preprocess = preprocessor_for(runner.contract.preprocess)
+    with pytest.raises(ModelError, match=r"set model\.goal_image"):
+        set_goal_from_profile(runner, profile, preprocess)
+    profile = replace(profile, model=replace(profile.model, goal_image="goal.png"))
+    with pytest.raises(ModelError, match=r"goal.png does not exist"):
+        set_goal_from_profile(runner, profile, preprocess)
+    view = np.random.default_rng(0).integers(0, 256, (202, 202, 3), np.uint8)
+    cv2.imwrite(str(tmp_path / "goal.png"), view)
+    assert set_goal_from_profile(runner, profile, preprocess) == tmp_path / "goal.png"
+    frame = np.zeros((1, 3, 101, 101), np.float32)
+    expected = float(preprocess(view).mean())
+    preprocess(np.zeros_like(view))  # the buffer is reused: the runner must hold its own copy
+    assert np.allclose(runner.run(frame), expected, atol=1e-5)

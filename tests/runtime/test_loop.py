@@ -369,3 +369,16 @@ def test_recurrent_state_is_reset_on_every_safe_stop_rearm_and_non_finite_output
     runner.nan = False
     run(loop, 5)  # the supervisor's recover_ticks, then the re-arm
     assert link.calls.count("arm") == 2 and runner.resets == 4
+
+
+def test_the_filtered_class_is_fed_back_and_a_fault_forgets_it(rig):
+    loop, _, _, runner, _ = rig
+    arm(loop)
+    runner.cls = 5
+    run(loop, 3)
+    # Medians of (3, 3, 5), (3, 5, 5), (5, 5, 5): the class the model sees next is the filtered one.
+    assert runner.fed_back[-3:] == [3, 5, 5]
+    fed, resets = len(runner.fed_back), runner.resets
+    runner.nan = True
+    run(loop, 1)
+    assert len(runner.fed_back) == fed and runner.resets > resets  # nothing fed back from a NaN tick

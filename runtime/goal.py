@@ -1,0 +1,36 @@
+"""The target view of a model that steers towards one: read at start, preprocessed as a frame is."""
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from profiles.schema import Profile
+from runtime.capture.folder import read_image
+from runtime.errors import CameraError, ModelError
+from runtime.infer import ModelRunner
+
+
+def goal_path(profile: Profile) -> Path:
+    path = Path(profile.model.goal_image)
+    return path if path.is_absolute() else Path(profile.source).parent / path
+
+
+def set_goal_from_profile(
+    runner: ModelRunner, profile: Profile, preprocess: Callable[[np.ndarray], np.ndarray]
+) -> Path | None:
+    """Give the runner the profile's goal view if its model takes one; returns the file used."""
+    if not runner.needs_goal:
+        return None
+    if not profile.model.goal_image:
+        raise ModelError(f"{runner.path} steers towards a goal image: set model.goal_image in the profile")
+    path = goal_path(profile)
+    if not path.is_file():
+        raise ModelError(f"model.goal_image {path} does not exist")
+    try:
+        pixels = read_image(path, profile.camera.format)
+        # The preprocessing buffer is reused on the next frame, so the goal keeps its own copy.
+        runner.set_goal(preprocess(pixels).copy())
+    except (CameraError, ValueError) as exc:
+        raise ModelError(f"model.goal_image {path}: {exc}") from exc
+    return path
