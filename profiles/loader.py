@@ -174,4 +174,22 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         if not 0 <= profile.realtime.sched_fifo_priority <= 99
         else None,
         "model.intra_op_threads must be at least 1" if profile.model.intra_op_threads < 1 else None,
+        *_model_problems(profile),
+    ]
+
+
+def _model_problems(profile: Profile) -> list[str | None]:
+    model, infer_ms = profile.model, profile.budget.infer_ms
+    names = [stage.name for stage in model.stages]
+    shares = sum(stage.budget_ms for stage in model.stages)
+    return [
+        "set one of model.path (one model) and model.stages (a pipeline)" if bool(model.path) == bool(names) else None,
+        f"model.stages names must be distinct words, got {names}"
+        if len(set(names)) != len(names) or not all(n.isidentifier() for n in names)
+        else None,
+        "model.stages budget_ms must be positive" if any(s.budget_ms <= 0 for s in model.stages) else None,
+        f"model.stages budget_ms add up to {shares:g}, more than budget.infer_ms ({infer_ms:g})"
+        if shares > infer_ms
+        else None,
+        "model.contract_from_profile runs one model, not a pipeline" if names and model.contract_from_profile else None,
     ]

@@ -61,8 +61,18 @@ class Camera:
 
 
 @dataclass(frozen=True)
-class Model:
+class ModelStage:
+    """One model of a pipeline: the first is fed the frame, each later one the output before it."""
+
+    name: str  # its latency and budget line, infer.<name>
     path: str  # relative to the profile file, or absolute
+    budget_ms: float  # its share of budget.infer_ms
+
+
+@dataclass(frozen=True)
+class Model:
+    path: str = ""  # relative to the profile file, or absolute; or the models of `stages`, in order
+    stages: tuple[ModelStage, ...] = ()  # a pipeline of models, instead of `path`
     providers: tuple[str, ...] = ("TensorrtExecutionProvider", "CUDAExecutionProvider", "CPUExecutionProvider")
     intra_op_threads: int = 1  # one thread, no spinning: the loop owns the CPU it runs on
     intra_op_spinning: bool = False  # spinning workers burn the CPU between runs; navrun bench --compare measures it
@@ -160,7 +170,7 @@ class UnicyclePlant:
 class World:
     """The simulated world `--sim` drives (docs/sim.md)."""
 
-    kind: Literal["trail", "corridor"] = "trail"  # spherical's open-field trails, or scooter's corridors
+    kind: Literal["trail", "corridor", "maze"] = "trail"  # spherical's trails, scooter's corridors, or mazes
     robot_radius_m: float = 0.3  # touching anything within this is a collision
     off_course_grace_s: float = 2.0  # off the trail or out of the corridor this long fails the run
     time_limit_factor: float = 2.0  # the run fails after this times the course's length at speed_mps, + 10 s

@@ -22,7 +22,7 @@ import numpy as np
 from profiles import Profile, load_profile
 from runtime.bench_compare import compare, format_table
 from runtime.drive import DriveOptions, drive
-from runtime.loop import SERIES, STAGES, ControlLoop
+from runtime.loop import SERIES, ControlLoop
 from runtime.report import write_report
 from runtime.supervisor import Action
 
@@ -32,7 +32,6 @@ MAX_RATE_TRIAL_S = 10.0
 MAX_RATE_RESOLUTION = 0.05  # bisect until the bounds are within 5% of each other
 BUDGETS = ("capture_ms", "preprocess_ms", "infer_ms", "filter_ms", "actuate_ms", "total_ms")
 ACTIONS = list(Action)
-COLUMNS = ("t_s", *(f"{series}_us" for series in SERIES), "action", "deadline_missed")
 
 
 class TickLog:
@@ -45,9 +44,13 @@ class TickLog:
     ) -> None:
         self.deadline_ns = deadline_ns
         self.max_rate = max_rate
-        self._rows = np.empty((expected_ticks + self.CHUNK, len(SERIES)), np.int64)
-        self._t_ns = np.empty(len(self._rows), np.int64)
-        self._actions = np.empty(len(self._rows), np.int8)  # index into ACTIONS
+        self._expected = expected_ticks
+        # The loop's series, a pipeline's per-model lines among them; known from the first tick.
+        self.series: tuple[str, ...] = SERIES
+        self.stage_lines: tuple[str, ...] = ()
+        self._rows = np.empty((0, len(SERIES)), np.int64)
+        self._t_ns = np.empty(0, np.int64)
+        self._actions = np.empty(0, np.int8)  # index into ACTIONS
         self.ticks = 0
         self._start_ns = 0
         self._cpu_start = os.times()
@@ -56,12 +59,16 @@ class TickLog:
         now = time.monotonic_ns()
         if self.ticks == 0:
             self._start_ns, self._cpu_start = now, os.times()
+            self.series, self.stage_lines = loop.series, loop.stage_lines
+            self._rows = np.empty((self._expected + self.CHUNK, len(self.series)), np.int64)
+            self._t_ns = np.empty(len(self._rows), np.int64)
+            self._actions = np.empty(len(self._rows), np.int8)
         if self.ticks == len(self._rows):
-            self._rows = np.concatenate((self._rows, np.empty((self.CHUNK, len(SERIES)), np.int64)))
+            self._rows = np.concatenate((self._rows, np.empty((self.CHUNK, len(self.series)), np.int64)))
             self._t_ns = np.concatenate((self._t_ns, np.empty(self.CHUNK, np.int64)))
             self._actions = np.concatenate((self._actions, np.empty(self.CHUNK, np.int8)))
         row = self._rows[self.ticks]
-        for i, series in enumerate(SERIES):
+        for i, series in enumerate(self.series):
             row[i] = loop.last_tick[series]
         self._t_ns[self.ticks] = now - self._start_ns
         self._actions[self.ticks] = ACTIONS.index(loop.last_action)
@@ -92,7 +99,7 @@ class TickLog:
         """Per tick that ran the model: its time from release to the end, less the inference, which
         is what the runtime adds around the network (the 0.5 ms p99 goal of docs/latency.md)."""
         rows = self._rows[: self.ticks]
-        infer, from_release = rows[:, SERIES.index("infer")], rows[:, SERIES.index("from_release")]
+        infer, from_release = rows[:, self.series.index("infer")], rows[:, self.series.index("from_release")]
         outside = (from_release - infer)[infer >= 0] / 1e6
         if outside.size == 0:
             return {"p50": None, "p99": None, "max": None}
@@ -102,8 +109,8 @@ class TickLog:
     def write_csv(self, path: Path) -> None:
         with path.open("w", newline="", encoding="utf-8") as f:
             writer = csv.writer(f)
-            writer.writerow(COLUMNS)
-            from_release = SERIES.index("from_release")
+            writer.writerow(("t_s", *(f"{series}_us" for series in self.series), "action", "deadline_missed"))
+            from_release = self.series.index("from_release")
             for i in range(self.ticks):
                 row = self._rows[i]
                 samples = ["" if ns < 0 else f"{ns / 1000:.1f}" for ns in row]
@@ -120,15 +127,15 @@ class TickLog:
 
         rows, t_s = self._rows[: self.ticks] / 1000, self._t_ns[: self.ticks] / 1e9
         figure, (histograms, timeline) = plt.subplots(2, 1, figsize=(11, 8))
-        for stage in (*STAGES, "end_to_end"):
-            values = rows[:, SERIES.index(stage)]
+        for stage in (*self.stage_lines, "end_to_end"):
+            values = rows[:, self.series.index(stage)]
             values = values[values >= 0]
             if values.size:
                 histograms.hist(values, bins=100, histtype="step", label=stage)
         histograms.set(xlabel="latency (us)", ylabel="ticks", yscale="log", title=title)
         histograms.legend()
         for series in ("from_release", "end_to_end"):
-            values = rows[:, SERIES.index(series)]
+            values = rows[:, self.series.index(series)]
             kept = values >= 0
             timeline.plot(t_s[kept], values[kept] / 1000, ".", markersize=2, label=series)
         timeline.axhline(self.deadline_ns / 1e6, color="red", label="deadline (budget.total_ms)")

@@ -31,8 +31,9 @@ import onnxruntime as ort
 from profiles import Profile
 from runtime.capture.synthetic import SyntheticCamera
 from runtime.drive import DEPTH_UNIT, SPIN_NS, DriveOptions, drive
-from runtime.infer import ModelRunner, model_path
+from runtime.infer import ModelRunner
 from runtime.loop import SERIES, ControlLoop
+from runtime.pipeline import load_pipeline
 from runtime.preprocess import preprocessor_for
 from runtime.realtime import apply_realtime
 from runtime.timing import LatencyRecord, Ratekeeper
@@ -80,14 +81,17 @@ def variants(profile: Profile, int8_model: Path | None, period_ns: int) -> list[
             found.append(Variant(f"provider {provider}", [f'model.providers=["{provider}"]']))
     if int8_model is not None:
         found.append(Variant(f"INT8 model {int8_model.name}", model=str(int8_model)))
-    runner = ModelRunner(model_path(profile), profile)
+    pipeline = load_pipeline(profile)
+    runner = pipeline.first
     frame = _frame(profile)
-    found.append(Variant(BARE, stage_alone=_bare_session(runner, frame, profile, None), stage="infer"))
-    paced = _bare_session(runner, frame, profile, period_ns)
-    found.append(Variant(BARE_PACED, stage_alone=paced, stage="infer"))
-    if importlib.util.find_spec("torch") is not None and importlib.util.find_spec("export") is not None:
-        torch_eager = _torch_eager(runner, profile)
-        found.append(Variant("PyTorch eager, same network (infer)", stage_alone=torch_eager, stage="infer"))
+    # A bare session is fed the frame alone: a pipeline, recurrent state or extra inputs need the runtime.
+    if len(pipeline.models) == 1 and not runner.contract.state and not runner.contract.extra_inputs:
+        found.append(Variant(BARE, stage_alone=_bare_session(runner, frame, profile, None), stage="infer"))
+        paced = _bare_session(runner, frame, profile, period_ns)
+        found.append(Variant(BARE_PACED, stage_alone=paced, stage="infer"))
+        if importlib.util.find_spec("torch") is not None and importlib.util.find_spec("export") is not None:
+            torch_eager = _torch_eager(runner, profile)
+            found.append(Variant("PyTorch eager, same network (infer)", stage_alone=torch_eager, stage="infer"))
     if profile.preprocess.kind == "image":
         for interpolation in ("area", "linear"):
             timed = _preprocess_alone(profile, runner, frame, interpolation)

@@ -12,8 +12,9 @@ from runtime.capture.factory import open_camera
 from runtime.drive import DEPTH_UNIT, STARTUP_TIMEOUT_S, DriveOptions, frame_spec, resolve_profile
 from runtime.errors import CameraError
 from runtime.goal import set_goal_from_profile
-from runtime.infer import ModelRunner, model_path
+from runtime.infer import ModelRunner
 from runtime.options import add_profile_arguments
+from runtime.pipeline import load_pipeline
 from runtime.preprocess import preprocessor_for
 from runtime.sim_port import SimPort, is_sim_url
 from runtime.sim_world import SIM_URI, SimWorld, WorldOptions, uses_world
@@ -50,12 +51,17 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _check_model(profile: Profile, options: DriveOptions) -> str:
-    runner = ModelRunner(model_path(profile, options.model), profile)
-    state = "trained" if runner.contract.provenance.trained else "UNTRAINED"
-    preprocess = preprocessor_for(runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
-    goal = set_goal_from_profile(runner, profile, preprocess)
+    pipeline = load_pipeline(profile, options.model)
+    preprocess = preprocessor_for(pipeline.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+    goal = set_goal_from_profile(pipeline, profile, preprocess)
     towards = f", goal {goal.name}" if goal else ""
-    return f"{runner.path.name}: {runner.contract.arch}, {state}, contract matches{towards}, on {runner.providers[0]}"
+    models = ", then ".join(_describe(runner) for _, runner in pipeline.models)
+    return f"{models}; contracts match{towards}, on {pipeline.last.providers[0]}"
+
+
+def _describe(runner: ModelRunner) -> str:
+    state = "trained" if runner.contract.provenance.trained else "UNTRAINED"
+    return f"{runner.path.name}: {runner.contract.arch}, {state}"
 
 
 def _check_camera(profile: Profile) -> str:

@@ -30,10 +30,20 @@ class TensorSpec:
 
 
 @dataclass(frozen=True)
+class TensorPreprocess:
+    """The input is the output of the model before it in a pipeline, fed as it comes."""
+
+    kind: Literal["tensor"]
+    width: int
+    height: int
+
+
+@dataclass(frozen=True)
 class OutputSpec:
     name: str
-    meaning: Literal["logits"]  # unnormalised class scores; softmax gives confidence
-    steering_deg: tuple[float, ...]  # class index -> steering value
+    # logits: unnormalised class scores, softmax gives confidence; tensor: the next model's input
+    meaning: Literal["logits", "tensor"]
+    steering_deg: tuple[float, ...]  # class index -> steering value; empty for a tensor
     convention: str = STEERING_CONVENTION
 
 
@@ -75,7 +85,7 @@ class ModelContract:
     arch: str
     arch_config: dict[str, Any]
     input: TensorSpec
-    preprocess: ImagePreprocess | DepthPreprocess
+    preprocess: ImagePreprocess | DepthPreprocess | TensorPreprocess
     output: OutputSpec
     provenance: Provenance
     state: tuple[StateSpec, ...] = ()
@@ -108,7 +118,7 @@ class ModelContract:
         """Internal consistency; raises ContractError naming the first problem."""
         pre = self.preprocess
         problems = []
-        if not self.output.steering_deg:
+        if self.output.meaning == "logits" and not self.output.steering_deg:
             problems.append("output.steering_deg is empty")
         if self.input.layout != "NCHW" or len(self.input.shape) != 4:
             problems.append(f"input must be NCHW with 4 dimensions, got {self.input.layout} {self.input.shape}")
@@ -119,7 +129,7 @@ class ModelContract:
                 problems.append("preprocess.mean and std need one value per input channel")
             if any(s <= 0 for s in pre.std):
                 problems.append("preprocess.std must be positive")
-        elif pre.clip_m <= 0:
+        elif isinstance(pre, DepthPreprocess) and pre.clip_m <= 0:
             problems.append("preprocess.clip_m must be positive")
         problems += self._extra_input_problems()
         if problems:
@@ -143,8 +153,8 @@ class ModelContract:
         return problems
 
 
-def preprocess_from_dict(data: dict[str, Any], source: str) -> ImagePreprocess | DepthPreprocess:
-    return build_value(ImagePreprocess | DepthPreprocess, data, source, ContractError, "preprocess")
+def preprocess_from_dict(data: dict[str, Any], source: str) -> ImagePreprocess | DepthPreprocess | TensorPreprocess:
+    return build_value(ImagePreprocess | DepthPreprocess | TensorPreprocess, data, source, ContractError, "preprocess")
 
 
 def read_contract(metadata: dict[str, str], source: str) -> ModelContract:

@@ -23,9 +23,9 @@ from runtime.events import EventLog
 from runtime.faults.inject import Injection
 from runtime.filters import MedianFilter
 from runtime.goal import set_goal_from_profile
-from runtime.infer import ModelRunner, model_path
 from runtime.loop import ControlLoop, Runner
 from runtime.notify import Notifier, Watchdog, watchdog_interval_ns
+from runtime.pipeline import Pipeline, load_pipeline
 from runtime.preprocess import preprocessor_for
 from runtime.realtime import apply_realtime
 from runtime.report import StatusLine, build_report, service_status, sha256_of, summary_line, write_report
@@ -169,28 +169,35 @@ class Service:
 def _report_builder(
     loop: ControlLoop,
     profile: Profile,
-    runner: ModelRunner,
+    pipeline: Pipeline,
     sources: Sources,
     service: Service,
     realtime: dict[str, str],
 ) -> Callable[[], dict[str, Any]]:
     """The run report, now: at the end of the run, or while it runs."""
-    fixed = {
-        "profile": profile.name,
-        "rate_hz": profile.rate_hz,
-        "provider": runner.providers[0],
-        "model": {
+    models = [
+        {
+            "name": name,
             "path": str(runner.path),
             "sha256": sha256_of(runner.path),
             "arch": runner.contract.arch,
             "trained": runner.contract.provenance.trained,
-        },
+        }
+        for name, runner in pipeline.models
+    ]
+    fixed = {
+        "profile": profile.name,
+        "rate_hz": profile.rate_hz,
+        "provider": pipeline.last.providers[0],
+        "model": {k: v for k, v in models[-1].items() if k != "name"},  # the one that steers
         "realtime": realtime,
     }
+    pipeline_section = {"pipeline": models} if len(models) > 1 else {}
     started = time.monotonic_ns()
 
     def build() -> dict[str, Any]:
         extra = {**port_report(sources), "camera": camera_report(sources.camera, profile.camera.uri)}
+        extra.update(pipeline_section)
         extra["service"] = service.report()
         elapsed_s = (time.monotonic_ns() - started) / 1e9
         return build_report(loop, duration_s=elapsed_s, extra=extra, **fixed)
@@ -215,21 +222,23 @@ def _check_report_folder(path: Path | None) -> None:
         raise ValueError(f"--report {path}: folder {path.parent} does not exist or is not writable")
 
 
-def _load_model(profile: Profile, options: DriveOptions) -> tuple[ModelRunner, Callable[[np.ndarray], np.ndarray]]:
-    """The model, checked against the profile and warmed up, and its preprocessing."""
-    runner = ModelRunner(model_path(profile, options.model), profile)
-    if not runner.contract.provenance.trained:
+def _load_model(profile: Profile, options: DriveOptions) -> tuple[Pipeline, Callable[[np.ndarray], np.ndarray]]:
+    """The models, each checked against the profile and its place and warmed up, and the preprocessing."""
+    pipeline = load_pipeline(profile, options.model)
+    for _, runner in pipeline.models:
+        if runner.contract.provenance.trained:
+            continue
         if not is_sim_url(profile.link.url) and not profile.model.allow_untrained:
             raise ContractError(
                 f"{runner.path} is untrained (its contract says so); refusing to drive {profile.link.url}. "
                 "Set model.allow_untrained=true to do it anyway"
             )
         log.warning("model %s is UNTRAINED (its contract says so): its steering means nothing", runner.path.name)
-    preprocess = preprocessor_for(runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
-    set_goal_from_profile(runner, profile, preprocess)
+    preprocess = preprocessor_for(pipeline.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+    set_goal_from_profile(pipeline, profile, preprocess)
     spec = frame_spec(profile)
-    runner.warm_up(preprocess(np.zeros(spec.shape, spec.dtype)).copy(), profile.model.warmup_runs)
-    return runner, preprocess
+    pipeline.warm_up(preprocess(np.zeros(spec.shape, spec.dtype)).copy(), profile.model.warmup_runs)
+    return pipeline, preprocess
 
 
 def _control_loop(
@@ -251,6 +260,7 @@ def _control_loop(
         budget=profile.budget,
         deadline=profile.deadline,
         frame_spec=frame_spec(profile),
+        model_budget_ms={stage.name: stage.budget_ms for stage in profile.model.stages},
         ratekeeper=Ratekeeper(
             profile.period_ns,
             clock=sources.clock,

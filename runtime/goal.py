@@ -8,7 +8,7 @@ import numpy as np
 from profiles.schema import Profile
 from runtime.capture.folder import read_image
 from runtime.errors import CameraError, ModelError
-from runtime.infer import ModelRunner
+from runtime.pipeline import Pipeline
 
 
 def goal_path(profile: Profile) -> Path:
@@ -17,20 +17,22 @@ def goal_path(profile: Profile) -> Path:
 
 
 def set_goal_from_profile(
-    runner: ModelRunner, profile: Profile, preprocess: Callable[[np.ndarray], np.ndarray]
+    pipeline: Pipeline, profile: Profile, preprocess: Callable[[np.ndarray], np.ndarray]
 ) -> Path | None:
-    """Give the runner the profile's goal view if its model takes one; returns the file used."""
-    if not runner.needs_goal:
+    """Give each model that takes a goal view the profile's; returns the file used, if any was."""
+    runners = [runner for _, runner in pipeline.models if runner.needs_goal]
+    if not runners:
         return None
     if not profile.model.goal_image:
-        raise ModelError(f"{runner.path} steers towards a goal image: set model.goal_image in the profile")
+        raise ModelError(f"{runners[0].path} steers towards a goal image: set model.goal_image in the profile")
     path = goal_path(profile)
     if not path.is_file():
         raise ModelError(f"model.goal_image {path} does not exist")
     try:
-        pixels = read_image(path, profile.camera.format)
         # The preprocessing buffer is reused on the next frame, so the goal keeps its own copy.
-        runner.set_goal(preprocess(pixels).copy())
+        goal = preprocess(read_image(path, profile.camera.format)).copy()
+        for runner in runners:
+            runner.set_goal(goal)
     except (CameraError, ValueError) as exc:
         raise ModelError(f"model.goal_image {path}: {exc}") from exc
     return path

@@ -10,7 +10,7 @@ import onnxruntime as ort
 
 from profiles.schema import Model as ModelConfig
 from profiles.schema import Profile
-from runtime.contract import ModelContract, OutputSpec, Provenance, TensorSpec, read_contract
+from runtime.contract import ModelContract, OutputSpec, Provenance, TensorPreprocess, TensorSpec, read_contract
 from runtime.errors import ContractError, ModelError
 
 log = logging.getLogger("navrun.infer")
@@ -39,7 +39,9 @@ def _provider_options(name: str, config: ModelConfig) -> dict[str, str]:
 
 
 class ModelRunner:
-    def __init__(self, path: Path, profile: Profile) -> None:
+    """One model. In a pipeline only the first takes frames and only the last gives the logits."""
+
+    def __init__(self, path: Path, profile: Profile, *, takes_frames: bool = True, gives_logits: bool = True) -> None:
         if not path.is_file():
             raise ModelError(f"model {path} does not exist")
         config = profile.model
@@ -65,14 +67,16 @@ class ModelRunner:
         self.fallback = [p for p in config.providers if p not in self.providers]
         if self.fallback:
             log.warning(
-                "provider fallback: asked for %s, running on %s (%s not available here)",
+                "provider fallback for %s: asked for %s, running on %s (%s not available here)",
+                path.name,
                 ", ".join(config.providers),
                 ", ".join(self.providers),
                 ", ".join(self.fallback),
             )
         metadata = self.session.get_modelmeta().custom_metadata_map
         self.contract = self._contract(metadata, profile, path)
-        check_contract(self.contract, profile, str(path))
+        check_contract(self.contract, profile, str(path), takes_frames, gives_logits)
+        self.gives_logits = gives_logits
         self._input = self.contract.input.name
         self._output = self.contract.output.name
         self._feed: dict[str, np.ndarray] = {}
@@ -90,7 +94,7 @@ class ModelRunner:
         self._goals = [self._extras[e.name] for e in self.contract.extra_inputs if e.source == "goal_image"]
         self._goal_set = False
         width = self.session.get_outputs()[0].shape[-1]
-        if isinstance(width, int):  # a symbolic width is checked on the first warm-up run instead
+        if isinstance(width, int) and gives_logits:  # a symbolic width is checked on a warm-up run instead
             self._check_output_width(width, profile)
         self._profile = profile
 
@@ -163,9 +167,15 @@ class ModelRunner:
         if self.needs_goal and not self._goal_set:
             raise ModelError(f"{self.path} steers towards a goal image and none is set: give one with model.goal_image")
         for _ in range(max(1, runs)):
-            logits = self.run(tensor)
-        self._check_output_width(logits.shape[-1], self._profile)
+            output = self.run(tensor)
+        if self.gives_logits:
+            self._check_output_width(output.shape[-1], self._profile)
         self.reset_state()
+
+    @property
+    def output_shape(self) -> tuple[int | str, ...]:
+        """What the model gives, as the session declares it: a str is a dynamic axis."""
+        return tuple(self.session.get_outputs()[0].shape)
 
     def _check_inputs(self, path: Path) -> None:
         """Every input the session has is one the contract feeds, and the reverse."""
@@ -204,21 +214,26 @@ def decide(logits: np.ndarray) -> Decision:
     return Decision(index, 1.0 / sum(math.exp(score - top) for score in row), True)
 
 
-def check_contract(contract: ModelContract, profile: Profile, source: str) -> None:
-    """A model and a profile that do not match give one clear error at start."""
-    expected = profile.preprocess
+def check_contract(
+    contract: ModelContract, profile: Profile, source: str, takes_frames: bool = True, gives_logits: bool = True
+) -> None:
+    """A model and a profile that do not match give one clear error at start. In a pipeline a model
+    fed by another must take a tensor, and one that feeds another must give one."""
     actual = contract.preprocess
+    expected = profile.preprocess if takes_frames else TensorPreprocess("tensor", actual.width, actual.height)
     if type(expected) is not type(actual):
-        raise ContractError(
-            f"{source}: the model takes {actual.kind} input, profile {profile.name} gives {expected.kind}"
-        )
+        feeder = f"profile {profile.name} gives" if takes_frames else "the model before it in the pipeline gives"
+        raise ContractError(f"{source}: the model takes {actual.kind} input, {feeder} {expected.kind}")
+    if contract.output.meaning != ("logits" if gives_logits else "tensor"):
+        role = "steers" if gives_logits else "feeds the next model"
+        raise ContractError(f"{source}: the model gives {contract.output.meaning}, and it {role} in this profile")
     from_model = {"mean", "std"}  # measured on the training set: the model's to say
     mismatched = [
         f"preprocess.{key}: profile {value!r}, model {getattr(actual, key)!r}"
         for key, value in expected.__dict__.items()
         if key not in from_model and getattr(actual, key) != value
     ]
-    if tuple(contract.output.steering_deg) != tuple(profile.steering.classes_deg):
+    if gives_logits and tuple(contract.output.steering_deg) != tuple(profile.steering.classes_deg):
         mismatched.append(
             f"steering: profile {list(profile.steering.classes_deg)}, model {list(contract.output.steering_deg)}"
         )

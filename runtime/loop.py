@@ -32,7 +32,12 @@ MS = 1_000_000
 
 
 class Runner(Protocol):
+    # A pipeline's models, each with its own latency and budget line infer.<name>; () for one model.
+    stage_names: tuple[str, ...]
+
     def run(self, tensor: np.ndarray) -> np.ndarray: ...
+
+    def stage_ns(self) -> list[int]: ...
 
     def reset_state(self) -> None: ...
 
@@ -69,8 +74,10 @@ class ControlLoop:
         deadline: Deadline,
         frame_spec: FrameSpec,
         ratekeeper: Ratekeeper,
+        model_budget_ms: dict[str, float] | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
     ) -> None:
+        """model_budget_ms: each of the runner's stage_names' share of budget.infer_ms."""
         self.camera = camera
         self.preprocess = preprocess
         self.runner = runner
@@ -82,10 +89,16 @@ class ControlLoop:
         self.clock = clock
         self.frame_spec = frame_spec
         self.frame_fault = ""  # why the latest rejected frame was rejected ('' if none was)
+        self.model_lines = tuple(f"infer.{name}" for name in runner.stage_names)
+        self.stage_lines = (*STAGES, *self.model_lines)
+        self.series = (*SERIES, *self.model_lines)
         self.counters = LoopCounters()
-        self.latency = LatencyRecord(SERIES)
-        self.last_tick = dict.fromkeys(SERIES, -1)  # this tick's samples in ns; -1: not taken this tick
+        self.counters.stage_overruns.update(dict.fromkeys(self.model_lines, 0))
+        self.latency = LatencyRecord(self.series)
+        self.last_tick = dict.fromkeys(self.series, -1)  # this tick's samples in ns; -1: not taken this tick
         self._budget_ns = {stage: round(getattr(budget, f"{stage}_ms") * MS) for stage in STAGES}
+        shares = model_budget_ms or {}
+        self._budget_ns.update({f"infer.{n}": round(shares[n] * MS) for n in runner.stage_names})
         self._total_ns = round(budget.total_ms * MS)
         self._max_age_ns = round(deadline.max_frame_age_ms * MS)
         self._frame: Frame | None = None  # newest frame seen
@@ -102,7 +115,9 @@ class ControlLoop:
         self.last_tick[series] = value_ns
 
     def _stage(self, name: str, start: int, end: int) -> None:
-        duration = end - start
+        self._stage_took(name, end - start)
+
+    def _stage_took(self, name: str, duration: int) -> None:
         self._record(name, duration)
         if duration > self._budget_ns[name]:
             self.counters.stage_overruns[name] += 1
@@ -110,7 +125,7 @@ class ControlLoop:
     def tick(self) -> None:
         c = self.counters
         release, skipped = self.ratekeeper.wait()
-        for series in SERIES:
+        for series in self.series:
             self.last_tick[series] = -1
         self._record("wake_up", self.ratekeeper.lag_ns)
         t0 = self.clock()
@@ -143,6 +158,8 @@ class ControlLoop:
             after_filter = self.clock()
             self._stage("preprocess", t1, t2)
             self._stage("infer", t2, t3)
+            for line, took in zip(self.model_lines, self.runner.stage_ns(), strict=True):
+                self._stage_took(line, took)
             self._stage("filter", t3, after_filter)
             c.frames_inferred += 1
         elif self._frame is not None and (frame is not None or t1 - self._frame.t_capture_ns > self._max_age_ns):

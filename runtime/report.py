@@ -11,7 +11,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from runtime.loop import STAGES, ControlLoop
+from runtime.loop import ControlLoop
 
 
 def sha256_of(path: Path) -> str:
@@ -45,7 +45,7 @@ def build_report(
             "from_release": latency.summary_ms("from_release"),
             "wake_up": latency.summary_ms("wake_up"),
             "telemetry": latency.summary_ms("telemetry"),
-            "stages": {stage: latency.summary_ms(stage) for stage in STAGES},
+            "stages": {stage: latency.summary_ms(stage) for stage in loop.stage_lines},
         },
         "deadline_misses": c.deadline_misses,
         "dropped_frames": loop.camera.dropped,

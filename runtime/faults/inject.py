@@ -108,6 +108,7 @@ class InjectedCamera(Camera):
 class InjectedRunner:
     def __init__(self, runner: Runner, injection: Injection, clock: Clock) -> None:
         self.inner = runner
+        self.stage_names = runner.stage_names
         self.injection = injection
         self.clock = clock
         self._calls = 0
@@ -129,3 +130,6 @@ class InjectedRunner:
 
     def feed_back(self, class_index: int) -> None:
         self.inner.feed_back(class_index)
+
+    def stage_ns(self) -> list[int]:
+        return self.inner.stage_ns()

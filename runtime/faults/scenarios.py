@@ -3,8 +3,9 @@ against a precise expectation, with the bound it measured. docs/reliability.md h
 
 Link faults are times on the simulated controller's clock, which starts just before navrun does:
 navrun takes about a second to load, arm and drive, so they start at 3 s. Faults in navrun's own
-process, and a camera or controller process made to vanish or hang, start LEAD_S after the drive
-has settled, ARMED (harness.ARMED_FOR_S), so that a fault never lands on a drive already stopped.
+process, and a camera or controller process made to vanish or hang, start the moment the drive has
+settled, ARMED (harness.ARMED_FOR_S), so that a fault never lands on a drive already stopped: any
+later, and a loaded machine could stop the drive for a missed deadline in between.
 """
 
 import contextlib
@@ -25,7 +26,6 @@ from runtime.faults.harness import MS, Context, Controller, DriveRun, Outcome, S
 from runtime.faults.inject import Injection
 
 FAULT_AT_S = 3.0
-LEAD_S = 0.5
 ARMED_LINE = "armed, driving"
 SETTLE_TIMEOUT_S = 10.0  # a helper gives up on a drive that never settled; the scenario then fails
 
@@ -132,7 +132,6 @@ def link_hang(ctx: Context) -> Outcome:
     def hang(controller: Controller, armed: threading.Event) -> None:
         if not armed.wait(SETTLE_TIMEOUT_S):
             return
-        time.sleep(LEAD_S)
         times["start_ns"] = time.monotonic_ns()
         pid = controller.process.pid
         assert pid is not None
@@ -193,11 +192,11 @@ def model_contract(ctx: Context) -> Outcome:
 
 
 def _loop_fault(ctx: Context, injection: Injection, bound_ms: float) -> tuple[DriveRun, dict[str, Any], bool]:
-    """An injected camera or model fault, LEAD_S after the drive settled: the run, its measurements (the stop's latency
-    from the fault's start to the controller zeroing its outputs on the ESTOP) and whether the stop
-    came within bound_ms and the drive re-armed after it."""
+    """An injected camera or model fault, from the moment the drive settled: the run, its
+    measurements (the stop's latency from the fault's start to the controller zeroing its outputs on
+    the ESTOP) and whether the stop came within bound_ms and the drive re-armed after it."""
     run, _ = ctx.drive(duration_s=FAULT_AT_S + 3, inject=injection)
-    start = None if run.armed_ns is None else run.armed_ns + round(LEAD_S * 1e9)
+    start = run.armed_ns
     stop = None if start is None else _first_stop_after(run, start, ("ESTOP",))
     m = {**_safety(run), "stop_after_fault_ms": stop, "stop_bound_ms": round(bound_ms, 1)}
     return run, m, _safe(run) and stop is not None and stop <= bound_ms and m["arms"] >= 2
@@ -212,7 +211,7 @@ def _stale_bound_ms(ctx: Context) -> float:
 
 def model_nonfinite(ctx: Context) -> Outcome:
     period_ms = 1000 / load_profile(ctx.profile).rate_hz
-    window = (Window(LEAD_S, 0.2),)
+    window = (Window(0.0, 0.2),)
     run, m, passed = _loop_fault(ctx, Injection(nonfinite=window), 2 * period_ms)  # this tick's ESTOP, and one more
     transitions = [why for state, why in run.report["supervisor"]["transitions"]]
     m["nonfinite_outputs"] = run.report["nonfinite_outputs"]
@@ -224,7 +223,7 @@ def model_nonfinite(ctx: Context) -> Outcome:
 def model_overrun(ctx: Context) -> Outcome:
     profile = load_profile(ctx.profile)
     period_ms = 1000 / profile.rate_hz
-    injection = Injection(overrun=(Window(LEAD_S, 0.3),), overrun_ms=1.2 * period_ms)
+    injection = Injection(overrun=(Window(0.0, 0.3),), overrun_ms=1.2 * period_ms)
     # miss_limit overrunning ticks of 2.2 periods each, then the tick that commands the stop
     bound_ms = (profile.deadline.miss_limit + 1) * 2.2 * period_ms
     run, m, passed = _loop_fault(ctx, injection, bound_ms)
@@ -252,7 +251,6 @@ def camera_vanish(ctx: Context) -> Outcome:
     def unplug(controller: Controller, armed: threading.Event) -> None:
         if not armed.wait(SETTLE_TIMEOUT_S):
             return
-        time.sleep(LEAD_S)
         times["gone_ns"] = time.monotonic_ns()
         devices[0].kill()
         devices[0].wait()
@@ -278,7 +276,7 @@ def camera_vanish(ctx: Context) -> Outcome:
 
 
 def camera_frozen(ctx: Context) -> Outcome:
-    run, m, passed = _loop_fault(ctx, Injection(frozen=(Window(LEAD_S, 0.5),)), _stale_bound_ms(ctx))
+    run, m, passed = _loop_fault(ctx, Injection(frozen=(Window(0.0, 0.5),)), _stale_bound_ms(ctx))
     m["repeated_frames"] = run.report["repeated_frames"]
     passed = passed and m["repeated_frames"] > 0
     stop = m["stop_after_fault_ms"]
@@ -286,7 +284,7 @@ def camera_frozen(ctx: Context) -> Outcome:
 
 
 def camera_malformed(ctx: Context) -> Outcome:
-    run, m, passed = _loop_fault(ctx, Injection(malformed=(Window(LEAD_S, 0.3),)), _stale_bound_ms(ctx))
+    run, m, passed = _loop_fault(ctx, Injection(malformed=(Window(0.0, 0.3),)), _stale_bound_ms(ctx))
     said = [line for line in run.log if line.startswith("camera fault: the camera delivers")]
     m.update(malformed_frames=run.report["malformed_frames"], error=said[0] if said else "")
     passed = passed and m["malformed_frames"] > 0 and len(said) == 1

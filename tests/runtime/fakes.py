@@ -61,6 +61,8 @@ class FakeCamera(Camera):
 class FakeRunner:
     """Returns logits picking `cls`; each run takes `infer_ms` of fake time; `nan` poisons the output."""
 
+    stage_names: tuple[str, ...] = ()
+
     def __init__(self, clock: FakeClock, classes: int = 7) -> None:
         self.clock = clock
         self.classes = classes
@@ -85,6 +87,9 @@ class FakeRunner:
 
     def feed_back(self, class_index: int) -> None:
         self.fed_back.append(class_index)
+
+    def stage_ns(self) -> list[int]:
+        return []
 
 
 @dataclass

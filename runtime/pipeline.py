@@ -1,0 +1,93 @@
+"""The profile's models in order: the first is fed the frame, each later one the output before it,
+and the last gives the logits. One model is a pipeline of one, so the loop has one code path."""
+
+import itertools
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from profiles.schema import Profile
+from runtime.errors import ContractError, ModelError
+from runtime.infer import ModelRunner, model_path
+
+
+class Pipeline:
+    def __init__(self, models: list[tuple[str, ModelRunner]], clock: Callable[[], int] = time.monotonic_ns) -> None:
+        self.models = models
+        self.clock = clock
+        # A single model's time is the infer stage itself; only a pipeline has a line per model.
+        self.stage_names = tuple(name for name, _ in models) if len(models) > 1 else ()
+        self._ns = [0] * len(models)
+        for (before_name, before), (name, after) in itertools.pairwise(models):
+            gives, takes = before.output_shape[1:], tuple(after.contract.input.shape[1:])
+            if gives != takes:
+                raise ContractError(
+                    f"pipeline: model {before_name!r} gives {list(gives)}, and {name!r} takes {list(takes)}"
+                )
+
+    @property
+    def first(self) -> ModelRunner:
+        return self.models[0][1]
+
+    @property
+    def last(self) -> ModelRunner:
+        return self.models[-1][1]
+
+    def run(self, tensor: np.ndarray) -> np.ndarray:
+        """The logits of one preprocessed frame. A non-finite tensor between two models makes the
+        logits NaN, whatever the next model would make of it: a safe stop, never a guess."""
+        clock = self.clock
+        for index, (_, runner) in enumerate(self.models):
+            start = clock()
+            tensor = runner.run(tensor)
+            self._ns[index] = clock() - start
+            if runner is not self.last and not np.isfinite(tensor).all():
+                self._ns[index + 1 :] = [0] * (len(self.models) - index - 1)
+                return np.full((1, self.last.contract.classes), np.nan, np.float32)
+        return tensor
+
+    def stage_ns(self) -> list[int]:
+        """The last run's time in each model of stage_names (none for a single model)."""
+        return self._ns if self.stage_names else []
+
+    def reset_state(self) -> None:
+        for _, runner in self.models:
+            runner.reset_state()
+
+    def feed_back(self, class_index: int) -> None:
+        for _, runner in self.models:
+            runner.feed_back(class_index)
+
+    def warm_up(self, tensor: np.ndarray, runs: int) -> None:
+        """Each model on the input it will really get, so that a failure names the model."""
+        for _, runner in self.models:
+            runner.warm_up(tensor, runs)
+            if runner is not self.last:
+                tensor = runner.run(tensor).copy()
+                runner.reset_state()
+
+    @property
+    def trained(self) -> bool:
+        return all(runner.contract.provenance.trained for _, runner in self.models)
+
+    @property
+    def paths(self) -> list[Path]:
+        return [runner.path for _, runner in self.models]
+
+
+def load_pipeline(profile: Profile, override: str | None = None) -> Pipeline:
+    """The profile's model, or its model.stages, each checked against its contract and its place."""
+    stages = profile.model.stages
+    if not stages:
+        return Pipeline([("model", ModelRunner(model_path(profile, override), profile))])
+    if override:
+        raise ModelError(f"--model replaces one model, and profile {profile.name} runs a pipeline of {len(stages)}")
+    base = Path(profile.source).parent
+    models = []
+    for index, stage in enumerate(stages):
+        path = Path(stage.path) if Path(stage.path).is_absolute() else base / stage.path
+        runner = ModelRunner(path, profile, takes_frames=index == 0, gives_logits=index == len(stages) - 1)
+        models.append((stage.name, runner))
+    return Pipeline(models)
