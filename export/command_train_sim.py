@@ -16,11 +16,12 @@ import json
 import shutil
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from export.augment import NO_AUGMENTATION, Augmentation
 from export.data import read_dataset
+from export.models import ARCHITECTURES
 from export.sim_dataset import make_sim_dataset
 from export.train import TrainOptions, train
 from firmware_bridge.world.seeds import parse_seeds
@@ -78,6 +79,12 @@ RECIPES = {
         dagger_seeds=("260..279", "280..299"),
         augmentations=(NO_AUGMENTATION, Augmentation(mirror=True), Augmentation(mirror=True)),
     ),
+    # 001's "wandering" data: the expert drives every maze and now and then turns the wrong way for
+    # a moment; a DAgger round then adds the states the model itself gets into. The frames are not
+    # mirrored: an arrow mirrored points the other way, and the previous command would have to follow.
+    "maze": Recipe(
+        arch="maze_command", seeds="100..159", first_epochs=10, epochs=8, dagger_seeds=("160..189",), lr=0.002
+    ),
 }
 
 
@@ -85,10 +92,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", required=True, choices=sorted(RECIPES), help="the bundled profile to rebuild")
     parser.add_argument("--out", type=Path, required=True, help="folder for the datasets, the runs and model.onnx")
     parser.add_argument("--seed", type=int, default=0, help="seed of the perturbations and of training")
+    parser.add_argument(
+        "--arch",
+        choices=ARCHITECTURES,
+        help="train this architecture with the profile's recipe instead of its own (maze: maze, image only)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     recipe = RECIPES[args.profile]
+    if args.arch:
+        recipe = replace(recipe, arch=args.arch)
     profile = load_profile(args.profile)
     style = load_style("default")
     out: Path = args.out

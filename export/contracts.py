@@ -4,9 +4,10 @@ import datetime
 import importlib.metadata
 from typing import Any
 
-from export.models import ScooterConfig, SphericalConfig, input_shape
+from export.models import Config, MazeConfig, SphericalConfig, input_shape, takes_previous_command
 from runtime.contract import (
     DepthPreprocess,
+    ExtraInputSpec,
     ImagePreprocess,
     ModelContract,
     OutputSpec,
@@ -16,9 +17,11 @@ from runtime.contract import (
 
 INPUT_NAME = "input"
 OUTPUT_NAME = "logits"
+PREVIOUS_NAME = "previous_command"
 DEPTH_CLIP_M = 15.0  # 002_e03da93321323334.txt truncates depth at 15 m
 SCOOTER_STEP_DEG = 1.0  # handlebar classes 1 degree apart
 SPHERICAL_MAX_DEG = 90.0  # Y_K = 90 degrees in 000_f9af2950c2ee09f5.txt
+MAZE_TURN_DEG = 45.0  # left and right: a heading offset the maze profile's plant turns at 90 deg/s
 
 
 def sky_mask_radius(size: int) -> int:
@@ -26,17 +29,18 @@ def sky_mask_radius(size: int) -> int:
     return (size // 2) // 2
 
 
-def steering_table(config: SphericalConfig | ScooterConfig) -> tuple[float, ...]:
+def steering_table(config: Config) -> tuple[float, ...]:
     """Class index -> steering in degrees, ascending, so index 0 is the hardest right turn (REP 103)."""
     if isinstance(config, SphericalConfig):
         step = SPHERICAL_MAX_DEG / config.k
         return tuple(step * i for i in range(-config.k, config.k + 1))
     half = (config.classes - 1) / 2
-    return tuple(SCOOTER_STEP_DEG * (i - half) for i in range(config.classes))
+    step = MAZE_TURN_DEG / half if isinstance(config, MazeConfig) else SCOOTER_STEP_DEG
+    return tuple(step * (i - half) for i in range(config.classes))
 
 
 def default_preprocess(
-    config: SphericalConfig | ScooterConfig,
+    config: Config,
     mean: tuple[float, ...] = (0.0, 0.0, 0.0),
     std: tuple[float, ...] = (1.0, 1.0, 1.0),
 ) -> ImagePreprocess | DepthPreprocess:
@@ -52,6 +56,8 @@ def default_preprocess(
             mean=mean,
             std=std,
         )
+    if isinstance(config, MazeConfig):
+        return ImagePreprocess("image", config.input_width, config.input_height, "area", "bgr", 0, mean, std)
     return DepthPreprocess("depth", config.input_width, config.input_height, "nearest", DEPTH_CLIP_M)
 
 
@@ -67,7 +73,7 @@ def tool_versions() -> dict[str, str]:
 
 def make_contract(
     arch: str,
-    config: SphericalConfig | ScooterConfig,
+    config: Config,
     preprocess: ImagePreprocess | DepthPreprocess,
     *,
     trained: bool,
@@ -94,12 +100,19 @@ def make_contract(
             tools=tool_versions(),
             data=data or {},
         ),
+        extra_inputs=extra_inputs(config),
     )
     contract.check()
     return contract
 
 
-def _config_dict(config: SphericalConfig | ScooterConfig) -> dict[str, Any]:
+def extra_inputs(config: Config) -> tuple[ExtraInputSpec, ...]:
+    if takes_previous_command(config):
+        return (ExtraInputSpec(PREVIOUS_NAME, "previous_command", ("batch", config.classes)),)
+    return ()
+
+
+def _config_dict(config: Config) -> dict[str, Any]:
     from dataclasses import asdict
 
     return {"type": type(config).__name__, **asdict(config)}

@@ -2,8 +2,9 @@
 
 A dataset folder holds labels.csv with the columns frame,label,sequence: a frame path relative to
 the folder, its class index, and the id of the recording it came from (splits never cut a
-recording in two). Image frames are any format OpenCV reads, loaded as BGR. Depth frames are
-16-bit PNG in millimetres or .npy float32 in metres.
+recording in two). A fourth column, previous, holds the class commanded on the tick before, for
+a model with a previous_command input; -1 where there was none. Image frames are any format
+OpenCV reads, loaded as BGR. Depth frames are 16-bit PNG in millimetres or .npy float32 in metres.
 """
 
 import csv
@@ -23,6 +24,7 @@ from runtime.preprocess import ImagePreprocessor, disc_mask
 
 LABELS = "labels.csv"
 COLUMNS = ("frame", "label", "sequence")
+PREVIOUS = "previous"  # the optional fourth column
 
 
 class DatasetError(ValueError):
@@ -34,6 +36,7 @@ class Sample:
     frame: Path  # absolute
     label: int
     sequence: str
+    previous: int = -1  # the class commanded on the tick before; -1: none
 
 
 # -- reading and writing ---------------------------------------------------------------------------
@@ -55,7 +58,11 @@ def read_dataset(folder: Path) -> list[Sample]:
             frame = folder / row["frame"]
             if not frame.is_file():
                 raise DatasetError(f"{path}:{line}: frame {row['frame']!r} does not exist")
-            samples.append(Sample(frame, label, row["sequence"]))
+            try:
+                previous = int(row.get(PREVIOUS) or -1)
+            except ValueError:
+                raise DatasetError(f"{path}:{line}: previous {row[PREVIOUS]!r} is not a class index or -1") from None
+            samples.append(Sample(frame, label, row["sequence"], previous))
     if not samples:
         raise DatasetError(f"{path}: no samples")
     return samples
@@ -64,14 +71,15 @@ def read_dataset(folder: Path) -> list[Sample]:
 def write_dataset(folder: Path, samples: Iterable[Sample]) -> int:
     """Write labels.csv with frame paths relative to folder; returns the number of rows."""
     folder.mkdir(parents=True, exist_ok=True)
-    count = 0
+    samples = list(samples)
+    with_previous = any(sample.previous >= 0 for sample in samples)
     with (folder / LABELS).open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
-        writer.writerow(COLUMNS)
+        writer.writerow((*COLUMNS, PREVIOUS) if with_previous else COLUMNS)
         for sample in samples:
-            writer.writerow((_relative(sample.frame, folder), sample.label, sample.sequence))
-            count += 1
-    return count
+            row = (_relative(sample.frame, folder), sample.label, sample.sequence)
+            writer.writerow((*row, sample.previous) if with_previous else row)
+    return len(samples)
 
 
 def _relative(frame: Path, folder: Path) -> str:
@@ -85,7 +93,8 @@ def dataset_sha256(samples: Sequence[Sample]) -> str:
     """Hash of every (label, sequence, frame bytes), so a model names exactly the data it learned from."""
     digest = hashlib.sha256()
     for sample in sorted(samples, key=lambda s: (s.sequence, str(s.frame))):
-        digest.update(f"{sample.label},{sample.sequence},{sample.frame.name}\n".encode())
+        previous = f",{sample.previous}" if sample.previous >= 0 else ""  # so older datasets keep their hash
+        digest.update(f"{sample.label},{sample.sequence},{sample.frame.name}{previous}\n".encode())
         digest.update(hashlib.sha256(sample.frame.read_bytes()).digest())
     return digest.hexdigest()
 
@@ -234,7 +243,7 @@ def synthesize_rotations(
         for offset in _weighted_sample(rng, valid, per_frame):
             path = out / "frames" / f"{index:06d}_{offset:+d}.png"
             cv2.imwrite(str(path), rotate_about_centre(image, heading_rotation_deg(offset, step)))
-            result.append(Sample(path, sample.label + offset, sample.sequence))
+            result.append(replace(sample, frame=path, label=sample.label + offset))
     return result
 
 

@@ -7,7 +7,10 @@ parameter, as in the authors' Torch7 code).
 
 scooter (002_e03da93321323334.txt): the paper's figure of its net is not in its text, so this is a
 small depth ConvNet of our own: three conv-pool-ReLU blocks on 1x48x64 depth, then FC 128 -> 11.
-Both output logits; the authors' LogSoftMax lives in the loss (cross-entropy) instead.
+maze (001_7790bb135aec030c.txt): the paper's best networks are large pretrained ResNeXts; this is a
+small ConvNet of our own on 3x48x64 colour, in two forms the paper compares: image only, and
+Image+Command, where the previous command joins the flattened convolutional features.
+All output logits; the authors' LogSoftMax lives in the loss (cross-entropy) instead.
 """
 
 from dataclasses import dataclass
@@ -108,10 +111,51 @@ class ScooterNet(nn.Module):
         return self.classifier(self.features(x))
 
 
-ARCHITECTURES = (*SPHERICAL_VARIANTS, "scooter")
+@dataclass(frozen=True)
+class MazeConfig:
+    command_input: bool = True  # Image+Command: the previous command, one-hot, joins the image features
+    classes: int = 3  # left, forward, right: indices 0 right, 1 forward, 2 left (REP 103 order)
+    channels: tuple[int, int, int] = (16, 32, 64)
+    hidden: int = 128
+    dropout: float = 0.3  # tens of thousands of frames from 60 mazes: some regularisation
+    input_height: int = 48
+    input_width: int = 64  # arrows at the end of a corridor are a few pixels across at 64
 
 
-def config_for(arch: str, classes: int | None = None) -> SphericalConfig | ScooterConfig:
+class MazeNet(nn.Module):
+    def __init__(self, config: MazeConfig) -> None:
+        super().__init__()
+        self.config = config
+        layers: list[nn.Module] = []
+        channels_in = 3
+        for channels_out in config.channels:
+            layers += [nn.Conv2d(channels_in, channels_out, 3, padding=1), nn.MaxPool2d(2), nn.ReLU()]
+            channels_in = channels_out
+        self.features = nn.Sequential(*layers, nn.Flatten())
+        shrink = 2 ** len(config.channels)
+        flat = channels_in * (config.input_height // shrink) * (config.input_width // shrink)
+        extra = config.classes if config.command_input else 0
+        self.classifier = nn.Sequential(
+            nn.Linear(flat + extra, config.hidden),
+            nn.ReLU(),
+            nn.Dropout(config.dropout),
+            nn.Linear(config.hidden, config.classes),
+        )
+
+    def forward(self, x: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
+        features = self.features(x)
+        if self.config.command_input:
+            if previous is None:
+                raise ValueError("an Image+Command maze network needs the previous command")
+            features = torch.cat([features, previous], dim=1)
+        return self.classifier(features)
+
+
+ARCHITECTURES = (*SPHERICAL_VARIANTS, "scooter", "maze", "maze_command")
+Config = SphericalConfig | ScooterConfig | MazeConfig
+
+
+def config_for(arch: str, classes: int | None = None) -> Config:
     """The default config of an architecture, with its class count checked."""
     if arch in SPHERICAL_VARIANTS:
         classes = 7 if classes is None else classes
@@ -123,14 +167,25 @@ def config_for(arch: str, classes: int | None = None) -> SphericalConfig | Scoot
         if classes < 2:
             raise ValueError(f"--classes must be at least 2, got {classes}")
         return ScooterConfig(classes=classes)
+    if arch in ("maze", "maze_command"):
+        classes = 3 if classes is None else classes
+        if classes < 2:
+            raise ValueError(f"--classes must be at least 2, got {classes}")
+        return MazeConfig(command_input=arch == "maze_command", classes=classes)
     raise ValueError(f"unknown architecture {arch!r}; choose one of {', '.join(ARCHITECTURES)}")
 
 
-def build_model(config: SphericalConfig | ScooterConfig) -> nn.Module:
-    return SphericalNet(config) if isinstance(config, SphericalConfig) else ScooterNet(config)
+def build_model(config: Config) -> nn.Module:
+    if isinstance(config, SphericalConfig):
+        return SphericalNet(config)
+    return MazeNet(config) if isinstance(config, MazeConfig) else ScooterNet(config)
 
 
-def input_shape(config: SphericalConfig | ScooterConfig) -> tuple[int, int, int]:
+def input_shape(config: Config) -> tuple[int, int, int]:
     if isinstance(config, SphericalConfig):
         return (3, config.input_size, config.input_size)
-    return (1, config.input_height, config.input_width)
+    return (3 if isinstance(config, MazeConfig) else 1, config.input_height, config.input_width)
+
+
+def takes_previous_command(config: Config) -> bool:
+    return isinstance(config, MazeConfig) and config.command_input

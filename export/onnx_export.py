@@ -38,19 +38,33 @@ class ParityResult:
         return self.max_abs_diff <= PARITY_TOLERANCE and self.argmax_agreement == 1.0
 
 
+def example_inputs(
+    contract: ModelContract, input_shape: tuple[int, ...], batch: int, generator: torch.Generator | None = None
+) -> dict[str, torch.Tensor]:
+    """Random inputs in the model's argument order: the frame, then the contract's extra inputs.
+    A previous command is one-hot, or none (zeros), as the runtime feeds it."""
+    inputs = {INPUT_NAME: torch.randn(batch, *input_shape, generator=generator)}
+    for extra in contract.extra_inputs:
+        classes = contract.classes
+        index = torch.randint(-1, classes, (batch,), generator=generator)
+        inputs[extra.name] = nn.functional.one_hot(index.clamp(min=0), classes).float() * (index >= 0)[:, None]
+    return inputs
+
+
 def to_onnx(model: nn.Module, input_shape: tuple[int, ...], contract: ModelContract) -> onnx.ModelProto:
     """Trace with the torch.export-based exporter; the batch axis stays dynamic, the contract is attached."""
     model.eval()
     # A batch of 2 keeps the exporter from specialising the batch axis to 1.
-    example = torch.randn(2, *input_shape)
+    example = example_inputs(contract, input_shape, 2)
+    batch = torch.export.Dim("batch")
     with quiet_tools():
         program = torch.onnx.export(
             model,
-            (example,),
+            tuple(example.values()),
             dynamo=True,
-            input_names=[INPUT_NAME],
+            input_names=list(example),
             output_names=[OUTPUT_NAME],
-            dynamic_shapes=({0: torch.export.Dim("batch")},),
+            dynamic_shapes=tuple({0: batch} for _ in example),
             opset_version=OPSET,
             verbose=False,
         )
@@ -85,13 +99,14 @@ def parity_check(
     """ONNX Runtime CPU against PyTorch eval on `samples` random inputs."""
     model.eval()
     session = cpu_session(proto)
+    contract = contract_of(proto, "the exported model")
     generator = torch.Generator().manual_seed(seed)
     worst, agree = 0.0, 0
     for start in range(0, samples, 100):
-        batch = torch.randn(min(100, samples - start), *input_shape, generator=generator)
+        batch = example_inputs(contract, input_shape, min(100, samples - start), generator)
         with torch.no_grad():
-            expected = model(batch).numpy()
-        got = session.run([OUTPUT_NAME], {INPUT_NAME: batch.numpy()})[0]
+            expected = model(*batch.values()).numpy()
+        got = session.run([OUTPUT_NAME], {name: tensor.numpy() for name, tensor in batch.items()})[0]
         worst = max(worst, float(np.max(np.abs(got - expected))))
         agree += int(np.sum(got.argmax(1) == expected.argmax(1)))
     return ParityResult(samples, worst, agree / samples)

@@ -54,7 +54,13 @@ class Policy:
     def class_of(self, pixels: np.ndarray) -> int | None:
         """None when the output is not finite, as the loop would refuse it."""
         decision = decide(self.runner.run(self.preprocess(pixels)))
+        if not decision.finite:
+            self.runner.reset_state()
         return decision.class_index if decision.finite else None
+
+    def commanded(self, class_index: int) -> None:
+        """The filtered class this tick commanded, which a previous_command input sees next."""
+        self.runner.feed_back(class_index)
 
 
 @dataclass(frozen=True)
@@ -89,7 +95,7 @@ def record_course(
 ) -> CourseRecording:
     """Drive one course, writing every `every`-th frame under out/frames as PNG, in the camera's units.
     With a policy, it drives and the expert labels (no perturbations then)."""
-    scene = build_scene(profile.world.kind, seed, style, length_m, profile.camera.width)
+    scene = build_scene(profile.world.kind, seed, style, length_m, (profile.camera.width, profile.camera.height))
     body = Body(plant_for(profile.plant), *scene.start)
     expert = Expert(profile, scene.track)
     referee = referee_for(profile, scene)
@@ -103,6 +109,7 @@ def record_course(
     frames.mkdir(parents=True, exist_ok=True)
     perturb_until, offset = -1.0, 0
     tick = 0
+    previous = -1  # the filtered class commanded on the tick before
     while referee.result is Result.RUNNING:
         t = tick * period
         label = expert.class_at(body.x, body.y, body.yaw_rad)
@@ -112,7 +119,7 @@ def record_course(
         if tick % every == 0:
             path = frames / f"{sequence}_{tick:06d}.png"
             cv2.imwrite(str(path), pixels)
-            samples.append(Sample(path, label, sequence))
+            samples.append(Sample(path, label, sequence, previous))
         place = scene.track.locate(body.x, body.y)
         near_edge = abs(place.lateral_m) > wander.edge_fraction * scene.half_width_m
         if policy is not None:
@@ -128,7 +135,10 @@ def record_course(
                 perturb_until = -1.0
             executed = label if t >= perturb_until else min(classes - 1, max(0, label + offset))
         recent.append(executed)
-        command = profile.steering.classes_deg[int(np.median(recent))]
+        previous = int(np.median(recent))
+        if policy is not None:
+            policy.commanded(previous)
+        command = profile.steering.classes_deg[previous]
         for _ in range(SUBSTEPS):
             body.step(command, profile.actuation.speed_mps, period / SUBSTEPS)
         tick += 1
@@ -167,11 +177,11 @@ def make_sim_dataset(
     driver: Path | None = None,
 ) -> tuple[list[Sample], int]:
     """Record the courses under out/recorded, then the paper's own step: rotation synthesis
-    (spherical) or class balancing (scooter). Writes out/labels.csv and out/dataset.json; returns
+    (spherical), class balancing (scooter), or none (maze). Writes out/labels.csv and out/dataset.json; returns
     the final samples and how many frames were recorded."""
-    corridor = profile.world.kind == "corridor"
+    kind = profile.world.kind
     every = every or max(1, round(profile.rate_hz / 10))
-    wander = Wander(max_offset=max_offset or (4 if corridor else 2))
+    wander = Wander(max_offset=max_offset or {"corridor": 4, "trail": 2, "maze": 1}[kind])
     policy = None if driver is None else Policy(driver, profile)
     raw = out / "recorded"
     samples: list[Sample] = []
@@ -182,12 +192,14 @@ def make_sim_dataset(
         bar.set_postfix(frames=len(samples), last=f"{recording.result.value} {recording.completion:.2f}")
     bar.close()
     write_dataset(raw, samples)
-    if corridor:
+    if kind == "corridor":
         table = steering_table(config_for("scooter", len(profile.steering.classes_deg)))
         final = balance_small_angles(samples, table, 1.0, seed)
-    else:
+    elif kind == "trail":
         k = (len(profile.steering.classes_deg) - 1) // 2
         final = synthesize_rotations(samples, out, k, per_frame, 1.0, seed)
+    else:  # a maze view does not rotate into another, and 001 balanced nothing
+        final = samples
     write_dataset(out, final)
     label = "expert with perturbations" if driver is None else f"{driver.name}, labelled by the expert"
     write_provenance(out, profile, style, seeds, every, wander, label)

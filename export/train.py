@@ -25,13 +25,13 @@ from export.data import (
     load_image,
     split_by_sequence,
 )
-from export.models import SphericalConfig, build_model, config_for, input_shape
+from export.models import SphericalConfig, build_model, config_for, input_shape, takes_previous_command
 from export.onnx_export import ParityResult, export_checked
 from runtime.contract import DepthPreprocess, ImagePreprocess, preprocess_from_dict
 from runtime.preprocess import preprocessor_for
 
 # Learning rates the paper gives (Model 1, Model 2); the others reuse Model 1's.
-DEFAULT_LR = {"giusti": 1e-4, "model1": 1e-4, "model2": 1e-5, "scooter": 1e-4}
+DEFAULT_LR = {"giusti": 1e-4, "model1": 1e-4, "model2": 1e-5, "scooter": 1e-4, "maze": 1e-3, "maze_command": 1e-3}
 
 
 @dataclass
@@ -86,10 +86,20 @@ def _seed_everything(seed: int) -> torch.Generator:
     return torch.Generator().manual_seed(seed)
 
 
-def _evaluate(model: nn.Module, x: torch.Tensor, y: torch.Tensor, classes: int) -> tuple[float, float, np.ndarray]:
+def previous_one_hot(samples: list[Sample], classes: int) -> torch.Tensor:
+    """The previous command of each sample as the runtime feeds it: one-hot, all zeros for none."""
+    index = torch.tensor([s.previous for s in samples])
+    if not all(-1 <= s.previous < classes for s in samples):
+        raise ValueError(f"previous commands must be in -1..{classes - 1}, got {sorted(set(index.tolist()))}")
+    return nn.functional.one_hot(index.clamp(min=0), classes).float() * (index >= 0)[:, None]
+
+
+def _evaluate(
+    model: nn.Module, x: torch.Tensor, extra: list[torch.Tensor], y: torch.Tensor, classes: int
+) -> tuple[float, float, np.ndarray]:
     model.eval()
     with torch.no_grad():
-        logits = torch.cat([model(x[i : i + 256]) for i in range(0, len(x), 256)])
+        logits = torch.cat([model(x[i : i + 256], *(e[i : i + 256] for e in extra)) for i in range(0, len(x), 256)])
     loss = nn.functional.cross_entropy(logits, y).item()
     predicted = logits.argmax(1)
     confusion = np.zeros((classes, classes), dtype=np.int64)
@@ -132,6 +142,12 @@ def train(
     y_train = torch.tensor([s.label for s in train_set])
     x_val = torch.from_numpy(preprocess_all(val_set, preprocess))
     y_val = torch.tensor([s.label for s in val_set])
+    # The extra inputs beside the frame, in the network's argument order.
+    commanded = takes_previous_command(config)
+    extra_train = [previous_one_hot(train_set, classes)] if commanded else []
+    extra_val = [previous_one_hot(val_set, classes)] if commanded else []
+    if commanded and options.augmentation != NO_AUGMENTATION:
+        raise ValueError(f"{options.arch} takes the previous command, which augmentation would not follow")
 
     augment = BatchAugmenter(options.augmentation, preprocess, classes)
     model = build_model(config)
@@ -170,7 +186,7 @@ def train(
             if len(index) < 2 and isinstance(config, SphericalConfig) and config.variant == "model2":
                 continue  # BatchNorm cannot train on a batch of one
             x, y = augment(x_train[index], y_train[index], generator)
-            logits = model(x)
+            logits = model(x, *(e[index] for e in extra_train))
             loss = loss_fn(logits, y)
             optimizer.zero_grad()
             loss.backward()
@@ -178,7 +194,7 @@ def train(
             total_loss += loss.item() * len(index)
             correct += int((logits.argmax(1) == y).sum())
             bar.set_postfix(loss=f"{loss.item():.3f}")
-        val_loss, val_acc, _ = _evaluate(model, x_val, y_val, classes)
+        val_loss, val_acc, _ = _evaluate(model, x_val, extra_val, y_val, classes)
         scheduler.step(val_loss)
         record = EpochResult(
             epoch,
@@ -219,8 +235,8 @@ def train(
 
     if best["weights"] is not None:
         model.load_state_dict(best["weights"])
-    _, train_acc, _ = _evaluate(model, x_train, y_train, classes)
-    val_loss, val_acc, confusion = _evaluate(model, x_val, y_val, classes)
+    _, train_acc, _ = _evaluate(model, x_train, extra_train, y_train, classes)
+    val_loss, val_acc, confusion = _evaluate(model, x_val, extra_val, y_val, classes)
     result.confusion = confusion.tolist()
     checkpoint = torch.load(result.checkpoint_path, weights_only=False)
     checkpoint["final_metrics"] = {

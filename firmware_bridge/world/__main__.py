@@ -39,7 +39,8 @@ def main() -> int:
     try:
         profile = load_profile(args.profile, args.config, args.set)
         style = load_style(args.style)
-        scene = build_scene(profile.world.kind, args.seed, style, args.length, profile.camera.width)
+        camera_px = (profile.camera.width, profile.camera.height)
+        scene = build_scene(profile.world.kind, args.seed, style, args.length, camera_px)
         faults = parse_fault_spec(args.fault)
     except ValueError as exc:
         print(f"navrun world: {exc}", file=sys.stderr)

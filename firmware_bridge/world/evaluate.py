@@ -81,7 +81,7 @@ def _drive(args: argparse.Namespace, seed: int, out: Path) -> dict[str, Any]:
 
 def _draw(profile: Profile, style: Style, length_m: float | None, row: dict[str, Any], out: Path) -> None:
     sim = row["report"]["sim"]
-    scene = build_scene(profile.world.kind, row["seed"], style, length_m, profile.camera.width)
+    scene = build_scene(profile.world.kind, row["seed"], style, length_m, (profile.camera.width, profile.camera.height))
     title = f"{profile.name} seed {row['seed']} {sim['style']}: {sim['result']}, completion {sim['completion']:.2f}"
     draw_course_map(scene, sim["path"], profile.steering.classes_deg, sim["failure_at"], title,
                     out / f"seed{row['seed']}.png")  # fmt: skip

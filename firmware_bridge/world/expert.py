@@ -16,7 +16,7 @@ from firmware_bridge.world.course import Track, wrap_rad
 from profiles import Profile
 from profiles.schema import StepperHandlebarPlant
 
-LOOKAHEAD_M = {"trail": 1.5, "corridor": 2.5}
+LOOKAHEAD_M = {"trail": 1.5, "corridor": 2.5, "maze": 1.0}
 
 
 class Expert:

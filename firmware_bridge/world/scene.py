@@ -10,11 +10,14 @@ from firmware_bridge.world.corridor import generate as generate_corridor
 from firmware_bridge.world.course import Referee, Track
 from firmware_bridge.world.depth_camera import DepthRenderer
 from firmware_bridge.world.fisheye_camera import FisheyeModel, FisheyeRenderer
+from firmware_bridge.world.maze import generate as generate_maze
+from firmware_bridge.world.maze_camera import MazeCameraModel, MazeRenderer
 from firmware_bridge.world.style import Style
 from firmware_bridge.world.trail import generate as generate_trail
 from profiles import Profile
 
 START_M = 1.0  # the robot starts this far along the centreline, clear of the wall behind the start
+MAZE_SIDE = 6  # cells a side: routes of about 20 cells, 40 m, with a turn every two or three
 
 
 @dataclass
@@ -25,7 +28,7 @@ class Scene:
     half_width_m: float
     start: tuple[float, float, float]  # x, y, yaw
     render: Callable[[float, float, float], np.ndarray]
-    obstacles: np.ndarray  # trail: (k, 3) cylinders x, y, radius; corridor: (m, 2, 2) wall segments
+    obstacles: np.ndarray  # trail: (k, 3) cylinders x, y, radius; corridor and maze: (m, 2, 2) wall segments
     outline: list[np.ndarray]  # polylines to draw on a map: the trail's edges or the walls
 
     def collides(self, x: float, y: float, radius_m: float) -> bool:
@@ -44,14 +47,18 @@ def referee_for(profile: Profile, scene: Scene) -> Referee:
 
 
 def build_scene(
-    kind: str, seed: int, style: Style, length_m: float | None = None, fisheye_px: int = FisheyeModel.size
+    kind: str,
+    seed: int,
+    style: Style,
+    length_m: float | None = None,
+    camera_px: tuple[int, int] = (FisheyeModel.size, FisheyeModel.size),
 ) -> Scene:
-    """kind is the profile's world kind: "trail" (spherical) or "corridor" (scooter); fisheye_px
-    is the trail camera's square size, the profile's camera.width."""
+    """kind is the profile's world kind: "trail" (spherical), "corridor" (scooter) or "maze";
+    camera_px is the profile's camera width and height, which the fisheye and the maze camera take."""
     if kind == "trail":
         trail = generate_trail(seed, length_m or 80.0)
         look = style.fisheye_look(seed)
-        renderer = FisheyeRenderer(trail, FisheyeModel(size=fisheye_px), look=look, seed=seed)
+        renderer = FisheyeRenderer(trail, FisheyeModel(size=camera_px[0]), look=look, seed=seed)
         track = Track(trail.centreline)
         x, y = track.point_at(START_M)
         half = trail.width_m / 2
@@ -66,7 +73,21 @@ def build_scene(
         return Scene(kind, seed, track, corridor.width_m / 2,
                      (x, y, corridor.start_heading_rad), renderer_d.render, corridor.walls,
                      list(corridor.walls))  # fmt: skip
-    raise ValueError(f"unknown world kind {kind!r}; the profile's world.kind is 'trail' or 'corridor'")
+    if kind == "maze":
+        side = MAZE_SIDE if length_m is None else _maze_side(length_m)
+        maze = generate_maze(seed, side, side)
+        camera = MazeCameraModel(width=camera_px[0], height=camera_px[1])
+        renderer_m = MazeRenderer(maze, camera, style.maze_look(seed))
+        track = Track(maze.centreline)
+        x, y = track.point_at(0.0)
+        return Scene(kind, seed, track, maze.cell_m / 2, (x, y, maze.start_heading_rad), renderer_m.render,
+                     maze.walls, list(maze.walls))  # fmt: skip
+    raise ValueError(f"unknown world kind {kind!r}; the profile's world.kind is 'trail', 'corridor' or 'maze'")
+
+
+def _maze_side(length_m: float) -> int:
+    """Cells a side for a route of about length_m: a route crosses about half a square maze's cells."""
+    return max(3, min(12, round(math.sqrt(length_m))))
 
 
 def _corners_for(length_m: float) -> int:

@@ -7,7 +7,7 @@ The depth camera sees no colour: its styles differ in the room and the sensor in
 """
 
 import random
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +16,7 @@ import numpy as np
 
 from firmware_bridge.world.depth_camera import DepthCameraModel
 from firmware_bridge.world.fisheye_camera import TEXTURE_PX, Look
+from firmware_bridge.world.maze_camera import MazeLook
 from profiles import toml
 
 BGR = tuple[int, int, int]
@@ -29,6 +30,7 @@ class Style:
     colour_jitter: int  # each colour channel moves by up to this much per course
     depth: DepthCameraModel
     ceiling_m: tuple[float, float]  # the corridor's ceiling height is drawn from this range
+    maze: MazeLook = field(default_factory=MazeLook)
 
     def _rng(self, seed: int) -> random.Random:
         return random.Random(f"{self.name}:{seed}")
@@ -49,6 +51,23 @@ class Style:
             sky_zenith=jitter(look.sky_zenith),
             sky_horizon=jitter(look.sky_horizon),
             objects=tuple(jitter(c) for c in look.objects),
+            illumination=rng.uniform(*self.illumination),
+        )
+
+    def maze_look(self, seed: int) -> MazeLook:
+        rng = self._rng(seed)
+        j = self.colour_jitter
+
+        def jitter(colour: BGR) -> BGR:
+            return tuple(max(0, min(255, c + rng.randint(-j, j))) for c in colour)  # type: ignore[return-value]
+
+        look = self.maze
+        return replace(
+            look,
+            wall=jitter(look.wall),
+            joint=jitter(look.joint),
+            floor=jitter(look.floor),
+            ceiling=jitter(look.ceiling),
             illumination=rng.uniform(*self.illumination),
         )
 
@@ -82,13 +101,24 @@ STYLES = {
         colour_jitter=0,
         depth=DepthCameraModel(noise_per_m=0.004, dropout=0.03),
         ceiling_m=(3.5, 3.5),
+        # In the maze: green wooden planks on a grey floor, red arrows, as 001's texture test changes
+        # the walls and keeps the arrows.
+        maze=MazeLook(
+            wall=(70, 120, 90),
+            joint=(30, 60, 40),
+            pattern="planks",
+            floor=(90, 90, 90),
+            ceiling=(150, 170, 190),
+            arrow=(40, 40, 200),
+        ),
     ),
 }
 
 
 COLOUR_KEYS = ("grass", "paved", "unpaved", "sky_zenith", "sky_horizon", "pole", "tree", "building")
-TEXTURE_KEYS = ("ground", "trail", "sky")
-SECTIONS = {"textures": TEXTURE_KEYS, "colours": COLOUR_KEYS, "lighting": ("min", "max"),
+MAZE_COLOUR_KEYS = ("wall", "joint", "floor", "ceiling", "arrow")
+TEXTURE_KEYS = ("ground", "trail", "sky", "walls")
+SECTIONS = {"textures": TEXTURE_KEYS, "colours": COLOUR_KEYS + MAZE_COLOUR_KEYS, "lighting": ("min", "max"),
             "depth": ("noise_per_m", "dropout", "ceiling_m")}  # fmt: skip
 
 
@@ -130,7 +160,7 @@ def _style_from(data: dict[str, Any], path: Path) -> Style:
     }
     look = replace(
         base.look,
-        **{k: v for k, v in colours.items() if k not in ("pole", "tree", "building")},
+        **{k: v for k, v in colours.items() if k in COLOUR_KEYS and k not in ("pole", "tree", "building")},
         objects=objects,
         ground_texture=textures.get("ground"),
         trail_texture=textures.get("trail"),
@@ -151,7 +181,10 @@ def _style_from(data: dict[str, Any], path: Path) -> Style:
         noise_per_m=_number(depth.get("noise_per_m", base.depth.noise_per_m), f"{path}: depth.noise_per_m", 0.0, 0.1),
         dropout=_number(depth.get("dropout", base.depth.dropout), f"{path}: depth.dropout", 0.0, 0.9),
     )
-    return Style(str(path), look, (low, high), 0, model, (min(ceiling_range), max(ceiling_range)))
+    maze = replace(
+        base.maze, **{k: v for k, v in colours.items() if k in MAZE_COLOUR_KEYS}, wall_texture=textures.get("walls")
+    )
+    return Style(str(path), look, (low, high), 0, model, (min(ceiling_range), max(ceiling_range)), maze)
 
 
 def _colour(value: Any, where: str) -> BGR:

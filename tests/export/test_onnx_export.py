@@ -1,11 +1,18 @@
-import numpy as np
 import onnx
 import pytest
 import torch
 
 from export.contracts import default_preprocess, make_contract, steering_table
 from export.models import ARCHITECTURES, build_model, config_for, input_shape
-from export.onnx_export import ExportError, contract_of, cpu_session, export_checked, parity_check, to_onnx
+from export.onnx_export import (
+    ExportError,
+    contract_of,
+    cpu_session,
+    example_inputs,
+    export_checked,
+    parity_check,
+    to_onnx,
+)
 
 
 def _contract(arch):
@@ -24,10 +31,9 @@ def test_parity_on_1000_random_inputs_for_every_architecture(arch, tmp_path):
     assert contract_of(onnx.load(out), str(out)) == contract_of(proto, "proto")
     # The batch axis stays dynamic: the runtime feeds 1, the parity check 100.
     session = cpu_session(onnx.load(out))
-    assert session.run(None, {"input": np.zeros((1, *input_shape(config)), np.float32)})[0].shape == (
-        1,
-        config.classes,
-    )
+    feed = {name: tensor.numpy() for name, tensor in example_inputs(contract, input_shape(config), 1).items()}
+    assert list(feed) == [i.name for i in session.get_inputs()]  # the frame, then the contract's extra inputs
+    assert session.run(None, feed)[0].shape == (1, config.classes)
 
 
 def test_a_model_that_disagrees_is_not_written(tmp_path, monkeypatch):

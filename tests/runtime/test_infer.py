@@ -222,19 +222,21 @@ def test_the_profiles_goal_image_is_preprocessed_as_a_frame_is(tmp_path):
     import cv2
 
     from runtime.goal import set_goal_from_profile
+    from runtime.pipeline import Pipeline
     from runtime.preprocess import preprocessor_for
 
     runner = _model_with_extra_inputs(tmp_path)
+    pipeline = Pipeline([("model", runner)])
     profile = replace(load_profile("spherical"), source=str(tmp_path / "p.toml"))
     preprocess = preprocessor_for(runner.contract.preprocess)
     with pytest.raises(ModelError, match=r"set model\.goal_image"):
-        set_goal_from_profile(runner, profile, preprocess)
+        set_goal_from_profile(pipeline, profile, preprocess)
     profile = replace(profile, model=replace(profile.model, goal_image="goal.png"))
     with pytest.raises(ModelError, match=r"goal.png does not exist"):
-        set_goal_from_profile(runner, profile, preprocess)
+        set_goal_from_profile(pipeline, profile, preprocess)
     view = np.random.default_rng(0).integers(0, 256, (202, 202, 3), np.uint8)
     cv2.imwrite(str(tmp_path / "goal.png"), view)
-    assert set_goal_from_profile(runner, profile, preprocess) == tmp_path / "goal.png"
+    assert set_goal_from_profile(pipeline, profile, preprocess) == tmp_path / "goal.png"
     frame = np.zeros((1, 3, 101, 101), np.float32)
     expected = float(preprocess(view).mean())
     preprocess(np.zeros_like(view))  # the buffer is reused: the runner must hold its own copy

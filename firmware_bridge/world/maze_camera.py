@@ -1,0 +1,132 @@
+"""A first-person pinhole camera in a maze, ray cast one image column at a time, as the simulator
+of 001_7790bb135aec030c.txt does: each column's ray finds its nearest wall, which spans the rows
+its distance gives; the rows above are ceiling and below are floor.
+
+Walls are textured along their length, and an arrow wall shows its arrow; the light falls off with
+distance, so that depth reads in the image. Everything that does not depend on the pose (rays,
+textures, the floor and ceiling shading) is computed once.
+"""
+
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from firmware_bridge.world.maze import Maze
+
+BGR = tuple[int, int, int]
+TEXTURE_PX = 64
+
+
+@dataclass(frozen=True)
+class MazeCameraModel:
+    width: int = 128
+    height: int = 96
+    hfov_deg: float = 70.0
+    mount_height_m: float = 0.4
+    wall_height_m: float = 1.5
+    falloff_m: float = 8.0  # the light halves over this distance
+
+
+@dataclass(frozen=True)
+class MazeLook:
+    wall: BGR = (150, 160, 170)
+    joint: BGR = (95, 100, 110)  # between the bricks or planks of the drawn wall texture
+    pattern: Literal["bricks", "planks"] = "bricks"
+    floor: BGR = (60, 90, 110)
+    ceiling: BGR = (200, 200, 195)
+    arrow: BGR = (200, 90, 30)
+    illumination: float = 1.0
+    wall_texture: np.ndarray | None = None  # a style file's image, TEXTURE_PX square, instead of the pattern
+
+
+def wall_textures(look: MazeLook) -> np.ndarray:
+    """(3, T, T, 3) BGR: a plain wall, an arrow to the left, an arrow to the right."""
+    if look.wall_texture is not None:
+        plain = cv2.resize(look.wall_texture, (TEXTURE_PX, TEXTURE_PX), interpolation=cv2.INTER_AREA)
+    else:
+        plain = _bricks(look) if look.pattern == "bricks" else _planks(look)
+    left = plain.copy()
+    t = TEXTURE_PX
+    cv2.arrowedLine(left, (int(t * 0.8), t // 2), (int(t * 0.2), t // 2), look.arrow, thickness=t // 8, tipLength=0.45)
+    return np.stack([plain, left, left[:, ::-1]])
+
+
+def _bricks(look: MazeLook) -> np.ndarray:
+    t = TEXTURE_PX
+    texture = np.full((t, t, 3), look.wall, np.uint8)
+    course = t // 8
+    for row in range(0, t, course):
+        texture[row] = look.joint
+        offset = 0 if (row // course) % 2 == 0 else t // 4
+        texture[row : row + course, offset :: t // 2] = look.joint
+    return texture
+
+
+def _planks(look: MazeLook) -> np.ndarray:
+    t = TEXTURE_PX
+    texture = np.full((t, t, 3), look.wall, np.uint8)
+    texture[:, :: t // 6] = look.joint
+    grain = (np.sin(np.arange(t) * 0.9) * 12).astype(np.int16)[:, None, None]
+    return (texture.astype(np.int16) + grain).clip(0, 255).astype(np.uint8)
+
+
+class MazeRenderer:
+    def __init__(self, maze: Maze, model: MazeCameraModel = MazeCameraModel(), look: MazeLook = MazeLook()) -> None:
+        self.model = model
+        m = model
+        self._walls = np.asarray(maze.walls, np.float64)
+        self._texture_of_wall = np.where(maze.arrows > 0, 1, np.where(maze.arrows < 0, 2, 0)).astype(np.intp)
+        self._textures = wall_textures(look)
+        self._focal = (m.width / 2) / np.tan(np.radians(m.hfov_deg) / 2)
+        x_c = (np.arange(m.width) + 0.5 - m.width / 2) / self._focal  # right of centre is positive
+        self._column_angle = -np.arctan(x_c)  # REP 103: a ray right of centre points clockwise
+        self._column_z_per_m = 1.0 / np.sqrt(1.0 + x_c**2)
+        self._rows = np.arange(m.height, dtype=np.float64)[:, None] + 0.5
+        self._horizon = m.height / 2
+        # Floor and ceiling: row y sees the floor at distance h * f / (y - horizon).
+        below = np.maximum(self._rows - self._horizon, 1e-6)
+        above = np.maximum(self._horizon - self._rows, 1e-6)
+        floor_m = m.mount_height_m * self._focal / below
+        ceiling_m = (m.wall_height_m - m.mount_height_m) * self._focal / above
+        floor = np.asarray(look.floor, np.float64) * self._light(floor_m)[..., None]
+        ceiling = np.asarray(look.ceiling, np.float64) * self._light(ceiling_m)[..., None]
+        background = np.where((self._rows > self._horizon)[..., None], floor, ceiling) * look.illumination
+        self._background = np.broadcast_to(background, (m.height, m.width, 3)).astype(np.float32)
+        self._illumination = look.illumination
+
+    def _light(self, distance_m: np.ndarray) -> np.ndarray:
+        return 0.5 ** (distance_m / self.model.falloff_m)
+
+    def wall_hits(self, x: float, y: float, yaw: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per column: distance along the ray to the nearest wall, which wall, and where along it (0..1)."""
+        angles = yaw + self._column_angle
+        d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]  # (W, 1, 2)
+        p, q = self._walls[None, :, 0, :], self._walls[None, :, 1, :]  # (1, S, 2)
+        e = q - p
+        w = p - np.array([x, y])
+        denom = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (w[..., 0] * e[..., 1] - w[..., 1] * e[..., 0]) / denom
+            s = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / denom
+        # A face is seen from its front only, where it runs left to right: the ray crosses it rightwards.
+        t = np.where((t > 1e-6) & (s >= 0) & (s <= 1) & (denom < 0), t, np.inf)
+        nearest = t.argmin(axis=1)
+        columns = np.arange(len(nearest))
+        return t[columns, nearest], nearest, s[columns, nearest]
+
+    def render(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """BGR uint8, height x width."""
+        m = self.model
+        distance, wall, along = self.wall_hits(x, y, yaw)
+        z = np.where(np.isfinite(distance), distance * self._column_z_per_m, 1e6)
+        top = self._horizon - (m.wall_height_m - m.mount_height_m) * self._focal / z
+        bottom = self._horizon + m.mount_height_m * self._focal / z
+        on_wall = (self._rows >= top) & (self._rows < bottom)  # (H, W)
+        v = ((self._rows - top) / (bottom - top) * TEXTURE_PX).astype(np.intp).clip(0, TEXTURE_PX - 1)
+        u = (along * TEXTURE_PX).astype(np.intp).clip(0, TEXTURE_PX - 1)
+        texels = self._textures[self._texture_of_wall[wall][None, :], v, u[None, :]]  # (H, W, 3)
+        shade = (self._light(distance) * self._illumination).astype(np.float32)
+        image = np.where(on_wall[..., None], texels * shade[None, :, None], self._background)
+        return image.clip(0, 255).astype(np.uint8)
