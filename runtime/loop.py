@@ -98,6 +98,9 @@ class ControlLoop:
         self.last_tick = dict.fromkeys(self.series, -1)  # this tick's samples in ns; -1: not taken this tick
         self._budget_ns = {stage: round(getattr(budget, f"{stage}_ms") * MS) for stage in STAGES}
         shares = model_budget_ms or {}
+        unbudgeted = [name for name in runner.stage_names if name not in shares]
+        if unbudgeted:
+            raise ValueError(f"the pipeline's models {unbudgeted} have no budget_ms")
         self._budget_ns.update({f"infer.{n}": round(shares[n] * MS) for n in runner.stage_names})
         self._total_ns = round(budget.total_ms * MS)
         self._max_age_ns = round(deadline.max_frame_age_ms * MS)

@@ -68,14 +68,6 @@ class Pipeline:
                 tensor = runner.run(tensor).copy()
                 runner.reset_state()
 
-    @property
-    def trained(self) -> bool:
-        return all(runner.contract.provenance.trained for _, runner in self.models)
-
-    @property
-    def paths(self) -> list[Path]:
-        return [runner.path for _, runner in self.models]
-
 
 def load_pipeline(profile: Profile, override: str | None = None) -> Pipeline:
     """The profile's model, or its model.stages, each checked against its contract and its place."""

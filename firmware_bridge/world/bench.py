@@ -12,6 +12,8 @@ import numpy as np
 from firmware_bridge.world.corridor import generate as generate_corridor
 from firmware_bridge.world.depth_camera import DepthCameraModel, DepthRenderer
 from firmware_bridge.world.fisheye_camera import FisheyeModel, FisheyeRenderer
+from firmware_bridge.world.maze import generate as generate_maze
+from firmware_bridge.world.maze_camera import MazeCameraModel, MazeRenderer
 from firmware_bridge.world.trail import generate as generate_trail
 from profiles import load_profile
 
@@ -21,7 +23,7 @@ BUDGET_MS = 5.0  # per frame on one core, so a world can render at the camera's 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=500, help="frames to render (default 500)")
-    parser.add_argument("--seed", type=int, default=0, help="course seed of both worlds")
+    parser.add_argument("--seed", type=int, default=0, help="course seed of the worlds")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -31,9 +33,13 @@ def run(args: argparse.Namespace) -> int:
     depth = DepthRenderer(corridor.walls, DepthCameraModel(), seed=args.seed)
     trail = generate_trail(args.seed)
     fisheye = FisheyeRenderer(trail, FisheyeModel(size=load_profile("spherical").camera.width), seed=args.seed)
+    maze = generate_maze(args.seed)
+    camera = load_profile("maze").camera
+    first_person = MazeRenderer(maze, MazeCameraModel(width=camera.width, height=camera.height))
     for name, renderer, course in (
         (f"depth {depth.model.width}x{depth.model.height}", depth, corridor),
         (f"fisheye {fisheye.model.size}x{fisheye.model.size}", fisheye, trail),
+        (f"maze {camera.width}x{camera.height}", first_person, maze),
     ):
         ms = _time(renderer.render, course.centreline[0], course.start_heading_rad, args.frames)
         p50, p99 = np.percentile(ms, (50, 99))

@@ -7,7 +7,7 @@ from profiles.loader import PROFILE_DIR
 
 
 def test_bundled_profiles():
-    assert available_profiles() == ["scooter", "spherical"]
+    assert available_profiles() == ["maze", "scooter", "spherical"]
 
 
 def test_seed_defaults():
@@ -89,7 +89,7 @@ def test_bad_toml(tmp_path):
 
 
 def test_unknown_profile_lists_the_available_ones():
-    with pytest.raises(ProfileError, match="unknown profile 'nosuch'; available profiles: scooter, spherical"):
+    with pytest.raises(ProfileError, match="unknown profile 'nosuch'; available profiles: maze, scooter, spherical"):
         load_profile("nosuch")
 
 

@@ -12,7 +12,7 @@ from runtime.infer import ModelRunner, check_contract, decide, model_path
 
 
 def test_the_bundled_models_fit_their_profiles_and_run():
-    for name in ("spherical", "scooter"):
+    for name in ("spherical", "scooter", "maze"):
         profile = load_profile(name)
         runner = ModelRunner(model_path(profile), profile)
         assert runner.providers[-1] == "CPUExecutionProvider"

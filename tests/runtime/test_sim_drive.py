@@ -24,7 +24,7 @@ def drive(tmp_path, *args, timeout=300):
     return result, (json.loads(report.read_text()) if report.exists() else None)
 
 
-@pytest.mark.parametrize("profile", ["spherical", "scooter"])
+@pytest.mark.parametrize("profile", ["spherical", "scooter", "maze"])
 def test_the_bundled_model_finishes_a_short_course_in_lockstep(tmp_path, profile):
     """What CI drives: the default, trained model on a held-out course seed, to the finish."""
     result, report = drive(tmp_path, "--profile", profile, "--lockstep", "--sim-seed", "0", "--sim-length", "20")

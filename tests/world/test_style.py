@@ -77,3 +77,21 @@ def test_an_unknown_style_name_lists_the_choices():
         load_style("sunny")
     with pytest.raises(ValueError, match="does not exist"):
         load_style("nowhere.toml")
+
+
+def test_a_style_file_gives_the_maze_its_walls_and_colours(tmp_path):
+    from firmware_bridge.world.maze import generate as generate_maze
+    from firmware_bridge.world.maze_camera import MazeRenderer
+
+    cv2.imwrite(str(tmp_path / "walls.png"), np.full((40, 40, 3), (0, 200, 0), np.uint8))
+    (tmp_path / "site.toml").write_text(
+        '[textures]\nwalls = "walls.png"\n[colours]\narrow = "#ff0000"\nfloor = "#000000"\n'
+    )
+    look = load_style(str(tmp_path / "site.toml")).maze_look(3)
+    assert look.arrow == (0, 0, 255) and look.floor == (0, 0, 0)
+    maze = generate_maze(3)
+    x, y = (np.array(maze.route_cells[0]) + 0.5) * maze.cell_m
+    image = MazeRenderer(maze, look=look).render(x, y, maze.start_heading_rad)
+    middle = image[48].astype(int)  # the horizon row: walls all across
+    assert (middle[:, 1] > 2 * middle[:, 0]).mean() > 0.5  # the green texture, not the grey bricks
+    assert image[-1].max() == 0  # a black floor
