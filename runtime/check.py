@@ -56,7 +56,8 @@ def _check_model(profile: Profile, options: DriveOptions) -> str:
     goal = set_goal_from_profile(pipeline, profile, preprocess)
     towards = f", goal {goal.name}" if goal else ""
     models = ", then ".join(_describe(runner) for _, runner in pipeline.models)
-    return f"{models}; contracts match{towards}, on {pipeline.last.providers[0]}"
+    matches = "contract matches" if len(pipeline.models) == 1 else "contracts match"
+    return f"{models}; {matches}{towards}, on {pipeline.last.providers[0]}"
 
 
 def _describe(runner: ModelRunner) -> str:
