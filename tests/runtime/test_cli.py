@@ -90,10 +90,14 @@ def test_the_issue_scenario_passes_every_safety_check(tmp_path):
 
 
 def test_a_failed_check_exits_1(tmp_path):
-    # The port vanishes for good, so the link never reconnects: the recovery check fails.
+    # The port vanishes for good, so the link never reconnects: the recovery check fails. Whether
+    # the drive had armed before 0.8 s depends on how fast the simulator started, so other checks
+    # may fail beside it.
     result = navrun("hil", "--profile", "spherical", "--fault", "disconnect=0.8+60", "--duration", "2", "--quiet")
     assert result.returncode == 1
-    assert "FAILED checks: reconnected_after_disconnect" in result.stderr
+    line = result.stderr.strip().splitlines()[-1]
+    assert line.startswith("hil: FAILED checks: ")
+    assert "reconnected_after_disconnect" in line.removeprefix("hil: FAILED checks: ").split(", ")
 
 
 def test_latency_beyond_the_ttl_passes_with_its_cause_in_one_line():
