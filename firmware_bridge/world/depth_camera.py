@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_bridge.world.rays import cast
+
 NOISE_FRAMES = 8  # noise and dropout patterns drawn once, cycled with a random shift
 
 
@@ -54,16 +56,9 @@ class DepthRenderer:
 
     def wall_distance(self, x: float, y: float, yaw: float) -> np.ndarray:
         """Distance along each column's ray, on the floor plane, to the nearest wall (inf if none)."""
-        angles = yaw + self._column_angle
-        d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]  # (W, 1, 2)
-        p, q = self.walls[None, :, 0, :], self.walls[None, :, 1, :]  # (1, S, 2)
-        e = q - p
-        w = p - np.array([x, y])
-        denom = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (w[..., 0] * e[..., 1] - w[..., 1] * e[..., 0]) / denom
-            s = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / denom
-        hit = (t > 0) & (s >= 0) & (s <= 1)
+        t, s, _ = cast(x, y, yaw + self._column_angle, self.walls)
+        with np.errstate(invalid="ignore"):
+            hit = (t > 0) & (s >= 0) & (s <= 1)
         return np.where(hit, t, np.inf).min(axis=1)
 
     def render(self, x: float, y: float, yaw: float) -> np.ndarray:

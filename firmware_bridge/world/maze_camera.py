@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from firmware_bridge.world.maze import Maze
+from firmware_bridge.world.rays import cast
 
 BGR = tuple[int, int, int]
 TEXTURE_PX = 64
@@ -101,17 +102,10 @@ class MazeRenderer:
 
     def wall_hits(self, x: float, y: float, yaw: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per column: distance along the ray to the nearest wall, which wall, and where along it (0..1)."""
-        angles = yaw + self._column_angle
-        d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]  # (W, 1, 2)
-        p, q = self._walls[None, :, 0, :], self._walls[None, :, 1, :]  # (1, S, 2)
-        e = q - p
-        w = p - np.array([x, y])
-        denom = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (w[..., 0] * e[..., 1] - w[..., 1] * e[..., 0]) / denom
-            s = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / denom
+        t, s, crossing = cast(x, y, yaw + self._column_angle, self._walls)
         # A face is seen from its front only, where it runs left to right: the ray crosses it rightwards.
-        t = np.where((t > 1e-6) & (s >= 0) & (s <= 1) & (denom < 0), t, np.inf)
+        with np.errstate(invalid="ignore"):
+            t = np.where((t > 1e-6) & (s >= 0) & (s <= 1) & (crossing < 0), t, np.inf)
         nearest = t.argmin(axis=1)
         columns = np.arange(len(nearest))
         return t[columns, nearest], nearest, s[columns, nearest]

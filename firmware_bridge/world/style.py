@@ -7,6 +7,7 @@ The depth camera sees no colour: its styles differ in the room and the sensor in
 """
 
 import random
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -35,13 +36,18 @@ class Style:
     def _rng(self, seed: int) -> random.Random:
         return random.Random(f"{self.name}:{seed}")
 
-    def fisheye_look(self, seed: int) -> Look:
-        rng = self._rng(seed)
+    def _jitter(self, rng: random.Random) -> Callable[[BGR], BGR]:
+        """Each channel of a colour moved by up to colour_jitter, drawn from rng."""
+        j = self.colour_jitter
 
         def jitter(colour: BGR) -> BGR:
-            j = self.colour_jitter
             return tuple(max(0, min(255, c + rng.randint(-j, j))) for c in colour)  # type: ignore[return-value]
 
+        return jitter
+
+    def fisheye_look(self, seed: int) -> Look:
+        rng = self._rng(seed)
+        jitter = self._jitter(rng)
         look = self.look
         return replace(
             look,
@@ -56,11 +62,7 @@ class Style:
 
     def maze_look(self, seed: int) -> MazeLook:
         rng = self._rng(seed)
-        j = self.colour_jitter
-
-        def jitter(colour: BGR) -> BGR:
-            return tuple(max(0, min(255, c + rng.randint(-j, j))) for c in colour)  # type: ignore[return-value]
-
+        jitter = self._jitter(rng)
         look = self.maze
         return replace(
             look,
