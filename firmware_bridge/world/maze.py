@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 CELL_M = 2.0
-COLUMNS, ROWS = 8, 8
+SIDE = 6  # cells a side: routes of about 20 cells, 40 m, with a turn every two or three
 NEWEST_SHARE = 0.75  # growing tree: carve from the newest cell this often, else from a random one
 STEPS = ((1, 0), (0, 1), (-1, 0), (0, -1))  # east, north, west, south: heading index k is k * 90 degrees
 
@@ -39,12 +39,8 @@ class Maze:
         (x0, y0), (x1, y1) = self.route_cells[:2]
         return float(np.arctan2(y1 - y0, x1 - x0))
 
-    @property
-    def length_m(self) -> float:
-        return (len(self.route_cells) - 1) * self.cell_m
 
-
-def generate(seed: int, columns: int = COLUMNS, rows: int = ROWS, cell_m: float = CELL_M) -> Maze:
+def generate(seed: int, columns: int = SIDE, rows: int = SIDE, cell_m: float = CELL_M) -> Maze:
     """The same seed always gives the same maze."""
     rng = random.Random(seed)
     open_sides = _carve(rng, columns, rows)

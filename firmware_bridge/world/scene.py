@@ -10,6 +10,7 @@ from firmware_bridge.world.corridor import generate as generate_corridor
 from firmware_bridge.world.course import Referee, Track
 from firmware_bridge.world.depth_camera import DepthRenderer
 from firmware_bridge.world.fisheye_camera import FisheyeModel, FisheyeRenderer
+from firmware_bridge.world.maze import SIDE
 from firmware_bridge.world.maze import generate as generate_maze
 from firmware_bridge.world.maze_camera import MazeCameraModel, MazeRenderer
 from firmware_bridge.world.style import Style
@@ -17,7 +18,6 @@ from firmware_bridge.world.trail import generate as generate_trail
 from profiles import Profile
 
 START_M = 1.0  # the robot starts this far along the centreline, clear of the wall behind the start
-MAZE_SIDE = 6  # cells a side: routes of about 20 cells, 40 m, with a turn every two or three
 
 
 @dataclass
@@ -74,7 +74,7 @@ def build_scene(
                      (x, y, corridor.start_heading_rad), renderer_d.render, corridor.walls,
                      list(corridor.walls))  # fmt: skip
     if kind == "maze":
-        side = MAZE_SIDE if length_m is None else _maze_side(length_m)
+        side = SIDE if length_m is None else _maze_side(length_m)
         maze = generate_maze(seed, side, side)
         camera = MazeCameraModel(width=camera_px[0], height=camera_px[1])
         renderer_m = MazeRenderer(maze, camera, style.maze_look(seed))
