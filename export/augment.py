@@ -6,6 +6,9 @@
   hue at once and scaling it moves saturation; a gain and a gamma on the luma stand for the light.
   Colours far outside the default style's own jitter are what let a model meet a site it never saw.
   It applies to a share of the frames, so the rest still show the training world's own look.
+- Hidden command: for a network that takes the previous command, a share of the frames get none
+  (all zeros, as the runtime feeds after a stop). In driving data the previous command nearly
+  always equals the label, so a network can learn to copy it; hiding it makes the frame decide.
 """
 
 import math
@@ -27,10 +30,12 @@ CHROMA_ZERO = 128 / 255  # OpenCV's 8-bit U and V are offset by 128
 class Augmentation:
     mirror: bool = False
     colour_jitter: float = 0.0  # the share of frames whose colours are jittered, 0 to 1
+    hide_command: float = 0.0  # the share of frames whose previous command is hidden, 0 to 1
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.colour_jitter <= 1.0:
-            raise ValueError(f"the colour jitter share must be from 0 to 1, got {self.colour_jitter:g}")
+        for name, share in (("colour jitter", self.colour_jitter), ("hidden command", self.hide_command)):
+            if not 0.0 <= share <= 1.0:
+                raise ValueError(f"the {name} share must be from 0 to 1, got {share:g}")
 
 
 NO_AUGMENTATION = Augmentation()
@@ -62,6 +67,13 @@ class BatchAugmenter:
             x = x.clone()
             x[chosen] = self._jitter(x[chosen], generator)
         return x, y
+
+    def hide_commands(self, previous: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        """Previous-command one-hots (N, classes), a share of them zeroed."""
+        if not self.augmentation.hide_command:
+            return previous
+        shown = torch.rand(len(previous), generator=generator) >= self.augmentation.hide_command
+        return previous * shown[:, None]
 
     def _jitter(self, x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
         n = len(x)

@@ -37,6 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="SHARE",
         help="randomise hue, saturation and light of this share of the frames (YUV inputs; alone: all of them)",
     )
+    parser.add_argument(
+        "--hide-command",
+        type=float,
+        default=0.0,
+        metavar="SHARE",
+        help="feed no previous command for this share of the frames (networks that take one)",
+    )
     parser.add_argument("--resume", type=Path, help="continue from this checkpoint.pt")
 
 
@@ -53,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         lr=args.lr,
         val_fraction=args.val_fraction,
         seed=args.seed,
-        augmentation=Augmentation(args.mirror, args.colour_jitter),
+        augmentation=Augmentation(args.mirror, args.colour_jitter, args.hide_command),
     )
     samples = [sample for folder in args.data for sample in read_dataset(folder)]
     infos = [

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from export.augment import NO_AUGMENTATION, Augmentation
 from export.data import read_dataset
-from export.models import ARCHITECTURES
+from export.models import ARCHITECTURES, config_for, takes_previous_command
 from export.sim_dataset import make_sim_dataset
 from export.train import TrainOptions, train
 from firmware_bridge.world.seeds import parse_seeds
@@ -54,6 +54,13 @@ class Recipe:
         """How model N (0 the first, then one per DAgger round) trains."""
         return self.augmentations[model] if self.augmentations else NO_AUGMENTATION
 
+    def for_arch(self, arch: str) -> "Recipe":
+        """The same recipe for another network; one that takes no previous command has none to hide."""
+        augmentations = self.augmentations
+        if not takes_previous_command(config_for(arch)):
+            augmentations = tuple(replace(a, hide_command=0.0) for a in augmentations)
+        return replace(self, arch=arch, augmentations=augmentations)
+
     def training_seeds(self) -> set[int]:
         """Every course the recipe records, for the expert or for DAgger."""
         return {seed for seeds in (self.seeds, *self.dagger_seeds) for seed in parse_seeds(seeds)}
@@ -82,8 +89,16 @@ RECIPES = {
     # 001's "wandering" data: the expert drives every maze and now and then turns the wrong way for
     # a moment; a DAgger round then adds the states the model itself gets into. The frames are not
     # mirrored: an arrow mirrored points the other way, and the previous command would have to follow.
+    # Half the frames train with no previous command, so the frame decides and the command only
+    # helps (profiles/maze.md: fed on every frame, the command was copied into side openings).
     "maze": Recipe(
-        arch="maze_command", seeds="100..159", first_epochs=10, epochs=8, dagger_seeds=("160..189",), lr=0.002
+        arch="maze_command",
+        seeds="100..159",
+        first_epochs=10,
+        epochs=8,
+        dagger_seeds=("160..189",),
+        lr=0.002,
+        augmentations=(Augmentation(hide_command=0.5), Augmentation(hide_command=0.5)),
     ),
 }
 
@@ -102,7 +117,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     recipe = RECIPES[args.profile]
     if args.arch:
-        recipe = replace(recipe, arch=args.arch)
+        recipe = recipe.for_arch(args.arch)
     profile = load_profile(args.profile)
     style = load_style("default")
     out: Path = args.out

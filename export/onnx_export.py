@@ -94,9 +94,10 @@ def cpu_session(proto: onnx.ModelProto, threads: int = 0) -> ort.InferenceSessio
 
 
 def parity_check(
-    model: nn.Module, proto: onnx.ModelProto, input_shape: tuple[int, ...], samples: int = PARITY_SAMPLES, seed: int = 0
+    model: nn.Module, proto: onnx.ModelProto, input_shape: tuple[int, ...], samples: int | None = None, seed: int = 0
 ) -> ParityResult:
-    """ONNX Runtime CPU against PyTorch eval on `samples` random inputs."""
+    """ONNX Runtime CPU against PyTorch eval on `samples` random inputs (None: PARITY_SAMPLES)."""
+    samples = PARITY_SAMPLES if samples is None else samples
     model.eval()
     session = cpu_session(proto)
     contract = contract_of(proto, "the exported model")

@@ -146,8 +146,10 @@ def train(
     commanded = takes_previous_command(config)
     extra_train = [previous_one_hot(train_set, classes)] if commanded else []
     extra_val = [previous_one_hot(val_set, classes)] if commanded else []
-    if commanded and options.augmentation != NO_AUGMENTATION:
-        raise ValueError(f"{options.arch} takes the previous command, which augmentation would not follow")
+    if commanded and options.augmentation.mirror:
+        raise ValueError(f"{options.arch} takes the previous command, which a mirror would not follow")
+    if not commanded and options.augmentation.hide_command:
+        raise ValueError(f"{options.arch} takes no previous command to hide")
 
     augment = BatchAugmenter(options.augmentation, preprocess, classes)
     model = build_model(config)
@@ -186,7 +188,8 @@ def train(
             if len(index) < 2 and isinstance(config, SphericalConfig) and config.variant == "model2":
                 continue  # BatchNorm cannot train on a batch of one
             x, y = augment(x_train[index], y_train[index], generator)
-            logits = model(x, *(e[index] for e in extra_train))
+            extra = [augment.hide_commands(e[index], generator) for e in extra_train]  # the previous command
+            logits = model(x, *extra)
             loss = loss_fn(logits, y)
             optimizer.zero_grad()
             loss.backward()

@@ -52,3 +52,20 @@ def write_depth_dataset(folder: Path, sequences: int, frames: int, classes: int,
             samples.append(Sample(path, label, f"seq{s}"))
     write_dataset(folder, samples)
     return samples
+
+
+def write_command_dataset(folder: Path, sequences: int, frames: int, seed: int = 0) -> list[Sample]:
+    """First-person BGR frames (128 x 96) whose label is the previous command, which each sample carries."""
+    rng = np.random.default_rng(seed)
+    (folder / "frames").mkdir(parents=True, exist_ok=True)
+    samples = []
+    for s in range(sequences):
+        previous = -1
+        for f in range(frames):
+            label = int(rng.integers(0, 3)) if previous < 0 else previous
+            path = folder / "frames" / f"s{s}_f{f:03d}.png"
+            cv2.imwrite(str(path), rng.integers(0, 255, (96, 128, 3), dtype=np.uint8))
+            samples.append(Sample(path, label, f"seq{s}", previous))
+            previous = label if rng.random() < 0.8 else int(rng.integers(0, 3))
+    write_dataset(folder, samples)
+    return samples

@@ -74,9 +74,26 @@ def test_colour_jitter_of_a_share_leaves_the_other_frames_as_they_were():
 
 
 @pytest.mark.parametrize("share", [-0.1, 1.5])
-def test_a_share_outside_0_to_1_is_refused(share):
+@pytest.mark.parametrize("field", ["colour_jitter", "hide_command"])
+def test_a_share_outside_0_to_1_is_refused(field, share):
     with pytest.raises(ValueError, match="from 0 to 1"):
-        Augmentation(colour_jitter=share)
+        Augmentation(**{field: share})
+
+
+def test_a_hidden_command_is_all_zeros_and_the_rest_are_kept():
+    previous = torch.nn.functional.one_hot(torch.randint(0, 3, (400,)), 3).float()
+    out = BatchAugmenter(Augmentation(hide_command=0.5), SPEC, 3).hide_commands(
+        previous, torch.Generator().manual_seed(0)
+    )
+    hidden = (out == 0).all(1)
+    assert torch.equal(out[~hidden], previous[~hidden])
+    assert 0.4 < hidden.float().mean() < 0.6  # 0.5 expected: 0.4 and 0.6 are 4 standard deviations out
+
+
+def test_no_hidden_command_asked_keeps_every_command():
+    previous = torch.nn.functional.one_hot(torch.randint(0, 3, (64,)), 3).float()
+    out = BatchAugmenter(Augmentation(), SPEC, 3).hide_commands(previous, torch.Generator().manual_seed(0))
+    assert torch.equal(out, previous)
 
 
 def test_colour_jitter_refuses_an_input_without_colour():

@@ -9,7 +9,13 @@ from export.onnx_export import contract_of, cpu_session
 from export.train import TrainOptions, train
 from runtime.preprocess import ImagePreprocessor
 
-from .synthetic import write_depth_dataset
+from .synthetic import write_command_dataset, write_depth_dataset
+
+
+@pytest.fixture(autouse=True)
+def fewer_parity_samples(monkeypatch):
+    """These tests check training; test_onnx_export.py checks the exporter's parity on 1000 inputs."""
+    monkeypatch.setattr("export.onnx_export.PARITY_SAMPLES", 100)
 
 
 def test_tiny_training_lowers_the_loss_and_writes_a_loadable_model(trained_model1, fisheye_dataset):
@@ -72,8 +78,30 @@ def test_augmented_training_says_so_in_the_contract(fisheye_dataset, tmp_path):
     options = TrainOptions(arch="model1", epochs=1, lr=0.01, augmentation=Augmentation(mirror=True, colour_jitter=0.5))
     result = train(read_dataset(fisheye_dataset), options, tmp_path)
     data = contract_of(onnx.load(result.onnx_path), "model.onnx").provenance.data
-    assert data["augmentation"] == {"mirror": True, "colour_jitter": 0.5}
+    assert data["augmentation"] == {"mirror": True, "colour_jitter": 0.5, "hide_command": 0.0}
     again = TrainOptions(arch="model1", epochs=2)
     resumed = train(read_dataset(fisheye_dataset), again, tmp_path, resume=result.checkpoint_path)
     data = contract_of(onnx.load(resumed.onnx_path), "model.onnx").provenance.data
-    assert data["augmentation"] == {"mirror": True, "colour_jitter": 0.5}  # the run's own, from the checkpoint
+    assert data["augmentation"] == {"mirror": True, "colour_jitter": 0.5, "hide_command": 0.0}  # the run's own
+
+
+def test_a_command_network_trains_with_hidden_commands_and_says_so(tmp_path):
+    samples = write_command_dataset(tmp_path / "data", sequences=4, frames=12)
+    options = TrainOptions(arch="maze_command", epochs=1, lr=0.01, augmentation=Augmentation(hide_command=0.5))
+    result = train(samples, options, tmp_path / "out")
+    contract = contract_of(onnx.load(result.onnx_path), "model.onnx")
+    assert [extra.source for extra in contract.extra_inputs] == ["previous_command"]
+    assert contract.provenance.data["augmentation"]["hide_command"] == 0.5
+
+
+def test_a_command_network_refuses_the_mirror(tmp_path):
+    samples = write_command_dataset(tmp_path / "data", sequences=2, frames=4)
+    options = TrainOptions(arch="maze_command", epochs=1, augmentation=Augmentation(mirror=True))
+    with pytest.raises(ValueError, match="mirror would not follow"):
+        train(samples, options, tmp_path / "out")
+
+
+def test_hiding_a_command_from_a_network_without_one_is_refused(fisheye_dataset, tmp_path):
+    options = TrainOptions(arch="model1", epochs=1, augmentation=Augmentation(hide_command=0.5))
+    with pytest.raises(ValueError, match="no previous command"):
+        train(read_dataset(fisheye_dataset), options, tmp_path)

@@ -29,8 +29,9 @@ def test_the_bundled_model_is_trained_and_names_its_data(name):
     assert trained_on == RECIPES[name].training_seeds()
     assert not trained_on & EVAL_SEEDS
     last = RECIPES[name].augmentation_of(len(RECIPES[name].dagger_seeds))
-    # The scooter model predates the field, and had no augmentation.
-    assert provenance.data.get("augmentation", asdict(NO_AUGMENTATION)) == asdict(last)
+    # Fields added since a model was trained were at their defaults then: the scooter model
+    # predates augmentation, the spherical one the hidden command.
+    assert {**asdict(NO_AUGMENTATION), **provenance.data.get("augmentation", {})} == asdict(last)
 
 
 def test_each_model_of_a_recipe_trains_with_its_own_augmentation():
@@ -41,3 +42,10 @@ def test_each_model_of_a_recipe_trains_with_its_own_augmentation():
     assert [plain.augmentation_of(m) for m in range(2)] == [NO_AUGMENTATION, NO_AUGMENTATION]
     with pytest.raises(ValueError, match="2 models needs 2 augmentations, not 1"):
         Recipe("model2", "200..201", 1, 1, ("202..203",), augmentations=(mirror,))
+
+
+def test_the_maze_recipe_for_the_image_only_network_hides_no_command():
+    image_only = RECIPES["maze"].for_arch("maze")
+    assert image_only.arch == "maze"
+    assert all(image_only.augmentation_of(m).hide_command == 0.0 for m in range(2))
+    assert RECIPES["maze"].augmentation_of(1).hide_command > 0  # the command network's own recipe hides some
