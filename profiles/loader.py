@@ -15,12 +15,14 @@ from pathlib import Path
 from typing import Any
 
 from profiles import toml
-from profiles.schema import DepthPreprocess, Profile
+from profiles.schema import Profile, VoxelPreprocess
 from profiles.validate import build_dataclass
 
 PROFILE_DIR = Path(__file__).resolve().parent
 SYSTEM_DIR = Path("/etc/navrun")
 MAX_TTL_MS = 200  # the wire protocol's cap on one DRIVE's lifetime
+# The preprocessing each camera format's frames take.
+PREPROCESS_OF_FORMAT = {"bgr8": "image", "depth16_mm": "depth", "depth32f_m": "depth", "events": "voxel"}
 
 
 class ProfileError(ValueError):
@@ -122,7 +124,7 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         "filter_ms": budget.filter_ms,
         "actuate_ms": budget.actuate_ms,
     }
-    depth_camera = profile.camera.format != "bgr8"
+    camera, preprocess = profile.camera, profile.preprocess
     wide = [v for v in profile.steering.classes_deg if abs(v) > act.max_steer_deg]
     return [
         f"rate_hz must be positive, got {profile.rate_hz}" if profile.rate_hz <= 0 else None,
@@ -164,11 +166,17 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         "deadline.max_rearms must be at least 0 and deadline.rearm_window_s positive"
         if deadline.max_rearms < 0 or deadline.rearm_window_s <= 0
         else None,
-        f"preprocess.kind {profile.preprocess.kind!r} does not fit camera.format {profile.camera.format!r}"
-        if depth_camera != isinstance(profile.preprocess, DepthPreprocess)
+        f"preprocess.kind {preprocess.kind!r} does not fit camera.format {camera.format!r}"
+        if PREPROCESS_OF_FORMAT[camera.format] != preprocess.kind
         else None,
         "camera.fps, camera.width and camera.height must be positive"
-        if min(profile.camera.fps, profile.camera.width, profile.camera.height) <= 0
+        if min(camera.fps, camera.width, camera.height) <= 0
+        else None,
+        "camera.event_bins must be at least 2 and camera.event_window_ms positive"
+        if camera.event_bins < 2 or camera.event_window_ms <= 0
+        else None,
+        f"preprocess.bins ({preprocess.bins}) must equal camera.event_bins ({camera.event_bins})"
+        if isinstance(preprocess, VoxelPreprocess) and preprocess.bins != camera.event_bins
         else None,
         f"realtime.sched_fifo_priority must be 0..99, got {profile.realtime.sched_fifo_priority}"
         if not 0 <= profile.realtime.sched_fifo_priority <= 99

@@ -35,6 +35,18 @@ class DepthPreprocess:
 
 
 @dataclass(frozen=True)
+class VoxelPreprocess:
+    """An event camera's voxel grid (bins x H x W, normalised by capture) -> resize -> (1, bins, H, W).
+    A voxel grid is already the network's input; only its size changes."""
+
+    kind: Literal["voxel"]
+    width: int
+    height: int
+    interpolation: Literal["nearest", "linear", "area", "cubic"]
+    bins: int
+
+
+@dataclass(frozen=True)
 class Steering:
     # Steering value of each class index, in degrees; index order is the network's output order.
     classes_deg: tuple[float, ...]
@@ -54,10 +66,14 @@ class Camera:
     # A V4L2 device path or index, a video file, an image folder, a GStreamer pipeline ("gst:..."),
     # or synthetic:// (generated frames of this format, for profiling).
     uri: str = "synthetic://"
-    format: Literal["bgr8", "depth16_mm", "depth32f_m"] = "bgr8"  # depth: uint16 mm or float32 m
+    # depth: uint16 mm or float32 m; events: an event camera (docs/events.md), whose frames are
+    # voxel grids of its events, event_bins x height x width float32, one per event_window_ms
+    format: Literal["bgr8", "depth16_mm", "depth32f_m", "events"] = "bgr8"
     width: int = 640
     height: int = 480
     fps: float = 30.0
+    event_bins: int = 5  # 003_77cedada8b6b7b1d.txt: B = 5
+    event_window_ms: float = 50.0  # 003_77cedada8b6b7b1d.txt: ΔT = 50 ms
 
 
 @dataclass(frozen=True)
@@ -183,7 +199,7 @@ class Profile:
     description: str
     rate_hz: float  # control loop rate
     model: Model
-    preprocess: ImagePreprocess | DepthPreprocess  # what the model's contract must say
+    preprocess: ImagePreprocess | DepthPreprocess | VoxelPreprocess  # what the model's contract must say
     steering: Steering
     actuation: Actuation
     budget: Budget

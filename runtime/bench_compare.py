@@ -180,7 +180,14 @@ def format_table(result: dict[str, Any]) -> str:
 
 def _frame(profile: Profile) -> np.ndarray:
     config = profile.camera
-    camera = SyntheticCamera(config.format, config.width, config.height, config.fps)
+    camera = SyntheticCamera(
+        config.format,
+        config.width,
+        config.height,
+        config.fps,
+        event_bins=config.event_bins,
+        event_window_ms=config.event_window_ms,
+    )
     camera.open()
     frame = camera.read_latest()
     assert frame is not None  # a synthetic camera has frame 0 as soon as it opens

@@ -10,7 +10,7 @@ import json
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
-from profiles.schema import DepthPreprocess, ImagePreprocess
+from profiles.schema import DepthPreprocess, ImagePreprocess, VoxelPreprocess
 from profiles.validate import build_dataclass, build_value
 from runtime.errors import ContractError
 
@@ -36,6 +36,9 @@ class TensorPreprocess:
     kind: Literal["tensor"]
     width: int
     height: int
+
+
+Preprocess = ImagePreprocess | DepthPreprocess | VoxelPreprocess | TensorPreprocess
 
 
 @dataclass(frozen=True)
@@ -85,7 +88,7 @@ class ModelContract:
     arch: str
     arch_config: dict[str, Any]
     input: TensorSpec
-    preprocess: ImagePreprocess | DepthPreprocess | TensorPreprocess
+    preprocess: Preprocess
     output: OutputSpec
     provenance: Provenance
     state: tuple[StateSpec, ...] = ()
@@ -131,6 +134,8 @@ class ModelContract:
                 problems.append("preprocess.std must be positive")
         elif isinstance(pre, DepthPreprocess) and pre.clip_m <= 0:
             problems.append("preprocess.clip_m must be positive")
+        elif isinstance(pre, VoxelPreprocess) and self.input.shape[1] != pre.bins:
+            problems.append(f"input shape {self.input.shape} does not have preprocess.bins ({pre.bins}) channels")
         problems += self._extra_input_problems()
         if problems:
             raise ContractError(f"contract for {self.arch}: {problems[0]}")
@@ -153,8 +158,8 @@ class ModelContract:
         return problems
 
 
-def preprocess_from_dict(data: dict[str, Any], source: str) -> ImagePreprocess | DepthPreprocess | TensorPreprocess:
-    return build_value(ImagePreprocess | DepthPreprocess | TensorPreprocess, data, source, ContractError, "preprocess")
+def preprocess_from_dict(data: dict[str, Any], source: str) -> Preprocess:
+    return build_value(Preprocess, data, source, ContractError, "preprocess")
 
 
 def read_contract(metadata: dict[str, str], source: str) -> ModelContract:

@@ -37,7 +37,7 @@ from runtime.supervisor import Supervisor
 from runtime.timing import Ratekeeper
 
 log = logging.getLogger("navrun")
-DEPTH_UNIT = {"bgr8": "mm", "depth16_mm": "mm", "depth32f_m": "m"}
+DEPTH_UNIT = {"bgr8": "mm", "depth16_mm": "mm", "depth32f_m": "m", "events": "mm"}  # used by depth only
 SPIN_NS = 200_000  # busy-wait the last 0.2 ms before each release (see Ratekeeper)
 STARTUP_TIMEOUT_S = 3.0  # how long start-up, and `navrun check`, wait for the first frame and telemetry
 
@@ -82,7 +82,8 @@ def resolve_profile(options: DriveOptions) -> Profile:
 
 
 def frame_spec(profile: Profile) -> FrameSpec:
-    return FrameSpec.of(profile.camera.format, profile.camera.width, profile.camera.height)
+    camera = profile.camera
+    return FrameSpec.of(camera.format, camera.width, camera.height, camera.event_bins)
 
 
 def camera_phase_ns(camera: Camera, timeout_s: float) -> int:

@@ -6,7 +6,7 @@ Export uses these same functions for training, so training and driving cannot pr
 import cv2
 import numpy as np
 
-from runtime.contract import DepthPreprocess, ImagePreprocess
+from runtime.contract import DepthPreprocess, ImagePreprocess, VoxelPreprocess
 
 INTERPOLATION = {
     "nearest": cv2.INTER_NEAREST,
@@ -84,9 +84,32 @@ class DepthPreprocessor:
         return self._out
 
 
+class VoxelPreprocessor:
+    """An event camera's voxel grid (bins, H, W) float32 of any size -> float32 (1, bins, H, W).
+    Capture has normalised it already (runtime/capture/voxel.py); each bin is only resized."""
+
+    def __init__(self, spec: VoxelPreprocess) -> None:
+        self.spec = spec
+        self._size = (spec.width, spec.height)
+        self._interpolation = INTERPOLATION[spec.interpolation]
+        self._out = np.empty((1, spec.bins, spec.height, spec.width), np.float32)
+
+    def __call__(self, grid: np.ndarray) -> np.ndarray:
+        if grid.ndim != 3 or grid.shape[0] != self.spec.bins or grid.dtype != np.float32:
+            raise ValueError(f"expected a {self.spec.bins}xHxW float32 voxel grid, got {grid.shape} {grid.dtype}")
+        for plane, out in zip(grid, self._out[0], strict=True):
+            cv2.resize(plane, self._size, dst=out, interpolation=self._interpolation)
+        return self._out
+
+
+FramePreprocessor = ImagePreprocessor | DepthPreprocessor | VoxelPreprocessor
+
+
 def preprocessor_for(
-    spec: ImagePreprocess | DepthPreprocess, depth_unit: str = "mm"
-) -> ImagePreprocessor | DepthPreprocessor:
+    spec: ImagePreprocess | DepthPreprocess | VoxelPreprocess, depth_unit: str = "mm"
+) -> FramePreprocessor:
     if isinstance(spec, ImagePreprocess):
         return ImagePreprocessor(spec)
+    if isinstance(spec, VoxelPreprocess):
+        return VoxelPreprocessor(spec)
     return DepthPreprocessor(spec, depth_unit)

@@ -11,8 +11,8 @@ from the ideal pixel:
   it fires once the pixel can, because the pixel's reference did not move;
 - shot noise: events at random pixels and times, at a rate per pixel, of either polarity.
 
-Frames are rendered far more often than the voxel window (docs/events.md), so that the
-interpolated times resolve the window's bins.
+Feed it frames rendered far more often than the voxel window, so that the interpolated times
+resolve the window's bins. docs/events.md lists the parameters.
 """
 
 from dataclasses import dataclass

@@ -17,7 +17,7 @@ REOPEN_MAX_S = 1.0
 
 @dataclass(frozen=True, slots=True)
 class Frame:
-    pixels: np.ndarray  # HxWx3 uint8 BGR, HxW uint16 mm, or HxW float32 m
+    pixels: np.ndarray  # HxWx3 uint8 BGR, HxW uint16 mm, HxW float32 m, or a BxHxW float32 voxel grid
     t_capture_ns: int  # CLOCK_MONOTONIC when the frame was captured
     seq: int  # the source's frame counter, gaps included
     source: str
@@ -29,12 +29,15 @@ class FrameSpec:
 
     shape: tuple[int, ...]
     dtype: np.dtype
+    layout: str = "height x width x channels"
 
     @classmethod
-    def of(cls, fmt: str, width: int, height: int) -> "FrameSpec":
+    def of(cls, fmt: str, width: int, height: int, event_bins: int) -> "FrameSpec":
         if fmt == "bgr8":
             return cls((height, width, 3), np.dtype(np.uint8))
-        return cls((height, width), np.dtype(np.uint16 if fmt == "depth16_mm" else np.float32))
+        if fmt == "events":
+            return cls((event_bins, height, width), np.dtype(np.float32), "camera.event_bins x height x width")
+        return cls((height, width), np.dtype(np.uint16 if fmt == "depth16_mm" else np.float32), "height x width")
 
     def mismatch(self, pixels: np.ndarray) -> str:
         """'' if pixels fit, else one line on how they differ."""
@@ -42,9 +45,8 @@ class FrameSpec:
             return ""
         return (
             f"the camera delivers {'x'.join(map(str, pixels.shape))} {pixels.dtype} frames, and the profile's "
-            f"camera section says {'x'.join(map(str, self.shape))} {self.dtype} (height x width"
-            f"{' x channels' if len(self.shape) == 3 else ''}): set camera.width, .height and .format to the "
-            "camera's mode"
+            f"camera section says {'x'.join(map(str, self.shape))} {self.dtype} ({self.layout}): set "
+            "camera.width, .height and .format to the camera's mode"
         )
 
 

@@ -6,16 +6,29 @@ from pathlib import Path
 
 from profiles.schema import Camera as CameraConfig
 from runtime.capture.camera import Camera
+from runtime.capture.event_file import SUFFIX as EVENT_FILE_SUFFIX
+from runtime.capture.event_file import EventFileCamera
 from runtime.capture.folder import FolderCamera
 from runtime.capture.opencv_source import OpenCVCamera
 from runtime.capture.synthetic import SyntheticCamera
+from runtime.errors import CameraError
 
 
 def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_ns, replay: bool = False) -> Camera:
     """Build (not open) the source for config.uri; replay starts a file or folder again at its end."""
     uri = config.uri
     if uri.startswith("synthetic://"):
-        return SyntheticCamera(config.format, config.width, config.height, config.fps, clock)
+        return SyntheticCamera(
+            config.format, config.width, config.height, config.fps, clock, config.event_bins, config.event_window_ms
+        )
+    if config.format == "events":
+        if not uri.endswith(EVENT_FILE_SUFFIX):
+            raise CameraError(
+                f"camera {uri!r}: an event camera reads an event file ({EVENT_FILE_SUFFIX}, docs/events.md)"
+            )
+        return EventFileCamera(
+            Path(uri), config.width, config.height, config.event_bins, config.event_window_ms, config.fps, clock, replay
+        )
     if Path(uri).is_dir():
         return FolderCamera(Path(uri), config.format, config.fps, clock, replay)
     return OpenCVCamera(uri, config.format, config.width, config.height, config.fps, clock, replay)

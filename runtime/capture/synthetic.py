@@ -10,7 +10,9 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+from firmware_bridge.event_format import EVENT_DTYPE
 from runtime.capture.camera import Camera, Frame
+from runtime.capture.voxel import voxel_grid
 
 VARIANTS = 8  # distinct frames, cycled
 
@@ -33,23 +35,53 @@ def _corridor(rng: np.random.Generator, width: int, height: int, offset: float, 
     return depth_mm.astype(np.uint16) if unit == "mm" else (depth_mm / 1000).astype(np.float32)
 
 
+def _edge_events(rng: np.random.Generator, width: int, height: int, offset: float, window_ns: int) -> np.ndarray:
+    """The events of a bright vertical edge sweeping across a window: mostly brighter, a tenth darker."""
+    n = width * height // 10
+    events = np.zeros(n, EVENT_DTYPE)
+    events["t"] = np.sort(rng.integers(0, window_ns, n))
+    sweep = (0.5 + 0.3 * offset) * width + (events["t"] / window_ns - 0.5) * width / 4
+    events["x"] = np.clip(sweep + rng.normal(0, 2, n), 0, width - 1)
+    events["y"] = rng.integers(0, height, n)
+    events["p"] = np.where(rng.random(n) < 0.9, 1, -1)
+    return events
+
+
 class SyntheticCamera(Camera):
+    """Frames of a profile's camera format; for `events`, voxel grids binned afresh on every read
+    from generated events, so that a profile's capture stage pays the binning a real one does."""
+
     arrival_margin_ns = 0  # frame n exists at its time exactly: computed from the clock, never late
 
     def __init__(
-        self, fmt: str, width: int, height: int, fps: float, clock: Callable[[], int] = time.monotonic_ns
+        self,
+        fmt: str,
+        width: int,
+        height: int,
+        fps: float,
+        clock: Callable[[], int] = time.monotonic_ns,
+        event_bins: int = 0,
+        event_window_ms: float = 0.0,
     ) -> None:
         self._clock = clock
         self._period_ns = round(1e9 / fps)
-        rng = np.random.default_rng(0)
-        sweep = np.linspace(-1, 1, VARIANTS)
-        if fmt == "bgr8":
-            self._frames = [_fisheye(rng, width, height, 60 * s) for s in sweep]
-        else:
-            unit = "mm" if fmt == "depth16_mm" else "m"
-            self._frames = [_corridor(rng, width, height, s, unit) for s in sweep]
         self._t0 = 0
         self._last_index = -1
+        rng = np.random.default_rng(0)
+        sweep = np.linspace(-1, 1, VARIANTS)
+        if fmt == "events":
+            if event_bins < 2 or event_window_ms <= 0:
+                raise ValueError("synthetic events need event_bins >= 2 and a positive event_window_ms")
+            window_ns = round(event_window_ms * 1e6)
+            events = [_edge_events(rng, width, height, s, window_ns) for s in sweep]
+            self._frame = lambda i: voxel_grid(events[i], event_bins, width, height, 0, window_ns)
+            return
+        if fmt == "bgr8":
+            frames = [_fisheye(rng, width, height, 60 * s) for s in sweep]
+        else:
+            unit = "mm" if fmt == "depth16_mm" else "m"
+            frames = [_corridor(rng, width, height, s, unit) for s in sweep]
+        self._frame = frames.__getitem__
 
     def open(self) -> None:
         self._t0 = self._clock()
@@ -62,7 +94,7 @@ class SyntheticCamera(Camera):
         if self._last_index >= 0:
             self.dropped += index - self._last_index - 1
         self._last_index = index
-        pixels = self._frames[index % VARIANTS]
+        pixels = self._frame(index % VARIANTS)
         return Frame(pixels, self._t0 + index * self._period_ns, index, "synthetic://")
 
     def close(self) -> None:

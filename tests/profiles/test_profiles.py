@@ -117,6 +117,21 @@ def test_preprocess_must_fit_the_camera(tmp_path):
     assert "preprocess.kind 'depth' does not fit camera.format 'bgr8'" in message
 
 
+def test_an_event_camera_needs_voxel_preprocessing_with_its_bins(tmp_path):
+    message = _error(_replace(tmp_path, 'format = "depth16_mm"', 'format = "events"'))
+    assert "preprocess.kind 'depth' does not fit camera.format 'events'" in message
+    voxel = 'kind = "voxel"\nwidth = 64\nheight = 48\ninterpolation = "area"\nbins = 4\n'
+    events = _replace(tmp_path, 'format = "depth16_mm"', 'format = "events"').read_text()
+    events = events.replace(
+        'kind = "depth"\nwidth = 64\nheight = 48\ninterpolation = "nearest"\nclip_m = 15.0\n', voxel
+    )
+    path = tmp_path / "events.toml"
+    path.write_text(events)
+    assert "preprocess.bins (4) must equal camera.event_bins (5)" in _error(path)
+    path.write_text(events.replace("bins = 4", "bins = 5"))
+    assert load_profile(str(path)).preprocess.bins == 5
+
+
 def test_layers_apply_in_order_and_later_wins(tmp_path):
     system = tmp_path / "etc"
     system.mkdir()
