@@ -19,5 +19,7 @@ def fisheye_dataset(tmp_path_factory):
 @pytest.fixture(scope="session")
 def trained_model1(fisheye_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("trained")
-    result = train(read_dataset(fisheye_dataset), TrainOptions(arch="model1", epochs=3, lr=0.01), out)
+    with pytest.MonkeyPatch.context() as patch:  # the exporter's parity on 1000 inputs is test_onnx_export's
+        patch.setattr("export.onnx_export.PARITY_SAMPLES", 100)
+        result = train(read_dataset(fisheye_dataset), TrainOptions(arch="model1", epochs=3, lr=0.01), out)
     return result, out

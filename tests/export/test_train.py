@@ -47,18 +47,17 @@ def test_resume_continues_the_same_run(fisheye_dataset, tmp_path):
     assert resumed.history[1].lr == 0.01  # options came from the checkpoint
 
 
-def test_resume_refuses_another_architecture(fisheye_dataset, tmp_path):
-    samples = read_dataset(fisheye_dataset)
-    train(samples, TrainOptions(arch="model1", epochs=1, lr=0.01), tmp_path)
+def test_resume_refuses_another_architecture(trained_model1, fisheye_dataset, tmp_path):
+    result, _ = trained_model1
     with pytest.raises(ValueError, match="is a model1 run"):
-        train(samples, TrainOptions(arch="model2", epochs=2), tmp_path, resume=tmp_path / "checkpoint.pt")
+        train(read_dataset(fisheye_dataset), TrainOptions(arch="model2", epochs=4), tmp_path, result.checkpoint_path)
 
 
-def test_resume_refuses_other_data(fisheye_dataset, tmp_path):
-    train(read_dataset(fisheye_dataset), TrainOptions(arch="model1", epochs=1, lr=0.01), tmp_path / "a")
+def test_resume_refuses_other_data(trained_model1, tmp_path):
+    result, _ = trained_model1
     other = write_depth_dataset(tmp_path / "depth", sequences=2, frames=4, classes=7)
     with pytest.raises(ValueError, match="trained on other data"):
-        train(other, TrainOptions(arch="model1", epochs=2), tmp_path / "b", resume=tmp_path / "a" / "checkpoint.pt")
+        train(other, TrainOptions(arch="model1", epochs=4), tmp_path / "b", resume=result.checkpoint_path)
 
 
 def test_scooter_trains_on_depth(tmp_path):
