@@ -95,6 +95,8 @@ class MazeRenderer:
         ceiling = np.asarray(look.ceiling, np.float64) * self._light(ceiling_m)[..., None]
         background = np.where((self._rows > self._horizon)[..., None], floor, ceiling) * look.illumination
         self._background = np.broadcast_to(background, (m.height, m.width, 3)).astype(np.float32)
+        background_z = np.where(self._rows > self._horizon, floor_m, ceiling_m)
+        self._background_z = np.broadcast_to(background_z, (m.height, m.width)).astype(np.float32)
         self._illumination = look.illumination
 
     def _light(self, distance_m: np.ndarray) -> np.ndarray:
@@ -112,6 +114,10 @@ class MazeRenderer:
 
     def render(self, x: float, y: float, yaw: float) -> np.ndarray:
         """BGR uint8, height x width."""
+        return self.render_with_depth(x, y, yaw)[0]
+
+    def render_with_depth(self, x: float, y: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        """BGR uint8, and each pixel's depth (metres along the optical axis) as float32, height x width."""
         m = self.model
         distance, wall, along = self.wall_hits(x, y, yaw)
         z = np.where(np.isfinite(distance), distance * self._column_z_per_m, 1e6)
@@ -123,4 +129,5 @@ class MazeRenderer:
         texels = self._textures[self._texture_of_wall[wall][None, :], v, u[None, :]]  # (H, W, 3)
         shade = (self._light(distance) * self._illumination).astype(np.float32)
         image = np.where(on_wall[..., None], texels * shade[None, :, None], self._background)
-        return image.clip(0, 255).astype(np.uint8)
+        depth = np.where(on_wall, z.astype(np.float32)[None, :], self._background_z)
+        return image.clip(0, 255).astype(np.uint8), depth

@@ -111,6 +111,24 @@ def test_the_camera_sees_walls_near_and_floor_and_ceiling_beyond():
     assert not np.array_equal(image[0, 64], image[-1, 64])
 
 
+def test_the_depth_is_the_wall_distance_along_the_axis_and_the_floor_plane_below():
+    maze = generate(0)
+    model = MazeCameraModel()
+    renderer = MazeRenderer(maze, model)
+    x, y = (np.array(maze.route_cells[0]) + 0.5) * maze.cell_m
+    image, depth = renderer.render_with_depth(x, y, maze.start_heading_rad)
+    assert np.array_equal(image, renderer.render(x, y, maze.start_heading_rad))
+    assert depth.shape == (96, 128) and depth.dtype == np.float32 and (depth > 0).all()
+    distance, _, _ = renderer.wall_hits(x, y, maze.start_heading_rad)
+    centre = model.width // 2
+    assert depth[model.height // 2, centre] == pytest.approx(distance[centre], rel=1e-3)  # the axis: z = range
+    # The bottom row sees the floor 0.4 m below at h * f / (row - horizon).
+    focal = (model.width / 2) / math.tan(math.radians(model.hfov_deg) / 2)
+    floor_m = model.mount_height_m * focal / (model.height - 0.5 - model.height / 2)
+    assert distance[centre] > floor_m  # so the wall ahead ends above the bottom row
+    assert depth[-1, centre] == pytest.approx(floor_m, rel=1e-3)
+
+
 def test_the_maze_scene_starts_on_its_route_and_collides_with_walls():
     scene = build_scene("maze", 5, load_style("default"), camera_px=(128, 96))
     x, y, yaw = scene.start
