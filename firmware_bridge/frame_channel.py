@@ -31,9 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
+from firmware_bridge.event_format import EVENT_DTYPE
+
 MAGIC = 0x4E41565246524D31  # "NAVRFRM1"
 HEADER_BYTES = 4096
-DTYPES = {1: np.dtype(np.uint8), 2: np.dtype(np.uint16), 3: np.dtype(np.float32)}
+DTYPES = {1: np.dtype(np.uint8), 2: np.dtype(np.uint16), 3: np.dtype(np.float32), 4: EVENT_DTYPE}
 ADVANCE_TIMEOUT_S = 2.0  # a world that does not answer in this long has died or hung
 WORLD_CHECK_S = 0.05  # while waiting for the world, how often to check that it is still alive
 
@@ -53,6 +55,7 @@ class Field:
     FINISHED = 17  # the world's run is over: no more frames will come
     PROGRESS_PPM = 18  # how far along the course, in millionths
     DELIVERY_NS = 19  # how long after its capture time a frame is published (its render time)
+    SLOT_ROWS = (20, 21)  # the rows a slot holds: the height for an image, the count for events
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,13 @@ class FrameShape:
     @property
     def nbytes(self) -> int:
         return self.height * self.width * self.channels * self.dtype.itemsize
+
+    @property
+    def dims(self) -> tuple[int, ...]:
+        """A slot's array shape. Records (events) are one per row, up to height of them."""
+        if self.dtype.names:
+            return (self.height,)
+        return (self.height, self.width) + ((self.channels,) if self.channels > 1 else ())
 
 
 class FrameChannel:
@@ -103,10 +113,9 @@ class FrameChannel:
         self.shape = FrameShape(
             int(h[Field.HEIGHT]), int(h[Field.WIDTH]), int(h[Field.CHANNELS]), DTYPES[int(h[Field.DTYPE])]
         )
-        dims = (self.shape.height, self.shape.width) + ((self.shape.channels,) if self.shape.channels > 1 else ())
         self._slots = [
             np.frombuffer(self._map, self.shape.dtype, self.shape.nbytes // self.shape.dtype.itemsize,
-                          HEADER_BYTES + i * self.shape.nbytes).reshape(dims)
+                          HEADER_BYTES + i * self.shape.nbytes).reshape(self.shape.dims)
             for i in range(2)
         ]  # fmt: skip
 
@@ -118,11 +127,16 @@ class FrameChannel:
 
     # -- frames ------------------------------------------------------------------------------------
     def publish(self, pixels: np.ndarray, t_capture_ns: int) -> None:
+        """An image of the channel's shape, or up to its height of records (events)."""
         h = self._header
+        rows = len(pixels)
+        if rows > self.shape.height:
+            raise ValueError(f"{rows} rows do not fit a frame channel of {self.shape.height}")
         seq = int(h[Field.PUBLISHED])
         slot = seq % 2
         h[Field.SLOT_SEQ[slot]] = -1
-        self._slots[slot][...] = pixels
+        self._slots[slot][:rows] = pixels
+        h[Field.SLOT_ROWS[slot]] = rows
         h[Field.SLOT_T[slot]] = t_capture_ns
         h[Field.SLOT_SEQ[slot]] = seq
         h[Field.PUBLISHED] = seq + 1
@@ -137,7 +151,7 @@ class FrameChannel:
             slot = seq % 2
             if h[Field.SLOT_SEQ[slot]] != seq:
                 continue  # the writer has moved on to this slot again: take the newer frame
-            pixels = self._slots[slot].copy()
+            pixels = self._slots[slot][: h[Field.SLOT_ROWS[slot]]].copy()
             t_capture = int(h[Field.SLOT_T[slot]])
             if h[Field.SLOT_SEQ[slot]] == seq:
                 return pixels, t_capture, seq
@@ -240,3 +254,8 @@ def _wait(fd: int, timeout_s: float) -> None:
 def shape_of(pixels: np.ndarray) -> FrameShape:
     channels = pixels.shape[2] if pixels.ndim == 3 else 1
     return FrameShape(pixels.shape[0], pixels.shape[1], channels, pixels.dtype)
+
+
+def event_shape(capacity: int) -> FrameShape:
+    """A channel for event arrays (firmware_bridge/event_format.py) of up to capacity events each."""
+    return FrameShape(capacity, 1, 1, EVENT_DTYPE)

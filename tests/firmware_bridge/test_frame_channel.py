@@ -6,7 +6,8 @@ import time
 import numpy as np
 import pytest
 
-from firmware_bridge.frame_channel import FrameChannel, shape_of
+from firmware_bridge.event_format import EVENT_DTYPE
+from firmware_bridge.frame_channel import FrameChannel, event_shape, shape_of
 
 FRAME = np.arange(48 * 64, dtype=np.uint16).reshape(48, 64)
 
@@ -29,6 +30,22 @@ def test_the_reader_gets_the_newest_frame_once(ends):
     assert seq == 1 and t_capture == 222
     np.testing.assert_array_equal(pixels, FRAME + 1)
     assert reader.newest(seq) is None  # nothing newer yet
+
+
+def test_event_arrays_of_any_length_up_to_the_capacity_come_through_whole(tmp_path):
+    writer = FrameChannel(tmp_path / "events", create_with=event_shape(100))
+    reader = FrameChannel(tmp_path / "events")
+    events = np.zeros(100, EVENT_DTYPE)
+    events["t"], events["x"], events["y"], events["p"] = np.arange(100), 3, 4, 1
+    for count in (100, 7, 0):
+        writer.publish(events[:count], 1000 + count)
+        got, t_capture, _ = reader.newest(-1)
+        assert got.dtype == EVENT_DTYPE and t_capture == 1000 + count
+        np.testing.assert_array_equal(got, events[:count])
+    with pytest.raises(ValueError, match="101 rows do not fit a frame channel of 100"):
+        writer.publish(np.zeros(101, EVENT_DTYPE), 0)
+    reader.close()
+    writer.close()
 
 
 def test_a_copy_is_never_torn_while_the_writer_keeps_publishing(ends):
