@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
             stack.callback(world.close)
         checks = (
             ("model", lambda: _check_model(profile, options)),
-            ("camera", lambda: _check_world_camera(world) if world else _check_camera(profile)),
+            ("camera", lambda: _check_world_camera(world, profile) if world else _check_camera(profile)),
             ("port", lambda: _check_port(profile, options, world)),
         )
         problems = []
@@ -75,9 +75,9 @@ def _check_camera(profile: Profile) -> str:
     return f"{profile.camera.uri}: frame {frame.pixels.shape} {frame.pixels.dtype}, preprocesses"
 
 
-def _check_world_camera(world: SimWorld) -> str:
+def _check_world_camera(world: SimWorld, profile: Profile) -> str:
     world.start()
-    with world.camera() as camera:
+    with world.camera(profile.camera) as camera:
         frame = first_frame(camera, STARTUP_TIMEOUT_S)
     return f"{SIM_URI}: the simulated world renders {frame.pixels.shape} {frame.pixels.dtype}"
 

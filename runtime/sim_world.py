@@ -19,6 +19,7 @@ from firmware_bridge.hil_checks import SentCommand, audit_commands
 from firmware_bridge.link import DriveCommand, MotorLink
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import HISTORY, SimulatorProcess
+from profiles.schema import Camera as CameraConfig
 from runtime.capture.world_camera import WorldCamera
 from runtime.sim_port import is_sim_url, parse_sim_url
 
@@ -74,9 +75,10 @@ class SimWorld:
         self.port = self.process.start()
         self.channel = FrameChannel(self.workdir / "frames")
 
-    def camera(self) -> WorldCamera:
+    def camera(self, config: CameraConfig) -> WorldCamera:
+        """config: the profile's camera section, which says how an event camera's events are binned."""
         assert self.channel is not None
-        return WorldCamera(self.channel, lambda: self.process.alive)
+        return WorldCamera(self.channel, lambda: self.process.alive, config)
 
     def now_ns(self) -> int:
         """The shared clock; after close(), the time it stopped at (the report reads the clock last)."""

@@ -43,7 +43,9 @@ def open_sources(
         world = SimWorld(profile.source, url, dataclasses.replace(world_options, lockstep=lockstep), configs, sets)
         stack.callback(world.close)
         world.start()
-        sources = Sources(world.camera(), world.port, world.now_ns, world.sleep if lockstep else time.sleep, world)
+        sources = Sources(
+            world.camera(profile.camera), world.port, world.now_ns, world.sleep if lockstep else time.sleep, world
+        )
         # Runs after the link's safe stop and close (registered later, so unwound first): the
         # world's history then holds the whole run.
         stack.callback(lambda: sources.sim_section.update(world.stop()))

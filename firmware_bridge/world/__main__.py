@@ -12,7 +12,7 @@ from pathlib import Path
 from types import FrameType
 
 from firmware_bridge.faults import parse_fault_spec
-from firmware_bridge.frame_channel import FrameChannel, shape_of
+from firmware_bridge.frame_channel import FrameChannel, event_shape, shape_of
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import HISTORY
 from firmware_bridge.world.process import World
@@ -40,12 +40,15 @@ def main() -> int:
         profile = load_profile(args.profile, args.config, args.set)
         style = load_style(args.style)
         camera_px = (profile.camera.width, profile.camera.height)
-        scene = build_scene(profile.world.kind, args.seed, style, args.length, camera_px)
+        events = profile.camera.format == "events"
+        scene = build_scene(profile.world.kind, args.seed, style, args.length, camera_px, events)
         faults = parse_fault_spec(args.fault)
     except ValueError as exc:
         print(f"navrun world: {exc}", file=sys.stderr)
         return 2
-    channel = FrameChannel(args.dir / "frames", create_with=shape_of(scene.render(*scene.start)))
+    sensor = scene.event_sensor
+    shape = event_shape(sensor.capacity) if sensor else shape_of(scene.render(*scene.start))
+    channel = FrameChannel(args.dir / "frames", create_with=shape)
     history = SimHistory.to_file(args.dir / HISTORY)
     world = World(
         profile, scene, style.name, channel, args.dir / "tty", args.lockstep, faults, args.fault_seed, history

@@ -130,6 +130,11 @@ class World:
         channel.acknowledge()
 
     def _tick(self, now: int) -> None:
+        sensor = self.scene.event_sensor
+        if sensor is not None and (sensor.next_sample_ns is None or now >= sensor.next_sample_ns):
+            began = time.perf_counter_ns()
+            sensor.sample(self.body.x, self.body.y, self.body.yaw_rad, now)
+            self.run_record.render_ns.append(time.perf_counter_ns() - began)
         self.controller.step()
         self._next_tick_ns += TICK_NS
         if self._next_tick_ns <= now:  # behind (a slow render): tick again from now, no burst
@@ -151,9 +156,13 @@ class World:
         if not render:
             record.skipped_frames += 1
             return
-        pixels, render_ns = self._timed_render()
-        record.render_ns.append(render_ns)
-        self.channel.publish(pixels, now)
+        sensor = self.scene.event_sensor
+        if sensor is not None:  # its renders are timed as it samples
+            self.channel.publish(sensor.take(before_ns=now), now)
+        else:
+            pixels, render_ns = self._timed_render()
+            record.render_ns.append(render_ns)
+            self.channel.publish(pixels, now)
         if not record.lockstep:  # in lockstep the clock stood still while it rendered
             slowest = max(record.render_ns[-DELIVERY_WINDOW:])
             self.channel.delivery_ns = round(DELIVERY_FACTOR * slowest) + DELIVERY_MARGIN_NS

@@ -9,6 +9,8 @@ import numpy as np
 from firmware_bridge.world.corridor import generate as generate_corridor
 from firmware_bridge.world.course import Referee, Track
 from firmware_bridge.world.depth_camera import DepthRenderer
+from firmware_bridge.world.event_camera import EventCamera, EventCameraModel
+from firmware_bridge.world.event_sensor import EventSensor
 from firmware_bridge.world.fisheye_camera import FisheyeModel, FisheyeRenderer
 from firmware_bridge.world.maze import SIDE
 from firmware_bridge.world.maze import generate as generate_maze
@@ -30,6 +32,7 @@ class Scene:
     render: Callable[[float, float, float], np.ndarray]
     obstacles: np.ndarray  # trail: (k, 3) cylinders x, y, radius; corridor and maze: (m, 2, 2) wall segments
     outline: list[np.ndarray]  # polylines to draw on a map: the trail's edges or the walls
+    event_sensor: EventSensor | None = None  # an event camera instead of a frame camera: its events are the frames
 
     def collides(self, x: float, y: float, radius_m: float) -> bool:
         if self.kind == "trail":
@@ -52,9 +55,13 @@ def build_scene(
     style: Style,
     length_m: float | None = None,
     camera_px: tuple[int, int] = (FisheyeModel.size, FisheyeModel.size),
+    events: bool = False,
 ) -> Scene:
     """kind is the profile's world kind: "trail" (spherical), "corridor" (scooter) or "maze";
-    camera_px is the profile's camera width and height, which the fisheye and the maze camera take."""
+    camera_px is the profile's camera width and height, which the fisheye and the maze camera take.
+    events: the maze camera is an event camera (docs/events.md), its sensor seeded by the seed."""
+    if events and kind != "maze":
+        raise ValueError(f"an event camera rides only in the maze world, not in world.kind {kind!r}")
     if kind == "trail":
         trail = generate_trail(seed, length_m or 80.0)
         look = style.fisheye_look(seed)
@@ -80,8 +87,9 @@ def build_scene(
         renderer_m = MazeRenderer(maze, camera, style.maze_look(seed))
         track = Track(maze.centreline)
         x, y = track.point_at(0.0)
+        sensor = EventSensor(renderer_m.render, EventCamera(EventCameraModel(*camera_px), seed)) if events else None
         return Scene(kind, seed, track, maze.cell_m / 2, (x, y, maze.start_heading_rad), renderer_m.render,
-                     maze.walls, list(maze.walls))  # fmt: skip
+                     maze.walls, list(maze.walls), sensor)  # fmt: skip
     raise ValueError(f"unknown world kind {kind!r}; the profile's world.kind is 'trail', 'corridor' or 'maze'")
 
 

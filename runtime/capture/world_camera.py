@@ -2,8 +2,12 @@
 
 from collections.abc import Callable
 
+import numpy as np
+
 from firmware_bridge.frame_channel import FrameChannel
+from profiles.schema import Camera as CameraConfig
 from runtime.capture.camera import Camera, Frame
+from runtime.capture.voxel import voxel_grid
 
 
 class WorldCamera(Camera):
@@ -13,10 +17,17 @@ class WorldCamera(Camera):
     the camera ends with the error, so the loop stops the robot rather than waiting for frames.
     """
 
-    def __init__(self, channel: FrameChannel, world_alive: Callable[[], bool]) -> None:
+    def __init__(self, channel: FrameChannel, world_alive: Callable[[], bool], config: CameraConfig) -> None:
+        """config: the profile's camera section, which says how an event camera's events are binned."""
         self._channel = channel
         self._world_alive = world_alive
         self._last_seq = -1
+        self._to_frame: Callable[[np.ndarray, int], np.ndarray] | None = None
+        if config.format == "events":
+            window_ns = round(config.event_window_ms * 1e6)
+            bins, size = config.event_bins, (config.width, config.height)
+            # A frame at t holds the events before t: its window is [t - ΔT, t).
+            self._to_frame = lambda events, t: voxel_grid(events, bins, *size, t - window_ns, window_ns)
 
     @property
     def delivery_ns(self) -> int:
@@ -39,6 +50,8 @@ class WorldCamera(Camera):
         pixels, t_capture_ns, seq = newest
         self.dropped += max(0, seq - self._last_seq - 1) if self._last_seq >= 0 else 0
         self._last_seq = seq
+        if self._to_frame is not None:
+            pixels = self._to_frame(pixels, t_capture_ns)
         return Frame(pixels, t_capture_ns, seq, "sim://")
 
     def close(self) -> None:

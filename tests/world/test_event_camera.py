@@ -3,9 +3,12 @@
 import math
 
 import numpy as np
+import pytest
 
 from firmware_bridge.event_format import EVENT_DTYPE, event_array_error
 from firmware_bridge.world.event_camera import LOG_EPS, EventCamera, EventCameraModel
+from firmware_bridge.world.scene import build_scene
+from firmware_bridge.world.style import load_style
 
 W, H = 16, 12
 IDEAL = EventCameraModel(width=W, height=H, sigma_c=0.0, refractory_ns=0, shot_noise_hz=0.0)
@@ -80,3 +83,25 @@ def test_threshold_mismatch_differs_by_pixel_and_is_seeded():
 
     assert len(np.unique(counts(0))) > 1  # pixels cross different numbers of thresholds
     assert np.array_equal(counts(0), counts(0)) and not np.array_equal(counts(0), counts(1))
+
+
+def test_the_maze_event_sensor_sees_motion_and_hands_out_each_window_once():
+    scene = build_scene("maze", 3, load_style("default"), camera_px=(128, 96), events=True)
+    sensor = scene.event_sensor
+    assert sensor is not None
+    x, y, yaw = scene.start
+    for k in range(6):  # standing still for 50 ms: shot noise only
+        sensor.sample(x, y, yaw, k * 10 * MS)
+    still = sensor.take(before_ns=50 * MS)
+    for k in range(6, 11):  # then turning at 90 degrees a second
+        sensor.sample(x, y, yaw + math.radians(0.9) * (k - 5), k * 10 * MS)
+    turning = sensor.take(before_ns=100 * MS)
+    assert len(turning) > 20 * max(1, len(still))  # edges sweep across the sensor
+    assert np.all(still["t"] < 50 * MS) and np.all((turning["t"] >= 50 * MS) & (turning["t"] < 100 * MS))
+    assert event_array_error(turning, 128, 96) == ""
+    assert len(sensor.take(before_ns=100 * MS)) == 0  # handed out once
+
+
+def test_an_event_camera_outside_the_maze_is_refused():
+    with pytest.raises(ValueError, match="only in the maze world"):
+        build_scene("corridor", 3, load_style("default"), events=True)

@@ -3,13 +3,17 @@
 import json
 import time
 
+import numpy as np
 import pytest
 
+from firmware_bridge.event_format import EVENT_DTYPE, event_array_error
 from firmware_bridge.frame_channel import FrameChannel
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
 from firmware_bridge.protocol import ControllerState
 from firmware_bridge.simulator.process import SimulatorProcess
 from profiles import load_profile
+from profiles.loader import PROFILE_DIR
+from runtime.capture.world_camera import WorldCamera
 
 PROFILE = load_profile("scooter")
 
@@ -60,3 +64,52 @@ def test_armed_and_driven_straight_it_moves_at_the_commanded_speed(tmp_path, wor
     # 2 s at 1 m/s after 1 s of accelerating at 1 m/s^2 is 1.5 m; braking adds up to 0.25 m.
     assert 1.2 < summary["distance_m"] < 2.0
     assert summary["mean_abs_heading_error_deg"] < 2.0  # straight along the corridor
+
+
+def _event_profile(tmp_path) -> str:
+    """The maze profile with an event camera: the world then publishes event arrays."""
+    text = (PROFILE_DIR / "maze.toml").read_text()
+    text = text.replace('format = "bgr8"', 'format = "events"')
+    text = text.replace('color = "bgr"\nmask_radius_px = 0\n', "bins = 5\n").replace('kind = "image"', 'kind = "voxel"')
+    path = tmp_path / "maze-events.toml"
+    path.write_text(text)
+    return str(path)
+
+
+def test_an_event_camera_world_publishes_the_events_before_each_frame_and_they_bin_into_grids(tmp_path):
+    profile = load_profile(_event_profile(tmp_path))
+    command = ["python", "-m", "firmware_bridge.world", "--profile", profile.source, "--dir", str(tmp_path),
+               "--seed", "2"]  # fmt: skip
+    process = SimulatorProcess(command, tmp_path)
+    pty = process.start()
+    channel = FrameChannel(tmp_path / "frames")
+    try:
+        with MotorLink(LinkConfig.from_profile(profile, pty), clock=channel.now_ns) as link:
+            link.wait_for_controller(3.0)
+            link.arm()
+            deadline = time.monotonic() + 3.0
+            while link.controller_state is not ControllerState.ARMED and time.monotonic() < deadline:
+                link.send(DriveCommand(0.0, 0.0, 150))
+                link.poll()
+                time.sleep(0.01)
+            assert link.controller_state is ControllerState.ARMED
+            camera = WorldCamera(channel, lambda: process.alive, profile.camera)
+            seen = []
+            while len(seen) < 10 and time.monotonic() < deadline + 10:
+                link.send(DriveCommand(45.0, 0.0, 150))  # turning on the spot
+                link.poll()
+                newest = channel.newest(seen[-1][2] if seen else -1)
+                if newest is not None:
+                    seen.append(newest)
+                time.sleep(0.01)
+            link.safe_stop()
+            grid = camera.read_latest()
+    finally:
+        process.stop()
+        channel.close()
+    assert len(seen) == 10
+    for events, t_frame, _ in seen:
+        assert events.dtype == EVENT_DTYPE and event_array_error(events, 128, 96) == ""
+        assert np.all(events["t"] < t_frame)
+    assert max(len(events) for events, _, _ in seen[5:]) > 1000  # the walls sweep past as it turns
+    assert grid is not None and grid.pixels.shape == (5, 96, 128) and grid.pixels.dtype == np.float32
