@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
         _, parity = export_checkpoint(args.checkpoint, args.out)
     print(
         f"wrote {args.out}: parity on {parity.samples} random inputs, max |logit diff| {parity.max_abs_diff:.1e}, "
-        f"argmax agreement {parity.argmax_agreement:.0%}"
+        f"argmax agreement {parity.agreement}"
     )
     if args.untrained:
         print("note: untrained weights; the model contract records provenance.trained = false", file=sys.stderr)

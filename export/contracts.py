@@ -4,6 +4,7 @@ import datetime
 import importlib.metadata
 from typing import Any
 
+from export.event_models import EventDepthConfig, PathConfig
 from export.models import Config, MazeConfig, SphericalConfig, input_shape, takes_previous_command
 from runtime.contract import (
     DepthPreprocess,
@@ -12,12 +13,17 @@ from runtime.contract import (
     ModelContract,
     OutputSpec,
     Provenance,
+    StateSpec,
+    TensorPreprocess,
     TensorSpec,
+    VoxelPreprocess,
 )
 
 INPUT_NAME = "input"
 OUTPUT_NAME = "logits"
 PREVIOUS_NAME = "previous_command"
+DEPTH_NAME = "depth"  # the event pipeline's stage 1 output, stage 2's input
+PATH_STATE = ("hidden", "cell")  # the LSTM's state, in PathNet's argument order: hidden_in, cell_in
 DEPTH_CLIP_M = 15.0  # 002_e03da93321323334.txt truncates depth at 15 m
 SCOOTER_STEP_DEG = 1.0  # handlebar classes 1 degree apart
 SPHERICAL_MAX_DEG = 90.0  # Y_K = 90 degrees in 000_f9af2950c2ee09f5.txt
@@ -90,20 +96,65 @@ def make_contract(
         input=TensorSpec(INPUT_NAME, "NCHW", ("batch", channels, height, width), "float32"),
         preprocess=preprocess,
         output=OutputSpec(OUTPUT_NAME, "logits", steering_table(config)),
-        provenance=Provenance(
-            trained=trained,
-            seed=seed,
-            epochs=epochs,
-            dataset_sha256=dataset_sha256,
-            metrics=metrics or {},
-            created_utc=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            tools=tool_versions(),
-            data=data or {},
-        ),
+        provenance=provenance(trained, seed, epochs, dataset_sha256, metrics, data),
         extra_inputs=extra_inputs(config),
     )
     contract.check()
     return contract
+
+
+def depth_contract(config: EventDepthConfig, provenance: Provenance) -> ModelContract:
+    """Stage 1 of the event pipeline: a voxel grid in, depth over the clip distance out, as a tensor."""
+    h, w = config.input_height, config.input_width
+    contract = ModelContract(
+        arch="event_depth",
+        arch_config=_config_dict(config),
+        input=TensorSpec(INPUT_NAME, "NCHW", ("batch", config.bins, h, w), "float32"),
+        preprocess=VoxelPreprocess("voxel", w, h, "area", config.bins),
+        output=OutputSpec(DEPTH_NAME, "tensor", ()),
+        provenance=provenance,
+    )
+    contract.check()
+    return contract
+
+
+def path_contract(config: PathConfig, provenance: Provenance) -> ModelContract:
+    """Stage 2: the depth before it in, left / forward / right out, the LSTM's state carried by the runtime."""
+    h, w = config.input_height, config.input_width
+    half = (config.classes - 1) / 2
+    contract = ModelContract(
+        arch="event_path",
+        arch_config=_config_dict(config),
+        input=TensorSpec(INPUT_NAME, "NCHW", ("batch", 1, h, w), "float32"),
+        preprocess=TensorPreprocess("tensor", w, h),
+        output=OutputSpec(
+            OUTPUT_NAME, "logits", tuple(MAZE_TURN_DEG / half * (i - half) for i in range(config.classes))
+        ),
+        provenance=provenance,
+        state=tuple(StateSpec(f"{name}_in", f"{name}_out", (1, config.hidden)) for name in PATH_STATE),
+    )
+    contract.check()
+    return contract
+
+
+def provenance(
+    trained: bool,
+    seed: int,
+    epochs: int,
+    dataset_sha256: str | None = None,
+    metrics: dict[str, Any] | None = None,
+    data: dict[str, Any] | None = None,
+) -> Provenance:
+    return Provenance(
+        trained=trained,
+        seed=seed,
+        epochs=epochs,
+        dataset_sha256=dataset_sha256,
+        metrics=metrics or {},
+        created_utc=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        tools=tool_versions(),
+        data=data or {},
+    )
 
 
 def extra_inputs(config: Config) -> tuple[ExtraInputSpec, ...]:
@@ -112,7 +163,7 @@ def extra_inputs(config: Config) -> tuple[ExtraInputSpec, ...]:
     return ()
 
 
-def _config_dict(config: Config) -> dict[str, Any]:
+def _config_dict(config: Config | EventDepthConfig | PathConfig) -> dict[str, Any]:
     from dataclasses import asdict
 
     return {"type": type(config).__name__, **asdict(config)}

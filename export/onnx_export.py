@@ -15,7 +15,7 @@ import onnxruntime as ort
 import torch
 from torch import nn
 
-from export.contracts import INPUT_NAME, OUTPUT_NAME
+from export.contracts import INPUT_NAME
 from runtime.contract import CONTRACT_KEY, ModelContract, read_contract
 
 OPSET = 18
@@ -30,20 +30,26 @@ class ExportError(RuntimeError):
 @dataclass(frozen=True)
 class ParityResult:
     samples: int
-    max_abs_diff: float
-    argmax_agreement: float
+    max_abs_diff: float  # over every output: the logits or tensor, and any state
+    argmax_agreement: float | None  # of the logits; None for a model that gives a tensor
 
     @property
     def ok(self) -> bool:
-        return self.max_abs_diff <= PARITY_TOLERANCE and self.argmax_agreement == 1.0
+        return self.max_abs_diff <= PARITY_TOLERANCE and self.argmax_agreement in (None, 1.0)
+
+    @property
+    def agreement(self) -> str:
+        return "n/a (a tensor output)" if self.argmax_agreement is None else f"{self.argmax_agreement:.2%}"
 
 
 def example_inputs(
     contract: ModelContract, input_shape: tuple[int, ...], batch: int, generator: torch.Generator | None = None
 ) -> dict[str, torch.Tensor]:
-    """Random inputs in the model's argument order: the frame, then the contract's extra inputs.
-    A previous command is one-hot, or none (zeros), as the runtime feeds it."""
+    """Random inputs in the model's argument order: the frame, the recurrent state, then the
+    contract's extra inputs. A previous command is one-hot, or none (zeros), as the runtime feeds it."""
     inputs = {INPUT_NAME: torch.randn(batch, *input_shape, generator=generator)}
+    for state in contract.state:
+        inputs[state.input] = torch.randn(batch, *state.shape[1:], generator=generator)
     for extra in contract.extra_inputs:
         classes = contract.classes
         index = torch.randint(-1, classes, (batch,), generator=generator)
@@ -63,7 +69,7 @@ def to_onnx(model: nn.Module, input_shape: tuple[int, ...], contract: ModelContr
             tuple(example.values()),
             dynamo=True,
             input_names=list(example),
-            output_names=[OUTPUT_NAME],
+            output_names=output_names(contract),
             dynamic_shapes=tuple({0: batch} for _ in example),
             opset_version=OPSET,
             verbose=False,
@@ -72,6 +78,11 @@ def to_onnx(model: nn.Module, input_shape: tuple[int, ...], contract: ModelContr
     set_contract(proto, contract)
     onnx.checker.check_model(proto, full_check=True)
     return proto
+
+
+def output_names(contract: ModelContract) -> list[str]:
+    """The model's outputs in its return order: the logits or tensor, then each state."""
+    return [contract.output.name, *(state.output for state in contract.state)]
 
 
 def set_contract(proto: onnx.ModelProto, contract: ModelContract) -> None:
@@ -106,11 +117,13 @@ def parity_check(
     for start in range(0, samples, 100):
         batch = example_inputs(contract, input_shape, min(100, samples - start), generator)
         with torch.no_grad():
-            expected = model(*batch.values()).numpy()
-        got = session.run([OUTPUT_NAME], {name: tensor.numpy() for name, tensor in batch.items()})[0]
-        worst = max(worst, float(np.max(np.abs(got - expected))))
-        agree += int(np.sum(got.argmax(1) == expected.argmax(1)))
-    return ParityResult(samples, worst, agree / samples)
+            expected = model(*batch.values())
+        expected = [t.numpy() for t in (expected if isinstance(expected, tuple) else (expected,))]
+        got = session.run(output_names(contract), {name: tensor.numpy() for name, tensor in batch.items()})
+        worst = max([worst, *(float(np.max(np.abs(g - e))) for g, e in zip(got, expected, strict=True))])
+        agree += int(np.sum(got[0].argmax(1) == expected[0].argmax(1)))
+    logits = contract.output.meaning == "logits"
+    return ParityResult(samples, worst, agree / samples if logits else None)
 
 
 def export_checked(
@@ -121,8 +134,8 @@ def export_checked(
     parity = parity_check(model, proto, input_shape)
     if not parity.ok:
         raise ExportError(
-            f"parity check failed: max |logit diff| {parity.max_abs_diff:.2e} (limit {PARITY_TOLERANCE:.0e}), "
-            f"argmax agreement {parity.argmax_agreement:.2%}; {out} not written"
+            f"parity check failed: max |output diff| {parity.max_abs_diff:.2e} (limit {PARITY_TOLERANCE:.0e}), "
+            f"argmax agreement {parity.agreement}; {out} not written"
         )
     save_atomically(proto, out)
     return proto, parity

@@ -12,8 +12,9 @@ from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
 from firmware_bridge.protocol import ControllerState
 from firmware_bridge.simulator.process import SimulatorProcess
 from profiles import load_profile
-from profiles.loader import PROFILE_DIR
 from runtime.capture.world_camera import WorldCamera
+
+from ..event_profile import write_event_profile
 
 PROFILE = load_profile("scooter")
 
@@ -66,18 +67,8 @@ def test_armed_and_driven_straight_it_moves_at_the_commanded_speed(tmp_path, wor
     assert summary["mean_abs_heading_error_deg"] < 2.0  # straight along the corridor
 
 
-def _event_profile(tmp_path) -> str:
-    """The maze profile with an event camera: the world then publishes event arrays."""
-    text = (PROFILE_DIR / "maze.toml").read_text()
-    text = text.replace('format = "bgr8"', 'format = "events"')
-    text = text.replace('color = "bgr"\nmask_radius_px = 0\n', "bins = 5\n").replace('kind = "image"', 'kind = "voxel"')
-    path = tmp_path / "maze-events.toml"
-    path.write_text(text)
-    return str(path)
-
-
 def test_an_event_camera_world_publishes_the_events_before_each_frame_and_they_bin_into_grids(tmp_path):
-    profile = load_profile(_event_profile(tmp_path))
+    profile = load_profile(str(write_event_profile(tmp_path)))
     command = ["python", "-m", "firmware_bridge.world", "--profile", profile.source, "--dir", str(tmp_path),
                "--seed", "2"]  # fmt: skip
     process = SimulatorProcess(command, tmp_path)
