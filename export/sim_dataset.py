@@ -29,11 +29,13 @@ from tqdm import tqdm
 from export.contracts import steering_table
 from export.data import Sample, balance_small_angles, synthesize_rotations, write_dataset
 from export.models import config_for
+from firmware_bridge.event_format import write_event_file
 from firmware_bridge.simulator.plants import plant_for
 from firmware_bridge.world.body import Body
 from firmware_bridge.world.course import Result
+from firmware_bridge.world.event_sensor import EventSensor
 from firmware_bridge.world.expert import Expert
-from firmware_bridge.world.scene import build_scene, referee_for
+from firmware_bridge.world.scene import Scene, build_scene, referee_for
 from firmware_bridge.world.style import Style
 from profiles import Profile
 from runtime.drive import DEPTH_UNIT
@@ -41,6 +43,7 @@ from runtime.infer import ModelRunner, decide
 from runtime.preprocess import preprocessor_for
 
 SUBSTEPS = 10  # plant steps per decision period
+DEPTH_SUFFIX = ".depth.png"
 TAKEOVER_S = 1.0  # how long the expert drives after the model took the robot near the edge
 
 
@@ -74,6 +77,58 @@ class Wander:
     edge_fraction: float = 0.6  # a perturbation ends once the robot is this far out to the edge
 
 
+class RenderedFrames:
+    """A frame camera: the scene rendered at a tick's pose, written as PNG in the camera's units."""
+
+    suffix = ".png"
+
+    def __init__(self, scene: Scene) -> None:
+        self._scene = scene
+
+    def between(self, body: Body, t_ns: int) -> None:
+        """The robot moved; a frame camera sees nothing until the next tick."""
+
+    def frame(self, body: Body, t_ns: int) -> np.ndarray:
+        return self._scene.render(body.x, body.y, body.yaw_rad)
+
+    def save(self, path: Path, frame: np.ndarray, body: Body) -> None:
+        cv2.imwrite(str(path), frame)
+
+
+class RecordedEvents:
+    """An event camera: sampled as the robot moves between ticks, so a tick's frame is the events
+    of the window before it, written as an event file (docs/events.md). Beside each goes the depth
+    the camera sees at that tick, as a 16-bit millimetre PNG (DEPTH_SUFFIX): a depth network's target."""
+
+    suffix = ".npy"
+
+    def __init__(self, scene: Scene, sensor: EventSensor, window_ms: float) -> None:
+        self._scene = scene
+        self._sensor = sensor
+        self._window_ns = round(window_ms * 1e6)
+
+    def between(self, body: Body, t_ns: int) -> None:
+        due = self._sensor.next_sample_ns
+        if due is None or t_ns >= due:
+            self._sensor.sample(body.x, body.y, body.yaw_rad, t_ns)
+
+    def frame(self, body: Body, t_ns: int) -> np.ndarray:
+        """The events of [t - ΔT, t); any older ones, from ticks not recorded, are dropped."""
+        self.between(body, t_ns)  # the frame time's own sample: its events wait for the next window
+        events = self._sensor.take(before_ns=t_ns)
+        return events[events["t"] >= t_ns - self._window_ns]
+
+    def save(self, path: Path, frame: np.ndarray, body: Body) -> None:
+        write_event_file(path, frame)
+        depth_m = self._scene.render_depth(body.x, body.y, body.yaw_rad)
+        cv2.imwrite(str(depth_path(path)), np.clip(depth_m * 1000, 0, 65535).astype(np.uint16))
+
+
+def depth_path(frame: Path) -> Path:
+    """The depth target recorded beside an event frame."""
+    return frame.with_name(frame.stem + DEPTH_SUFFIX)
+
+
 @dataclass(frozen=True)
 class CourseRecording:
     seed: int
@@ -93,9 +148,14 @@ def record_course(
     length_m: float | None = None,
     policy: Policy | None = None,
 ) -> CourseRecording:
-    """Drive one course, writing every `every`-th frame under out/frames as PNG, in the camera's units.
-    With a policy, it drives and the expert labels (no perturbations then)."""
-    scene = build_scene(profile.world.kind, seed, style, length_m, (profile.camera.width, profile.camera.height))
+    """Drive one course, writing every `every`-th frame under out/frames: PNG in the camera's units,
+    or an event camera's event file with its depth beside it. With a policy, it drives and the
+    expert labels (no perturbations then)."""
+    camera_px = (profile.camera.width, profile.camera.height)
+    events = profile.camera.format == "events"
+    scene = build_scene(profile.world.kind, seed, style, length_m, camera_px, events)
+    sensor = scene.event_sensor
+    camera = RecordedEvents(scene, sensor, profile.camera.event_window_ms) if sensor else RenderedFrames(scene)
     body = Body(plant_for(profile.plant), *scene.start)
     expert = Expert(profile, scene.track)
     referee = referee_for(profile, scene)
@@ -112,13 +172,14 @@ def record_course(
     previous = -1  # the filtered class commanded on the tick before
     while referee.result is Result.RUNNING:
         t = tick * period
+        t_ns = round(t * 1e9)
         label = expert.class_at(body.x, body.y, body.yaw_rad)
         pixels = None
         if tick % every == 0 or policy is not None:
-            pixels = scene.render(body.x, body.y, body.yaw_rad)
+            pixels = camera.frame(body, t_ns)
         if tick % every == 0:
-            path = frames / f"{sequence}_{tick:06d}.png"
-            cv2.imwrite(str(path), pixels)
+            path = frames / f"{sequence}_{tick:06d}{camera.suffix}"
+            camera.save(path, pixels, body)
             samples.append(Sample(path, label, sequence, previous))
         place = scene.track.locate(body.x, body.y)
         near_edge = abs(place.lateral_m) > wander.edge_fraction * scene.half_width_m
@@ -139,8 +200,9 @@ def record_course(
         if policy is not None:
             policy.commanded(previous)
         command = profile.steering.classes_deg[previous]
-        for _ in range(SUBSTEPS):
+        for step in range(1, SUBSTEPS + 1):
             body.step(command, profile.actuation.speed_mps, period / SUBSTEPS)
+            camera.between(body, t_ns + round(step * period / SUBSTEPS * 1e9))
         tick += 1
         collided = scene.collides(body.x, body.y, w.robot_radius_m)
         referee.observe(round(tick * period * 1e9), body.x, body.y, body.yaw_rad, collided)

@@ -47,6 +47,7 @@ class EventCamera:
         self._threshold = {
             sign: np.maximum(floor, self._rng.normal(model.contrast, model.sigma_c, shape)) for sign in (1, -1)
         }
+        self._lower_threshold = np.minimum(self._threshold[1], self._threshold[-1]).ravel()
         self._reference = np.zeros(shape)
         self._last_event_ns = np.full(shape, np.iinfo(np.int64).min // 2, np.int64)
         self._previous: tuple[np.ndarray, int] | None = None
@@ -72,26 +73,36 @@ class EventCamera:
         return out[np.argsort(out["t"], kind="stable")]
 
     def _crossings(self, before: np.ndarray, after: np.ndarray, t0: int, t1: int) -> np.ndarray:
-        change = after - before
+        # Only pixels whose change reaches their lower threshold can fire: work on those alone.
+        reference, last_event = self._reference.ravel(), self._last_event_ns.ravel()
+        pixels = np.flatnonzero(np.abs(after.ravel() - reference) >= self._lower_threshold)
+        if not len(pixels):
+            return np.zeros(0, EVENT_DTYPE)
+        start, end = before.ravel()[pixels], after.ravel()[pixels]
+        change = end - start
         slope = np.where(change != 0, change, np.inf)  # a pixel with no change crosses nothing
-        blocked = np.zeros(after.shape, bool)
+        level_now, last = reference[pixels], last_event[pixels]
+        rising, falling = self._threshold[1].ravel()[pixels], self._threshold[-1].ravel()[pixels]
+        live = np.ones(len(pixels), bool)  # not yet blind, and crossed every threshold so far
         found = []
         for _ in range(MAX_CROSSINGS):
-            gap = after - self._reference
+            gap = end - level_now
             sign = np.sign(gap).astype(np.int8)
-            threshold = np.where(sign > 0, self._threshold[1], self._threshold[-1])
-            crossing = (np.abs(gap) >= threshold) & ~blocked
+            threshold = np.where(sign > 0, rising, falling)
+            crossing = live & (np.abs(gap) >= threshold)
             if not crossing.any():
                 break
-            level = self._reference + sign * threshold
-            fraction = np.clip((level - before) / slope, 0.0, 1.0)
+            level = level_now + sign * threshold
+            fraction = np.clip((level - start) / slope, 0.0, 1.0)
             t = t0 + np.round(fraction * (t1 - t0)).astype(np.int64)
-            ready = crossing & (t - self._last_event_ns >= self.model.refractory_ns)
-            blocked |= crossing & ~ready  # blind for now; the change stays, and fires later
-            y, x = np.nonzero(ready)
-            found.append(_records(t[y, x], x, y, sign[y, x]))
-            self._reference = np.where(ready, level, self._reference)
-            self._last_event_ns = np.where(ready, t, self._last_event_ns)
+            ready = crossing & (t - last >= self.model.refractory_ns)
+            live &= ready  # a blind pixel's change stays, and fires on a later frame
+            fired = np.flatnonzero(ready)
+            found.append(_records(t[fired], pixels[fired] % self.model.width, pixels[fired] // self.model.width,
+                                  sign[fired]))  # fmt: skip
+            level_now = np.where(ready, level, level_now)
+            last = np.where(ready, t, last)
+        reference[pixels], last_event[pixels] = level_now, last
         return np.concatenate(found) if found else np.zeros(0, EVENT_DTYPE)
 
     def _shot_noise(self, t0: int, t1: int) -> np.ndarray:

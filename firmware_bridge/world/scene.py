@@ -33,6 +33,8 @@ class Scene:
     obstacles: np.ndarray  # trail: (k, 3) cylinders x, y, radius; corridor and maze: (m, 2, 2) wall segments
     outline: list[np.ndarray]  # polylines to draw on a map: the trail's edges or the walls
     event_sensor: EventSensor | None = None  # an event camera instead of a frame camera: its events are the frames
+    # The depth, in metres along the optical axis, that the camera sees at a pose (the maze's only).
+    render_depth: Callable[[float, float, float], np.ndarray] | None = None
 
     def collides(self, x: float, y: float, radius_m: float) -> bool:
         if self.kind == "trail":
@@ -89,7 +91,8 @@ def build_scene(
         x, y = track.point_at(0.0)
         sensor = EventSensor(renderer_m.render, EventCamera(EventCameraModel(*camera_px), seed)) if events else None
         return Scene(kind, seed, track, maze.cell_m / 2, (x, y, maze.start_heading_rad), renderer_m.render,
-                     maze.walls, list(maze.walls), sensor)  # fmt: skip
+                     maze.walls, list(maze.walls), sensor,
+                     lambda x, y, yaw: renderer_m.render_with_depth(x, y, yaw)[1])  # fmt: skip
     raise ValueError(f"unknown world kind {kind!r}; the profile's world.kind is 'trail', 'corridor' or 'maze'")
 
 

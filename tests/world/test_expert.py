@@ -4,15 +4,19 @@ its spherical labels move with the robot's yaw exactly as rotation label synthes
 import math
 import random
 
+import cv2
 import numpy as np
 import pytest
 
-from export.sim_dataset import Wander, record_course
+from export.sim_dataset import Wander, depth_path, record_course
+from firmware_bridge.event_format import read_event_file
 from firmware_bridge.world.course import Result
 from firmware_bridge.world.expert import Expert
 from firmware_bridge.world.scene import build_scene
 from firmware_bridge.world.style import load_style
 from profiles import load_profile
+
+from ..event_profile import write_event_profile
 
 
 @pytest.mark.parametrize(("name", "seed"), [("spherical", 3), ("scooter", 3), ("scooter", 8)])
@@ -47,3 +51,22 @@ def test_scooter_labels_turn_towards_a_corner_and_saturate():
     assert expert.class_at(x, y, yaw) == 5  # centred: the handlebar straight
     assert expert.class_at(x, y, yaw + math.radians(40)) == 0  # heading 40 degrees left: full right
     assert expert.class_at(x, y, yaw - math.radians(40)) == 10
+
+
+def test_an_event_camera_course_records_each_windows_events_and_the_depth_beside_them(tmp_path):
+    profile = load_profile(str(write_event_profile(tmp_path)))
+    recording = record_course(
+        profile, load_style("default"), 6, tmp_path / "data", every=1, wander=Wander(gap_s=1e9), rng=random.Random(0),
+        length_m=4.0,  # a 3 x 3 maze whose route is 5 cells, driven by the expert alone
+    )  # fmt: skip
+    assert recording.result is Result.FINISHED and len(recording.samples) > 20
+    window_ns = 50_000_000
+    counts = []
+    for tick, sample in enumerate(recording.samples):
+        events = read_event_file(sample.frame, 128, 96)
+        t_ns = tick * window_ns  # one tick of the 20 Hz profile per sample
+        assert np.all((events["t"] >= t_ns - window_ns) & (events["t"] < t_ns))
+        counts.append(len(events))
+        depth = cv2.imread(str(depth_path(sample.frame)), cv2.IMREAD_UNCHANGED)
+        assert depth.dtype == np.uint16 and depth.shape == (96, 128) and depth.min() > 0
+    assert np.median(counts) > 500  # the maze's walls sweep past as it drives
