@@ -17,7 +17,7 @@ def test_no_recipe_trains_on_an_evaluation_seed(name):
     assert not RECIPES[name].training_seeds() & EVAL_SEEDS
 
 
-@pytest.mark.parametrize("name", ["spherical", "scooter"])
+@pytest.mark.parametrize("name", ["spherical", "scooter", "maze"])
 def test_the_bundled_model_is_trained_and_names_its_data(name):
     profile = load_profile(name)
     provenance = ModelRunner(model_path(profile), profile).contract.provenance
