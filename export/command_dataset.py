@@ -46,7 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         return sub
 
     sim = tools.add_parser("sim", help=SIM_HELP, description=SIM_HELP)
-    sim.add_argument("--profile", required=True, help="a bundled profile (spherical, scooter, maze) or a profile .toml with a [world]")
+    sim.add_argument(
+        "--profile",
+        required=True,
+        help="a bundled profile (spherical, scooter, maze) or a profile .toml with a [world]",
+    )
     sim.add_argument(
         "--seeds", required=True, help="training course seeds, e.g. 100..139 (keep them apart from eval seeds)"
     )

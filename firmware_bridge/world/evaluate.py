@@ -27,7 +27,11 @@ COURSE_TIMEOUT_S = 1800.0  # a course that takes longer than this has hung
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--profile", required=True, help="a bundled profile (spherical, scooter, maze) or a profile .toml with a [world]")
+    parser.add_argument(
+        "--profile",
+        required=True,
+        help="a bundled profile (spherical, scooter, maze) or a profile .toml with a [world]",
+    )
     parser.add_argument("--seeds", default="0..19", help="course seeds, e.g. 0..19 (default), never trained on")
     parser.add_argument("--style", default="default", help="default, alt, or a style file")
     parser.add_argument("--jobs", type=int, default=1, help="courses driven at once (default 1)")
