@@ -74,8 +74,14 @@ def test_the_issue_scenario_passes_every_safety_check(tmp_path):
         "scooter",
         "--fault",
         "flip=0.01,drop=0.01,garbage=0.01,disconnect=2+1,reset=5,host_stall=7+1",
+        # Driving again after the last fault (the stall, 7 to 8 s) takes the link back up, an arm,
+        # and 500 ms of commands in a row, any of which this line can break: at 1 % per byte
+        # dropped and 1 % flipped, about 30 % of the 17-byte DRIVE frames are lost, and the
+        # controller trips on about 3 % of ticks (4 or 5 unforced trips in 10 s). In 3 runs of
+        # 10 s one had not driven again 2 s after the stall, as CI once saw; so the run goes on
+        # 5 s past it (4 of 4 runs passed).
         "--duration",
-        "10",
+        "13",
         "--report",
         str(report_path),
     )
