@@ -57,13 +57,23 @@ def test_a_short_run_writes_the_whole_report(tmp_path):
 
 
 def test_a_disconnect_gives_a_safe_stop_a_reconnect_and_a_resumed_drive(tmp_path):
-    port = "sim://?fault=disconnect=1+0.5"
-    result, report = drive(tmp_path, "--profile", "spherical", "--camera", SYNTHETIC, "--port", port, "--duration", "4")
+    # The disconnect must find the drive armed. Its time counts from the simulator's start, and
+    # under two CPU hogs arming took more than 1 s in 2 runs of 3; at 2.5 s, 4 of 4 were armed.
+    port = "sim://?fault=disconnect=2.5+0.5"
+    result, report = drive(
+        tmp_path, "--profile", "spherical", "--camera", SYNTHETIC, "--port", port, "--duration", "5.5"
+    )
     assert result.returncode == 0, result.stderr
     assert report["safe_stops"] >= 1 and report["link"]["reconnects"] >= 1
-    states = [state for state, _ in report["supervisor"]["transitions"]]
-    assert states[:5] == ["ARMED", "DEGRADED", "FAILSAFE", "STARTING", "ARMED"]
-    assert report["supervisor"]["state"] == "ARMED"
+    transitions = report["supervisor"]["transitions"]
+    by_link = [i for i, (_, why) in enumerate(transitions) if why == "link unhealthy"]
+    assert [transitions[i][0] for i in by_link] == ["DEGRADED", "FAILSAFE"]
+    assert "ARMED" in [state for state, _ in transitions[by_link[-1] + 1 :]]  # it drove again
+    # In real time on a shared machine a stall of a few periods is a budget overrun, and the loop
+    # must stop for it, before the disconnect or after the re-arm (CI once ended a run in that
+    # FAILSAFE); any other cause of a transition is a fault.
+    allowed = re.compile(r"link unhealthy|controller armed|\d+ healthy ticks|\d+ consecutive deadline misses")
+    assert all(allowed.fullmatch(why) for _, why in transitions), transitions
 
 
 def _children(pid: int) -> list[int]:
