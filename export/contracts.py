@@ -121,15 +121,14 @@ def depth_contract(config: EventDepthConfig, provenance: Provenance) -> ModelCon
 def path_contract(config: PathConfig, provenance: Provenance) -> ModelContract:
     """Stage 2: the depth before it in, left / forward / right out, the LSTM's state carried by the runtime."""
     h, w = config.input_height, config.input_width
-    half = (config.classes - 1) / 2
     contract = ModelContract(
         arch="event_path",
         arch_config=_config_dict(config),
         input=TensorSpec(INPUT_NAME, "NCHW", ("batch", 1, h, w), "float32"),
         preprocess=TensorPreprocess("tensor", w, h),
         output=OutputSpec(
-            OUTPUT_NAME, "logits", tuple(MAZE_TURN_DEG / half * (i - half) for i in range(config.classes))
-        ),
+            OUTPUT_NAME, "logits", steering_table(MazeConfig(classes=config.classes))
+        ),  # the maze's plant
         provenance=provenance,
         state=tuple(StateSpec(f"{name}_in", f"{name}_out", (1, config.hidden)) for name in PATH_STATE),
     )
