@@ -239,7 +239,7 @@ def model_overrun(ctx: Context) -> Outcome:
 def camera_vanish(ctx: Context) -> Outcome:
     profile = load_profile(ctx.profile)
     if profile.camera.format != "bgr8":
-        return Outcome.not_applicable(f"an MJPEG network camera carries no {profile.camera.format} depth")
+        return Outcome.not_applicable(f"an MJPEG network camera carries colour, not {profile.camera.format}")
     port = _free_port()
     command = [
         sys.executable, "-m", "runtime.faults.ip_camera", "--port", str(port),
