@@ -49,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sim.add_argument(
         "--profile",
         required=True,
-        help="a bundled profile (spherical, scooter, maze) or a profile .toml with a [world]",
+        help="a bundled profile (spherical, scooter, maze, event) or a profile .toml with a [world]",
     )
     sim.add_argument(
         "--seeds", required=True, help="training course seeds, e.g. 100..139 (keep them apart from eval seeds)"
@@ -59,7 +59,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sim.add_argument("--every", type=int, help="keep every Nth frame (default: 10 frames per second)")
     sim.add_argument("--max-offset", type=int, help="largest perturbation in classes (default 2 spherical, 4 scooter)")
     sim.add_argument("--per-frame", type=int, default=1, help="spherical: rotated copies per frame (default 1)")
-    sim.add_argument("--driver", type=Path, help="a trained ONNX model drives and the expert labels (DAgger)")
+    sim.add_argument(
+        "--driver",
+        type=Path,
+        action="append",
+        default=[],
+        help="a trained ONNX model drives and the expert labels (DAgger); a pipeline's models: once each, in order",
+    )
     sim.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
     sim.add_argument("--seed", type=int, default=0, help="seed of the perturbations and the post-processing")
     sharp = tool("sharpness", "reject blurry frames by temporal relative sharpness (eq. 4-5)")

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from export.augment import NO_AUGMENTATION, Augmentation
 from export.data import read_dataset
+from export.event_train import EventTrainOptions, train_event_pipeline
 from export.models import ARCHITECTURES, config_for, takes_previous_command
 from export.sim_dataset import make_sim_dataset
 from export.train import TrainOptions, train
@@ -96,6 +97,7 @@ RECIPES = {
         seeds="100..159",
         first_epochs=10,
         epochs=8,
+        every=4,  # 5 frames a second of maze: at 0.5 m/s, 10 cm apart
         dagger_seeds=("160..189",),
         lr=0.002,
         augmentations=(Augmentation(hide_command=0.5), Augmentation(hide_command=0.5)),
@@ -103,8 +105,29 @@ RECIPES = {
 }
 
 
+@dataclass(frozen=True)
+class EventRecipe:
+    """Teach and repeat: the expert, with perturbations, drives repeats of the profile's taught
+    route (world.site), each with its own start pose, look and sensor noise; both stages train on
+    every tick of them (export/event_train.py). Repeats never trained on measure them."""
+
+    seeds: str  # the taught drives
+    held_out_seeds: str  # drives for depth RMSE and accuracy while training, never trained on
+    options: EventTrainOptions
+
+    def training_seeds(self) -> set[int]:
+        return set(parse_seeds(self.seeds)) | set(parse_seeds(self.held_out_seeds))
+
+
+# No DAgger round: one, driven by this pipeline on repeats 110..119, lowered completion from 0.820
+# to 0.579 and path selection from 1.000 to 0.970 (profiles/event.md).
+EVENT_RECIPES = {"event": EventRecipe(seeds="100..109", held_out_seeds="190..191", options=EventTrainOptions())}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--profile", required=True, choices=sorted(RECIPES), help="the bundled profile to rebuild")
+    parser.add_argument(
+        "--profile", required=True, choices=sorted({*RECIPES, *EVENT_RECIPES}), help="the bundled profile to rebuild"
+    )
     parser.add_argument("--out", type=Path, required=True, help="folder for the datasets, the runs and model.onnx")
     parser.add_argument("--seed", type=int, default=0, help="seed of the perturbations and of training")
     parser.add_argument(
@@ -115,6 +138,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.profile in EVENT_RECIPES:
+        if args.arch:
+            raise ValueError(f"--arch: profile {args.profile} trains its own two networks, not one of {ARCHITECTURES}")
+        return _run_event(EVENT_RECIPES[args.profile], args)
     recipe = RECIPES[args.profile]
     if args.arch:
         recipe = recipe.for_arch(args.arch)
@@ -139,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
         start = time.monotonic()
         folders.append(out / f"data-dagger-{round_}")
         make_sim_dataset(
-            profile, style, parse_seeds(round_seeds), folders[-1], every=recipe.every, seed=args.seed, driver=model
+            profile, style, parse_seeds(round_seeds), folders[-1], every=recipe.every, seed=args.seed, driver=[model]
         )
         step(f"DAgger data {round_}", start)
         start = time.monotonic()
@@ -150,6 +177,37 @@ def run(args: argparse.Namespace) -> int:
     timings["total"] = round(time.monotonic() - began, 1)
     (out / "recipe.json").write_text(json.dumps({"recipe": asdict(recipe), "seconds": timings}, indent=2))
     print(f"wrote {out / 'model.onnx'} in {timings['total'] / 60:.1f} min; copy it to profiles/{args.profile}.onnx")
+    return 0
+
+
+def _run_event(recipe: EventRecipe, args: argparse.Namespace) -> int:
+    profile = load_profile(args.profile)
+    style = load_style("default")
+    out: Path = args.out
+    options = replace(recipe.options, seed=args.seed)
+    timings: dict[str, float] = {}
+    began = start = time.monotonic()
+    folders = {"teach": out / "data-teach", "held_out": out / "data-held-out"}
+    for name, seeds in (("teach", recipe.seeds), ("held_out", recipe.held_out_seeds)):
+        make_sim_dataset(profile, style, parse_seeds(seeds), folders[name], every=1, seed=args.seed)
+    timings["drives"] = round(time.monotonic() - start, 1)
+    start = time.monotonic()
+    models = train_event_pipeline([folders["teach"]], [folders["held_out"]], profile, options, out / "models")
+    timings["training"] = round(time.monotonic() - start, 1)
+    stages = {stage.name: stage.path for stage in profile.model.stages}
+    for made, name in ((models.depth, "depth"), (models.path, "path")):
+        shutil.copyfile(made, out / stages[name])
+    timings["total"] = round(time.monotonic() - began, 1)
+    summary = {"recipe": asdict(recipe), "seconds": timings, "depth": models.depth_metrics, "path": models.path_metrics}
+    print("train-sim: " + ", ".join(f"{step} {seconds / 60:.1f} min" for step, seconds in timings.items()),
+          file=sys.stderr)  # fmt: skip
+    (out / "recipe.json").write_text(json.dumps(summary, indent=2))
+    print(
+        f"held-out depth RMSE {models.depth_metrics['held_out_rmse_m']:.3f} m, "
+        f"tick accuracy {models.path_metrics['held_out_accuracy']:.3f}"
+    )
+    names = " and ".join(stages.values())
+    print(f"wrote {names} in {out} in {timings['total'] / 60:.1f} min; copy them to profiles/")
     return 0
 
 

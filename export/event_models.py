@@ -12,8 +12,10 @@ scaled by it.
 
 Stage 2, PathNet: depth to left / forward / right, Table 3: three 3x3 convolutions with 32, 64
 and 128 filters, each with BatchNorm and ReLU (each followed here by 2x2 max-pooling, which
-Table 3 leaves open), FC to 256, an LSTM with hidden size 128, and FC 128 -> 3. It runs one step
-per tick: the LSTM's hidden and cell state go out and come back in as the contract's state.
+Table 3 leaves open), FC to 256, an LSTM with hidden size 128, and FC 128 -> 3. The depth is
+averaged over 2x2 blocks first (32x24), which Table 3 also leaves open: it quarters the
+convolutions' cost, and training runs them on every tick of every drive. It runs one step per
+tick: the LSTM's hidden and cell state go out and come back in as the contract's state.
 """
 
 import itertools
@@ -32,6 +34,7 @@ class EventDepthConfig:
     kernel: int = 5  # E2Depth's head, encoder and decoder kernels
     input_height: int = 48
     input_width: int = 64
+    max_depth_m: float = 10.0  # the output is depth over this, clipped to 1: the far end of most maze views
 
 
 class SpatialAttention(nn.Module):
@@ -101,13 +104,14 @@ class PathConfig:
     hidden: int = 128  # Table 3: the LSTM's hidden state
     input_height: int = 48
     input_width: int = 64
+    pool: int = 2  # the depth averaged over pool x pool blocks before the convolutions
 
 
 class PathNet(nn.Module):
     def __init__(self, config: PathConfig) -> None:
         super().__init__()
         self.config = config
-        layers: list[nn.Module] = []
+        layers: list[nn.Module] = [nn.AvgPool2d(config.pool)]
         channels_in = 1
         for channels_out in config.channels:
             layers += [
@@ -117,7 +121,7 @@ class PathNet(nn.Module):
                 nn.MaxPool2d(2),
             ]
             channels_in = channels_out
-        shrink = 2 ** len(config.channels)
+        shrink = config.pool * 2 ** len(config.channels)
         flat = channels_in * (config.input_height // shrink) * (config.input_width // shrink)
         self.cnn = nn.Sequential(*layers, nn.Flatten(), nn.Linear(flat, config.features), nn.ReLU())
         self.lstm = nn.LSTMCell(config.features, config.hidden)

@@ -18,7 +18,7 @@ import json
 import random
 import sys
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,11 +35,13 @@ from firmware_bridge.world.body import Body
 from firmware_bridge.world.course import Result
 from firmware_bridge.world.event_sensor import EventSensor
 from firmware_bridge.world.expert import Expert
-from firmware_bridge.world.scene import Scene, build_scene, referee_for
+from firmware_bridge.world.scene import Scene, referee_for, scene_for
 from firmware_bridge.world.style import Style
 from profiles import Profile
+from runtime.capture.voxel import voxel_grid
 from runtime.drive import DEPTH_UNIT
-from runtime.infer import ModelRunner, decide
+from runtime.infer import decide
+from runtime.pipeline import pipeline_of
 from runtime.preprocess import preprocessor_for
 
 SUBSTEPS = 10  # plant steps per decision period
@@ -48,14 +50,26 @@ TAKEOVER_S = 1.0  # how long the expert drives after the model took the robot ne
 
 
 class Policy:
-    """A trained ONNX model, run as navrun runs it: the runtime's preprocessing and inference."""
+    """A trained ONNX model, or a pipeline of them, run as navrun runs it: the runtime's
+    preprocessing and inference."""
 
-    def __init__(self, model: Path, profile: Profile) -> None:
-        self.runner = ModelRunner(model, profile)
-        self.preprocess = preprocessor_for(self.runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+    def __init__(self, models: Sequence[Path], profile: Profile) -> None:
+        """models: one model, or the profile's pipeline of them in the order of its model.stages."""
+        names = [stage.name for stage in profile.model.stages] or ["model"]
+        if len(names) != len(models):
+            raise ValueError(f"profile {profile.name} runs {len(names)} models in a pipeline, not {len(models)}")
+        self.runner = pipeline_of(list(zip(names, models, strict=True)), profile)
+        self.preprocess = preprocessor_for(self.runner.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+        self.name = " and ".join(model.name for model in models)
+        self._camera = profile.camera
 
-    def class_of(self, pixels: np.ndarray) -> int | None:
-        """None when the output is not finite, as the loop would refuse it."""
+    def class_of(self, pixels: np.ndarray, t_ns: int) -> int | None:
+        """A frame, or an event camera's events before t_ns, binned as capture bins them. None when
+        the output is not finite, as the loop would refuse it."""
+        camera = self._camera
+        if camera.format == "events":
+            window_ns = round(camera.event_window_ms * 1e6)
+            pixels = voxel_grid(pixels, camera.event_bins, camera.width, camera.height, t_ns - window_ns, window_ns)
         decision = decide(self.runner.run(self.preprocess(pixels)))
         if not decision.finite:
             self.runner.reset_state()
@@ -129,6 +143,16 @@ def depth_path(frame: Path) -> Path:
     return frame.with_name(frame.stem + DEPTH_SUFFIX)
 
 
+def tick_of(frame: Path) -> int:
+    """The tick a recorded frame was taken at, from its name."""
+    return int(frame.stem.rsplit("_", 1)[1])
+
+
+def tick_time_ns(tick: int, rate_hz: float) -> int:
+    """A recording's time at a tick: its frame's, and an event frame's window ends there."""
+    return round(tick * (1.0 / rate_hz) * 1e9)
+
+
 @dataclass(frozen=True)
 class CourseRecording:
     seed: int
@@ -151,9 +175,7 @@ def record_course(
     """Drive one course, writing every `every`-th frame under out/frames: PNG in the camera's units,
     or an event camera's event file with its depth beside it. With a policy, it drives and the
     expert labels (no perturbations then)."""
-    camera_px = (profile.camera.width, profile.camera.height)
-    events = profile.camera.format == "events"
-    scene = build_scene(profile.world.kind, seed, style, length_m, camera_px, events)
+    scene = scene_for(profile, seed, style, length_m)
     sensor = scene.event_sensor
     camera = RecordedEvents(scene, sensor, profile.camera.event_window_ms) if sensor else RenderedFrames(scene)
     body = Body(plant_for(profile.plant), *scene.start)
@@ -172,13 +194,13 @@ def record_course(
     previous = -1  # the filtered class commanded on the tick before
     while referee.result is Result.RUNNING:
         t = tick * period
-        t_ns = round(t * 1e9)
+        t_ns = tick_time_ns(tick, profile.rate_hz)
         label = expert.class_at(body.x, body.y, body.yaw_rad)
         pixels = None
         if tick % every == 0 or policy is not None:
             pixels = camera.frame(body, t_ns)
         if tick % every == 0:
-            path = frames / f"{sequence}_{tick:06d}{camera.suffix}"
+            path = frames / f"{sequence}_{tick:06d}{camera.suffix}"  # tick_of() reads it back
             camera.save(path, pixels, body)
             samples.append(Sample(path, label, sequence, previous))
         place = scene.track.locate(body.x, body.y)
@@ -186,7 +208,7 @@ def record_course(
         if policy is not None:
             if near_edge:
                 perturb_until = t + TAKEOVER_S  # here: the expert's takeover
-            chosen = policy.class_of(pixels) if t >= perturb_until else label
+            chosen = policy.class_of(pixels, t_ns) if t >= perturb_until else label
             executed = label if chosen is None else chosen
         else:
             if t >= perturb_until and not near_edge and rng.random() < period / wander.gap_s:
@@ -236,7 +258,7 @@ def make_sim_dataset(
     per_frame: int = 1,
     seed: int = 0,
     length_m: float | None = None,
-    driver: Path | None = None,
+    driver: Sequence[Path] = (),
 ) -> tuple[list[Sample], int]:
     """Record the courses under out/recorded, then the paper's own step: rotation synthesis
     (spherical), class balancing (scooter), or none (maze). Writes out/labels.csv and out/dataset.json; returns
@@ -244,7 +266,7 @@ def make_sim_dataset(
     kind = profile.world.kind
     every = every or max(1, round(profile.rate_hz / 10))
     wander = Wander(max_offset=max_offset or {"corridor": 4, "trail": 2, "maze": 1}[kind])
-    policy = None if driver is None else Policy(driver, profile)
+    policy = Policy(driver, profile) if driver else None
     raw = out / "recorded"
     samples: list[Sample] = []
     bar = tqdm(seeds, desc="courses", unit="course", file=sys.stderr, disable=None)
@@ -263,7 +285,7 @@ def make_sim_dataset(
     else:  # a maze view does not rotate into another, and 001 balanced nothing
         final = samples
     write_dataset(out, final)
-    label = "expert with perturbations" if driver is None else f"{driver.name}, labelled by the expert"
+    label = f"{policy.name}, labelled by the expert" if policy else "expert with perturbations"
     write_provenance(out, profile, style, seeds, every, wander, label)
     return final, len(samples)
 

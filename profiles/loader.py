@@ -178,6 +178,10 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         f"preprocess.bins ({preprocess.bins}) must equal camera.event_bins ({camera.event_bins})"
         if isinstance(preprocess, VoxelPreprocess) and preprocess.bins != camera.event_bins
         else None,
+        f"world.site must be a maze's seed (0 or more) in world.kind 'maze', got {profile.world.site} "
+        f"in {profile.world.kind!r}"
+        if profile.world.site is not None and (profile.world.kind != "maze" or profile.world.site < 0)
+        else None,
         f"realtime.sched_fifo_priority must be 0..99, got {profile.realtime.sched_fifo_priority}"
         if not 0 <= profile.realtime.sched_fifo_priority <= 99
         else None,

@@ -191,6 +191,9 @@ class World:
     off_course_grace_s: float = 2.0  # off the trail or out of the corridor this long fails the run
     time_limit_factor: float = 2.0  # the run fails after this times the course's length at speed_mps, + 10 s
     lockstep: bool = False  # the default of --lockstep, for a world that cannot render in real time
+    # Teach and repeat: every run drives the route of this seed's maze, and --sim-seed draws the
+    # repeat (its start pose, look and sensor noise). None: each seed is its own maze.
+    site: int | None = None
 
 
 @dataclass(frozen=True)

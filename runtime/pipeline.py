@@ -77,9 +77,12 @@ def load_pipeline(profile: Profile, override: str | None = None) -> Pipeline:
     if override:
         raise ModelError(f"--model replaces one model, and profile {profile.name} runs a pipeline of {len(stages)}")
     base = Path(profile.source).parent
-    models = []
-    for index, stage in enumerate(stages):
-        path = Path(stage.path) if Path(stage.path).is_absolute() else base / stage.path
-        runner = ModelRunner(path, profile, takes_frames=index == 0, gives_logits=index == len(stages) - 1)
-        models.append((stage.name, runner))
-    return Pipeline(models)
+    return pipeline_of([(stage.name, Path(stage.path) if Path(stage.path).is_absolute() else base / stage.path)
+                        for stage in stages], profile)  # fmt: skip
+
+
+def pipeline_of(models: list[tuple[str, Path]], profile: Profile) -> Pipeline:
+    """Named model files in order, each checked against its contract and its place in the profile."""
+    last = len(models) - 1
+    return Pipeline([(name, ModelRunner(path, profile, takes_frames=index == 0, gives_logits=index == last))
+                     for index, (name, path) in enumerate(models)])  # fmt: skip

@@ -116,21 +116,29 @@ def udev_rule(usb_id: str | None) -> str:
     return "\n".join([*head, rule if usb_id else f"# {rule}", ""])
 
 
+EVENT_FILE = "/var/lib/navrun/events.npy"
+
+
 def parse_usb_id(text: str) -> str:
     if not re.fullmatch(r"[0-9a-fA-F]{4}:[0-9a-fA-F]{4}", text):
         raise ValueError(f"--usb-id {text!r}: expected VENDOR:PRODUCT, four hex digits each, as lsusb prints")
     return text.lower()
 
 
-def robot_config(profile: str) -> str:
+def robot_config(profile: str, camera_format: str) -> str:
     """/etc/navrun/<profile>.toml as installed: the robot's own camera and port over the bundled
     profile, whose defaults are the simulated world (docs/profiles.md, layer 2)."""
+    camera = (
+        f'uri = "{EVENT_FILE}"  # events in the layout of docs/events.md: no live event camera driver yet'
+        if camera_format == "events"
+        else 'uri = "/dev/video0"  # a V4L2 node, gst:... for a CSI camera (docs/deploy.md), or a folder'
+    )
     return "\n".join(
         [
             f"# The robot's settings over the bundled profile {profile!r}; read by every navrun --profile {profile}.",
             "# Any profile key may be set here (docs/profiles.md); --config and --set still win over it.",
             "[camera]",
-            'uri = "/dev/video0"  # a V4L2 node, gst:... for a CSI camera (docs/deploy.md), or a folder',
+            camera,
             "",
             "[link]",
             f"url = \"{MOTOR_LINK}\"  # the udev rule's name for the controller's port",

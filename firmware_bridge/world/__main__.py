@@ -16,7 +16,7 @@ from firmware_bridge.frame_channel import FrameChannel, event_shape, shape_of
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import HISTORY
 from firmware_bridge.world.process import World
-from firmware_bridge.world.scene import build_scene
+from firmware_bridge.world.scene import scene_for
 from firmware_bridge.world.style import load_style
 from profiles import load_profile
 
@@ -39,9 +39,7 @@ def main() -> int:
     try:
         profile = load_profile(args.profile, args.config, args.set)
         style = load_style(args.style)
-        camera_px = (profile.camera.width, profile.camera.height)
-        events = profile.camera.format == "events"
-        scene = build_scene(profile.world.kind, args.seed, style, args.length, camera_px, events)
+        scene = scene_for(profile, args.seed, style, args.length)
         faults = parse_fault_spec(args.fault)
     except ValueError as exc:
         print(f"navrun world: {exc}", file=sys.stderr)

@@ -11,6 +11,8 @@ import numpy as np
 
 from firmware_bridge.world.corridor import generate as generate_corridor
 from firmware_bridge.world.depth_camera import DepthCameraModel, DepthRenderer
+from firmware_bridge.world.event_camera import EventCamera, EventCameraModel
+from firmware_bridge.world.event_sensor import EventSensor
 from firmware_bridge.world.fisheye_camera import FisheyeModel, FisheyeRenderer
 from firmware_bridge.world.maze import generate as generate_maze
 from firmware_bridge.world.maze_camera import MazeCameraModel, MazeRenderer
@@ -36,19 +38,37 @@ def run(args: argparse.Namespace) -> int:
     maze = generate_maze(args.seed)
     camera = load_profile("maze").camera
     first_person = MazeRenderer(maze, MazeCameraModel(width=camera.width, height=camera.height))
-    for name, renderer, course in (
-        (f"depth {depth.model.width}x{depth.model.height}", depth, corridor),
-        (f"fisheye {fisheye.model.size}x{fisheye.model.size}", fisheye, trail),
-        (f"maze {camera.width}x{camera.height}", first_person, maze),
+    events = load_profile("event").camera
+    sensor = EventSensor(first_person.render, EventCamera(EventCameraModel(events.width, events.height), args.seed))
+    for name, render, course in (
+        (f"depth {depth.model.width}x{depth.model.height}", depth.render, corridor),
+        (f"fisheye {fisheye.model.size}x{fisheye.model.size}", fisheye.render, trail),
+        (f"maze {camera.width}x{camera.height}", first_person.render, maze),
     ):
-        ms = _time(renderer.render, course.centreline[0], course.start_heading_rad, args.frames)
+        ms = _time(render, course.centreline[0], course.start_heading_rad, args.frames)
         p50, p99 = np.percentile(ms, (50, 99))
         print(f"{name}: p50 {p50:.2f} ms, p99 {p99:.2f} ms per frame (budget {BUDGET_MS:g} ms)")
+    ms = _time(_sampled(sensor), maze.centreline[0], maze.start_heading_rad, args.frames)
+    p50, p99 = np.percentile(ms, (50, 99))
+    print(f"event sensor {events.width}x{events.height}: p50 {p50:.2f} ms, p99 {p99:.2f} ms per sample, "
+          f"a render and its events every {sensor.sample_period_ns / 1e6:g} ms")  # fmt: skip
     return 0
 
 
+def _sampled(sensor: EventSensor) -> Callable[[float, float, float], None]:
+    """One sample of the sensor per call, a sample period after the one before, as the world takes them."""
+    clock = {"t_ns": 0}
+
+    def sample(x: float, y: float, yaw: float) -> None:
+        sensor.sample(x, y, yaw, clock["t_ns"])
+        sensor.take(before_ns=clock["t_ns"])  # so its pending events never pile up
+        clock["t_ns"] += sensor.sample_period_ns
+
+    return sample
+
+
 def _time(
-    render: Callable[[float, float, float], np.ndarray], start: np.ndarray, heading: float, frames: int
+    render: Callable[[float, float, float], object], start: np.ndarray, heading: float, frames: int
 ) -> np.ndarray:
     """Milliseconds per frame, walking 1 cm a frame from the start so each frame differs."""
     times = []

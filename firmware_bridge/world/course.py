@@ -72,9 +72,17 @@ def wrap_rad(angle: float) -> float:
 class Referee:
     """Judges a run from the poses the world reports: finished, collided, off course or out of time."""
 
-    def __init__(self, track: Track, half_width_m: float, grace_s: float, time_limit_s: float) -> None:
+    def __init__(
+        self,
+        track: Track,
+        half_width_m: float,
+        grace_s: float,
+        time_limit_s: float,
+        junctions_m: tuple[float, ...] = (),
+    ) -> None:
         self.track = track
         self.half_width_m = half_width_m
+        self.junctions_m = junctions_m
         self.grace_ns = round(grace_s * 1e9)
         self.time_limit_ns = round(time_limit_s * 1e9)
         self.result = Result.RUNNING
@@ -90,6 +98,17 @@ class Referee:
     @property
     def completion(self) -> float:
         return min(1.0, self.progress_m / self.track.length_m)
+
+    @property
+    def junctions_reached(self) -> int:
+        """Junctions whose cell the robot entered along the course (it reaches half a width before)."""
+        return sum(self.progress_m >= s - self.half_width_m for s in self.junctions_m)
+
+    @property
+    def junctions_passed(self) -> int:
+        """Junctions left by the course's way: past the junction's cell along the course. Turning
+        into a side branch takes the robot off course before it gets there."""
+        return sum(self.progress_m > s + self.half_width_m for s in self.junctions_m)
 
     @property
     def mean_abs_heading_error_deg(self) -> float:

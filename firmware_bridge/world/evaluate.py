@@ -17,7 +17,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from firmware_bridge.world.course_map import draw_course_map
-from firmware_bridge.world.scene import build_scene
+from firmware_bridge.world.scene import scene_for
 from firmware_bridge.world.seeds import parse_seeds
 from firmware_bridge.world.style import Style, load_style
 from profiles import Profile, load_profile
@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--profile",
         required=True,
-        help="a bundled profile (spherical, scooter, maze) or a profile .toml with a [world]",
+        help="a bundled profile (spherical, scooter, maze, event) or a profile .toml with a [world]",
     )
     parser.add_argument("--seeds", default="0..19", help="course seeds, e.g. 0..19 (default), never trained on")
     parser.add_argument("--style", default="default", help="default, alt, or a style file")
@@ -85,7 +85,7 @@ def _drive(args: argparse.Namespace, seed: int, out: Path) -> dict[str, Any]:
 
 def _draw(profile: Profile, style: Style, length_m: float | None, row: dict[str, Any], out: Path) -> None:
     sim = row["report"]["sim"]
-    scene = build_scene(profile.world.kind, row["seed"], style, length_m, (profile.camera.width, profile.camera.height))
+    scene = scene_for(profile, row["seed"], style, length_m)
     title = f"{profile.name} seed {row['seed']} {sim['style']}: {sim['result']}, completion {sim['completion']:.2f}"
     draw_course_map(scene, sim["path"], profile.steering.classes_deg, sim["failure_at"], title,
                     out / f"seed{row['seed']}.png")  # fmt: skip
@@ -106,6 +106,8 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
                 "result": sim["result"],
                 "completion": sim["completion"],
                 "collisions": sim["collisions"],
+                "junctions_reached": sim["junctions_reached"],
+                "junctions_passed": sim["junctions_passed"],
                 "distance_m": sim["distance_m"],
                 "mean_abs_heading_error_deg": sim["mean_abs_heading_error_deg"],
                 "forged_commands": sim["forged_commands"],
@@ -117,6 +119,8 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
             }
         )
     completions = [c["completion"] for c in courses]
+    reached = sum(c.get("junctions_reached", 0) for c in courses)
+    passed = sum(c.get("junctions_passed", 0) for c in courses)
     return {
         "profile": profile,
         "style": style,
@@ -124,25 +128,37 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
         "mean_completion": round(float(np.mean(completions)), 4),
         "finished": sum(c["result"] == "finished" for c in courses),
         "collisions": sum(c.get("collisions", 0) for c in courses),
+        # Of the junctions the robot came to, the share it left by the course's way (003's measure)
+        "path_selection": {
+            "reached": reached,
+            "passed": passed,
+            "accuracy": round(passed / reached, 4) if reached else None,
+        },
         "courses": courses,
     }
 
 
 def format_table(summary: dict[str, Any]) -> str:
     """The table as Markdown, so a model card can carry it as printed."""
+    choice = summary["path_selection"]
+    selection = ""
+    if choice["reached"]:
+        selection = f", path selection {choice['accuracy']:.3f} ({choice['passed']} of {choice['reached']} junctions)"
     lines = [
         f"{summary['profile']}, style {summary['style']}: mean completion {summary['mean_completion']:.3f}, "
-        f"{summary['finished']}/{len(summary['courses'])} finished, {summary['collisions']} collisions",
+        f"{summary['finished']}/{len(summary['courses'])} finished, {summary['collisions']} collisions{selection}",
         "",
-        "| seed | result | completion | distance m | heading error deg | collisions | deadline misses |",
-        "|---:|---|---:|---:|---:|---:|---:|",
+        "| seed | result | completion | junctions passed | distance m | heading error deg | collisions "
+        "| deadline misses |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
     for c in summary["courses"]:
         if c["result"] == "no_report":
-            lines.append(f"| {c['seed']} | no report (exit {c['exit']}, see {c['log']}) | 0 | | | | |")
+            lines.append(f"| {c['seed']} | no report (exit {c['exit']}, see {c['log']}) | 0 | | | | | |")
             continue
         lines.append(
-            f"| {c['seed']} | {c['result']} | {c['completion']:.3f} | {c['distance_m']:.1f} | "
+            f"| {c['seed']} | {c['result']} | {c['completion']:.3f} | "
+            f"{c['junctions_passed']}/{c['junctions_reached']} | {c['distance_m']:.1f} | "
             f"{c['mean_abs_heading_error_deg']:.1f} | {c['collisions']} | {c['deadline_misses']} |"
         )
     return "\n".join(lines)

@@ -28,6 +28,9 @@ class Maze:
     # right as seen from inside that cell: the camera sees a face only from its front
     walls: np.ndarray
     arrows: np.ndarray  # (m,) per face: 0 none, +1 an arrow pointing left, -1 pointing right
+    # Indices into route_cells of the cells where a side branch leaves the route: the places a
+    # driver must choose the route's way out among two or three
+    junctions: tuple[int, ...]
 
     @property
     def centreline(self) -> np.ndarray:
@@ -53,7 +56,8 @@ def generate(seed: int, columns: int = SIDE, rows: int = SIDE, cell_m: float = C
             ahead = (turn[0] + STEPS[heading_in][0], turn[1] + STEPS[heading_in][1])
             open_sides.get(ahead, set()).discard((heading_in + 2) % 4)
     walls, arrows = _walls(open_sides, route, cell_m)
-    return Maze(seed, cell_m, route, walls, arrows)
+    junctions = tuple(i for i, cell in enumerate(route[1:-1], start=1) if len(open_sides[cell]) > 2)
+    return Maze(seed, cell_m, route, walls, arrows, junctions)
 
 
 def _carve(rng: random.Random, columns: int, rows: int) -> dict[tuple[int, int], set[int]]:

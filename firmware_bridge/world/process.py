@@ -186,6 +186,9 @@ class World:
             "result": referee.result.value,
             "completion": round(referee.completion, 4),
             "collisions": referee.collisions,
+            "junctions": len(referee.junctions_m),
+            "junctions_reached": referee.junctions_reached,
+            "junctions_passed": referee.junctions_passed,
             "distance_m": round(referee.distance_m, 2),
             "mean_abs_heading_error_deg": round(referee.mean_abs_heading_error_deg, 2),
             "time_s": round(referee.judged_ns / 1e9, 2),
@@ -195,6 +198,8 @@ class World:
                 "p50": round(float(np.percentile(render_ms, 50)), 3),
                 "p99": round(float(np.percentile(render_ms, 99)), 3),
             },
+            # An event camera's events beyond a window's capacity, the oldest, never published
+            "dropped_events": None if self.scene.event_sensor is None else self.scene.event_sensor.dropped_events,
             "failure_at": record.failure_at,
             "path": [(round(p.x, 3), round(p.y, 3), round(p.steer_deg, 2)) for p in record.path],
         }

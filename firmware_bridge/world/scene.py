@@ -20,6 +20,9 @@ from firmware_bridge.world.trail import generate as generate_trail
 from profiles import Profile
 
 START_M = 1.0  # the robot starts this far along the centreline, clear of the wall behind the start
+# A repeat of a taught route starts within this of the taught start: across the corridor, and in heading
+REPEAT_START_LATERAL_M = 0.2
+REPEAT_START_YAW_DEG = 10.0
 
 
 @dataclass
@@ -35,6 +38,7 @@ class Scene:
     event_sensor: EventSensor | None = None  # an event camera instead of a frame camera: its events are the frames
     # The depth, in metres along the optical axis, that the camera sees at a pose (the maze's only).
     render_depth: Callable[[float, float, float], np.ndarray] | None = None
+    junctions_m: tuple[float, ...] = ()  # where along the track a side branch leaves it (the maze's)
 
     def collides(self, x: float, y: float, radius_m: float) -> bool:
         if self.kind == "trail":
@@ -48,7 +52,15 @@ def referee_for(profile: Profile, scene: Scene) -> Referee:
     world.time_limit_factor times the course at actuation.speed_mps, plus 10 s."""
     w = profile.world
     at_speed_s = scene.track.length_m / profile.actuation.speed_mps
-    return Referee(scene.track, scene.half_width_m, w.off_course_grace_s, w.time_limit_factor * at_speed_s + 10.0)
+    return Referee(scene.track, scene.half_width_m, w.off_course_grace_s, w.time_limit_factor * at_speed_s + 10.0,
+                   scene.junctions_m)  # fmt: skip
+
+
+def scene_for(profile: Profile, seed: int, style: Style, length_m: float | None = None) -> Scene:
+    """The profile's world for one seed: its kind, its camera's size and format, and its taught site."""
+    w = profile.world
+    camera_px = (profile.camera.width, profile.camera.height)
+    return build_scene(w.kind, seed, style, length_m, camera_px, profile.camera.format == "events", w.site)
 
 
 def build_scene(
@@ -58,12 +70,17 @@ def build_scene(
     length_m: float | None = None,
     camera_px: tuple[int, int] = (FisheyeModel.size, FisheyeModel.size),
     events: bool = False,
+    site: int | None = None,
 ) -> Scene:
     """kind is the profile's world kind: "trail" (spherical), "corridor" (scooter) or "maze";
     camera_px is the profile's camera width and height, which the fisheye and the maze camera take.
-    events: the maze camera is an event camera (docs/events.md), its sensor seeded by the seed."""
+    events: the maze camera is an event camera (docs/events.md), its sensor seeded by the seed.
+    site: a taught route (teach and repeat): the maze is always this seed's, and the seed draws
+    one repeat of it, with its own look, sensor noise and a start pose off the taught one."""
     if events and kind != "maze":
         raise ValueError(f"an event camera rides only in the maze world, not in world.kind {kind!r}")
+    if site is not None and kind != "maze":
+        raise ValueError(f"a taught site is a maze's, not world.kind {kind!r}'s")
     if kind == "trail":
         trail = generate_trail(seed, length_m or 80.0)
         look = style.fisheye_look(seed)
@@ -84,16 +101,27 @@ def build_scene(
                      list(corridor.walls))  # fmt: skip
     if kind == "maze":
         side = SIDE if length_m is None else _maze_side(length_m)
-        maze = generate_maze(seed, side, side)
+        maze = generate_maze(seed if site is None else site, side, side)
         camera = MazeCameraModel(width=camera_px[0], height=camera_px[1])
         renderer_m = MazeRenderer(maze, camera, style.maze_look(seed))
         track = Track(maze.centreline)
-        x, y = track.point_at(0.0)
+        start = (*track.point_at(0.0), maze.start_heading_rad)
+        if site is not None:
+            start = _repeat_start(start, seed)
         sensor = EventSensor(renderer_m.render, EventCamera(EventCameraModel(*camera_px), seed)) if events else None
-        return Scene(kind, seed, track, maze.cell_m / 2, (x, y, maze.start_heading_rad), renderer_m.render,
-                     maze.walls, list(maze.walls), sensor,
-                     lambda x, y, yaw: renderer_m.render_with_depth(x, y, yaw)[1])  # fmt: skip
+        junctions_m = tuple(i * maze.cell_m for i in maze.junctions)  # the centreline steps a cell at a time
+        return Scene(kind, seed, track, maze.cell_m / 2, start, renderer_m.render, maze.walls, list(maze.walls),
+                     sensor, lambda x, y, yaw: renderer_m.render_with_depth(x, y, yaw)[1],
+                     junctions_m)  # fmt: skip
     raise ValueError(f"unknown world kind {kind!r}; the profile's world.kind is 'trail', 'corridor' or 'maze'")
+
+
+def _repeat_start(taught: tuple[float, float, float], seed: int) -> tuple[float, float, float]:
+    x, y, yaw = taught
+    rng = np.random.default_rng(seed)
+    lateral = rng.uniform(-REPEAT_START_LATERAL_M, REPEAT_START_LATERAL_M)
+    yaw_off = math.radians(rng.uniform(-REPEAT_START_YAW_DEG, REPEAT_START_YAW_DEG))
+    return x - lateral * math.sin(yaw), y + lateral * math.cos(yaw), yaw + yaw_off
 
 
 def _maze_side(length_m: float) -> int:

@@ -5,16 +5,29 @@ from dataclasses import asdict
 import pytest
 
 from export.augment import NO_AUGMENTATION, Augmentation
-from export.command_train_sim import RECIPES, Recipe
+from export.command_train_sim import EVENT_RECIPES, RECIPES, Recipe
 from profiles import load_profile
 from runtime.infer import ModelRunner, model_path
+from runtime.pipeline import load_pipeline
 
 EVAL_SEEDS = set(range(20))  # the model cards' held-out courses, and CI's seed 0
 
 
-@pytest.mark.parametrize("name", sorted(RECIPES))
+@pytest.mark.parametrize("name", sorted({**RECIPES, **EVENT_RECIPES}))
 def test_no_recipe_trains_on_an_evaluation_seed(name):
-    assert not RECIPES[name].training_seeds() & EVAL_SEEDS
+    assert not {**RECIPES, **EVENT_RECIPES}[name].training_seeds() & EVAL_SEEDS
+
+
+def test_the_bundled_event_pipeline_is_trained_on_its_recipe_s_drives_of_the_taught_route():
+    recipe, profile = EVENT_RECIPES["event"], load_profile("event")
+    for name, runner in load_pipeline(profile).models:
+        made = runner.contract.provenance
+        assert made.trained and made.dataset_sha256, name
+        drives = {seed for folder in made.data["train"] for seed in folder["course_seeds"]}
+        held_out = {seed for folder in made.data["held_out"] for seed in folder["course_seeds"]}
+        assert drives | held_out == recipe.training_seeds() and not drives & held_out
+        assert all(folder["profile"] == "event" and folder["style"] == "default" for folder in made.data["train"])
+        assert made.data["options"] == asdict(recipe.options)
 
 
 @pytest.mark.parametrize("name", ["spherical", "scooter", "maze"])

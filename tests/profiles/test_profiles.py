@@ -7,7 +7,7 @@ from profiles.loader import PROFILE_DIR
 
 
 def test_bundled_profiles():
-    assert available_profiles() == ["maze", "scooter", "spherical"]
+    assert available_profiles() == ["event", "maze", "scooter", "spherical"]
 
 
 def test_seed_defaults():
@@ -89,7 +89,8 @@ def test_bad_toml(tmp_path):
 
 
 def test_unknown_profile_lists_the_available_ones():
-    with pytest.raises(ProfileError, match="unknown profile 'nosuch'; available profiles: maze, scooter, spherical"):
+    expected = "unknown profile 'nosuch'; available profiles: event, maze, scooter, spherical"
+    with pytest.raises(ProfileError, match=expected):
         load_profile("nosuch")
 
 
@@ -130,6 +131,14 @@ def test_an_event_camera_needs_voxel_preprocessing_with_its_bins(tmp_path):
     assert "preprocess.bins (4) must equal camera.event_bins (5)" in _error(path)
     path.write_text(events.replace("bins = 4", "bins = 5"))
     assert load_profile(str(path)).preprocess.bins == 5
+
+
+def test_a_taught_site_is_a_maze_seed(tmp_path):
+    assert load_profile("event").world.site == 32 and load_profile("maze").world.site is None
+    message = _error(_replace(tmp_path, 'kind = "corridor"', 'kind = "corridor"\nsite = 3'))
+    assert "world.site must be a maze's seed (0 or more) in world.kind 'maze', got 3 in 'corridor'" in message
+    message = _error(_replace(tmp_path, "site = 32", "site = -1", base="event"))
+    assert "got -1 in 'maze'" in message
 
 
 def test_layers_apply_in_order_and_later_wins(tmp_path):

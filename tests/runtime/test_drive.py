@@ -157,7 +157,8 @@ def test_an_untrained_model_never_drives_a_real_port(tmp_path):
 def test_an_unknown_profile_is_one_line_listing_the_profiles():
     result = subprocess.run([NAVRUN, "--profile", "nosuch"], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
-    assert result.stderr.strip() == "navrun: unknown profile 'nosuch'; available profiles: maze, scooter, spherical"
+    expected = "navrun: unknown profile 'nosuch'; available profiles: event, maze, scooter, spherical"
+    assert result.stderr.strip() == expected
 
 
 def test_check_passes_on_the_defaults_and_lists_failures():

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from profiles import load_profile
-from runtime.unit import device_unit, udev_rule
+from runtime.unit import EVENT_FILE, device_unit, udev_rule
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
 ANALYZE = shutil.which("systemd-analyze")
@@ -27,7 +27,7 @@ def verify(unit: Path) -> subprocess.CompletedProcess:
 
 
 @needs_analyze
-@pytest.mark.parametrize("profile", ["maze", "scooter", "spherical"])
+@pytest.mark.parametrize("profile", ["event", "maze", "scooter", "spherical"])
 def test_the_unit_of_each_profile_passes_systemd_analyze_verify_silently(tmp_path, profile):
     result = navrun("service", "unit", "--profile", profile)
     assert result.returncode == 0, result.stderr
@@ -86,12 +86,13 @@ def test_install_writes_the_template_the_udev_rule_and_the_robot_config(tmp_path
     assert result.returncode == 0, result.stderr
     template = tmp_path / "etc/systemd/system/navrun@.service"
     assert "--profile %i " in template.read_text()
-    for profile in ("maze", "scooter", "spherical"):
+    for profile in ("event", "maze", "scooter", "spherical"):
         checked = verify(template.with_name(f"navrun@{profile}.service"))  # the instance, from the template
         assert (checked.returncode, checked.stderr) == (0, "")
         config = tmp_path / f"etc/navrun/{profile}.toml"
         loaded = load_profile(profile, [config])  # the installed config is a valid profile layer
-        assert loaded.link.url == "/dev/motorctl" and loaded.camera.uri == "/dev/video0"
+        camera = EVENT_FILE if profile == "event" else "/dev/video0"  # an event camera reads event files
+        assert loaded.link.url == "/dev/motorctl" and loaded.camera.uri == camera
     rule = (tmp_path / "etc/udev/rules.d/70-navrun-motorctl.rules").read_text()
     active = [line for line in rule.splitlines() if line and not line.startswith("#")]
     assert active == [

@@ -24,10 +24,12 @@ def drive(tmp_path, *args, timeout=300):
     return result, (json.loads(report.read_text()) if report.exists() else None)
 
 
-@pytest.mark.parametrize("profile", ["spherical", "scooter", "maze"])
-def test_the_bundled_model_finishes_a_short_course_in_lockstep(tmp_path, profile):
+# The event profile repeats its taught route, whose length is its own: another length is another maze.
+@pytest.mark.parametrize("profile, length", [("spherical", ["--sim-length", "20"]), ("scooter", ["--sim-length", "20"]),
+                                             ("maze", ["--sim-length", "20"]), ("event", [])])  # fmt: skip
+def test_the_bundled_model_finishes_a_short_course_in_lockstep(tmp_path, profile, length):
     """What CI drives: the default, trained model on a held-out course seed, to the finish."""
-    result, report = drive(tmp_path, "--profile", profile, "--lockstep", "--sim-seed", "0", "--sim-length", "20")
+    result, report = drive(tmp_path, "--profile", profile, "--lockstep", "--sim-seed", "0", *length)
     assert result.returncode == 0, result.stderr
     sim = report["sim"]
     assert set(sim) >= SIM_KEYS

@@ -83,3 +83,19 @@ def test_out_of_time():
     referee = _referee(limit_s=5.0)
     referee.observe(6 * S, 1.0, 0.0, 0.0, False)
     assert referee.result is Result.TIMEOUT
+
+
+def test_a_junction_is_passed_once_the_robot_is_past_its_cell_along_the_course():
+    referee = Referee(Track(L_SHAPE), half_width_m=1.0, grace_s=1.0, time_limit_s=100.0, junctions_m=(4.0, 10.0))
+    referee.observe(0, 2.9, 0.0, 0.0, False)
+    assert (referee.junctions_reached, referee.junctions_passed) == (0, 0)
+    referee.observe(S, 3.5, 0.0, 0.0, False)  # in the first junction's cell
+    assert (referee.junctions_reached, referee.junctions_passed) == (1, 0)
+    referee.observe(2 * S, 5.3, 0.0, 0.0, False)  # past it
+    assert (referee.junctions_reached, referee.junctions_passed) == (1, 1)
+    for i, x in enumerate((7.0, 9.2, 9.6)):  # into the second junction's cell at the corner
+        referee.observe((3 + i) * S, x, 0.0, 0.0, False)
+    referee.observe(6 * S, 9.6, -1.5, -math.pi / 2, False)  # and out of it to the right, not the course's left
+    referee.observe(8 * S, 9.6, -2.0, -math.pi / 2, False)
+    assert referee.result is Result.OFF_COURSE
+    assert (referee.junctions_reached, referee.junctions_passed) == (2, 1)

@@ -142,3 +142,30 @@ def test_the_alt_style_changes_the_walls_and_keeps_the_arrows():
     default, alt = load_style("default").maze_look(1), load_style("alt").maze_look(1)
     assert alt.pattern != default.pattern and alt.wall != default.wall
     assert alt.arrow != alt.wall
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_junctions_are_the_route_cells_a_side_branch_leaves(seed):
+    maze = generate(seed)
+    for index, cell in enumerate(maze.route_cells[1:-1], start=1):
+        closed = sum(_wall_between(maze, cell, (cell[0] + dx, cell[1] + dy)) is not None for dx, dy in STEPS)
+        # A route cell is open to the cells before and after it; a junction to a third as well.
+        assert (index in maze.junctions) == (closed < 2), (index, cell, closed)
+
+
+def test_a_taught_site_is_one_maze_whose_repeats_differ_in_start_and_look():
+    style = load_style("default")
+    a, b = (build_scene("maze", seed, style, camera_px=(128, 96), site=32) for seed in (0, 1))
+    assert np.array_equal(a.obstacles, b.obstacles) and a.junctions_m == b.junctions_m
+    assert np.array_equal(a.obstacles, generate(32).walls)
+    assert a.start != b.start and not np.array_equal(a.render(*a.start), b.render(*a.start))
+    taught = build_scene("maze", 32, style, camera_px=(128, 96))
+    for repeat in (a, b):
+        offset = np.hypot(repeat.start[0] - taught.start[0], repeat.start[1] - taught.start[1])
+        assert offset <= 0.2 + 1e-9 and abs(repeat.start[2] - taught.start[2]) <= math.radians(10) + 1e-9
+    assert a.junctions_m == tuple(i * 2.0 for i in generate(32).junctions) and len(a.junctions_m) == 7
+
+
+def test_a_site_is_refused_outside_the_maze():
+    with pytest.raises(ValueError, match="taught site"):
+        build_scene("corridor", 3, load_style("default"), site=3)

@@ -104,3 +104,5 @@ def test_an_event_camera_world_publishes_the_events_before_each_frame_and_they_b
         assert np.all(events["t"] < t_frame)
     assert max(len(events) for events, _, _ in seen[5:]) > 1000  # the walls sweep past as it turns
     assert grid is not None and grid.pixels.shape == (5, 96, 128) and grid.pixels.dtype == np.float32
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["dropped_events"] == 0  # a window's capacity is 8 events a pixel
