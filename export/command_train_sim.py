@@ -119,8 +119,8 @@ class EventRecipe:
         return set(parse_seeds(self.seeds)) | set(parse_seeds(self.held_out_seeds))
 
 
-# No DAgger round: one, driven by this pipeline on repeats 110..119, lowered completion from 0.820
-# to 0.579 and path selection from 1.000 to 0.970 (profiles/event.md).
+# No DAgger round: one, driven by this recipe's pipeline on repeats 110..119, lowered completion
+# from 0.803 to 0.579 and path selection from 1.000 to 0.970 (profiles/event.md).
 EVENT_RECIPES = {"event": EventRecipe(seeds="100..109", held_out_seeds="190..191", options=EventTrainOptions())}
 
 

@@ -57,7 +57,8 @@ class Policy:
         """models: one model, or the profile's pipeline of them in the order of its model.stages."""
         names = [stage.name for stage in profile.model.stages] or ["model"]
         if len(names) != len(models):
-            raise ValueError(f"profile {profile.name} runs {len(names)} models in a pipeline, not {len(models)}")
+            given, runs = len(models), " then ".join(names)
+            raise ValueError(f"profile {profile.name} runs {runs}: it takes {len(names)} driver models, not {given}")
         self.runner = pipeline_of(list(zip(names, models, strict=True)), profile)
         self.preprocess = preprocessor_for(self.runner.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
         self.name = " and ".join(model.name for model in models)

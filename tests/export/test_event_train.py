@@ -91,6 +91,6 @@ def test_the_trained_pair_drives_a_dagger_round_as_the_runtime_runs_it(trained, 
 
 def test_a_pipeline_profile_is_not_driven_by_one_model(trained, tmp_path):
     profile, models = trained
-    with pytest.raises(ValueError, match="runs 2 models in a pipeline, not 1"):
+    with pytest.raises(ValueError, match="profile event runs depth then path: it takes 2 driver models, not 1"):
         make_sim_dataset(profile, load_style("default"), [110], tmp_path, every=1, length_m=4.0,
                          driver=[models.path])  # fmt: skip
