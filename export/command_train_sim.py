@@ -23,7 +23,7 @@ from export.augment import NO_AUGMENTATION, Augmentation
 from export.data import read_dataset
 from export.event_train import EventTrainOptions, train_event_pipeline
 from export.models import ARCHITECTURES, config_for, takes_previous_command
-from export.sim_dataset import make_sim_dataset
+from export.sim_dataset import make_sim_dataset, read_provenance
 from export.train import TrainOptions, train
 from firmware_bridge.world.seeds import parse_seeds
 from firmware_bridge.world.style import load_style
@@ -213,7 +213,7 @@ def _run_event(recipe: EventRecipe, args: argparse.Namespace) -> int:
 
 def _train(recipe: Recipe, folders: list[Path], out: Path, epochs: int, seed: int, augmentation: Augmentation) -> Path:
     samples = [sample for folder in folders for sample in read_dataset(folder)]
-    info = {"folders": [json.loads((f / "dataset.json").read_text(encoding="utf-8")) for f in folders]}
+    info = {"folders": [read_provenance(f) for f in folders]}
     options = TrainOptions(
         recipe.arch,
         epochs=epochs,

@@ -13,7 +13,6 @@ beside it (export/sim_dataset.py). Both stages see their input as driving will g
   place on the route again from what it sees.
 """
 
-import json
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -29,11 +28,11 @@ from export.contracts import depth_contract, path_contract, provenance
 from export.data import Sample, by_sequence, dataset_sha256, load_depth, read_dataset
 from export.event_models import EventDepthConfig, EventDepthNet, PathConfig, PathNet
 from export.onnx_export import ParityResult, export_checked
-from export.sim_dataset import depth_path, tick_of, tick_time_ns
+from export.sim_dataset import depth_path, read_provenance, tick_of, tick_time_ns
 from firmware_bridge.event_format import read_event_file
 from profiles import Profile
 from profiles.schema import VoxelPreprocess
-from runtime.capture.voxel import voxel_grid
+from runtime.capture.voxel import grid_before
 from runtime.preprocess import VoxelPreprocessor
 
 
@@ -70,7 +69,6 @@ def load_drives(folders: list[Path], profile: Profile, config: EventDepthConfig)
     if not isinstance(preprocess, VoxelPreprocess):
         raise ValueError(f"profile {profile.name} does not bin events (preprocess.kind {preprocess.kind!r})")
     camera = profile.camera
-    window_ns = round(camera.event_window_ms * 1e6)
     resize = VoxelPreprocessor(preprocess)
     size = (preprocess.width, preprocess.height)
     voxels, depth, labels, bounds, ordered = [], [], [], [], []
@@ -80,9 +78,8 @@ def load_drives(folders: list[Path], profile: Profile, config: EventDepthConfig)
         drive = sorted(groups[name], key=lambda s: tick_of(s.frame))
         bounds.append((len(labels), len(labels) + len(drive)))
         for sample in drive:
-            end_ns = tick_time_ns(tick_of(sample.frame), profile.rate_hz)
             events = read_event_file(sample.frame, camera.width, camera.height)
-            grid = voxel_grid(events, camera.event_bins, camera.width, camera.height, end_ns - window_ns, window_ns)
+            grid = grid_before(events, camera, tick_time_ns(tick_of(sample.frame), profile.rate_hz))
             voxels.append(resize(grid).copy())
             metres = load_depth(depth_path(sample.frame)).astype(np.float32) / 1000.0
             small = cv2.resize(metres, size, interpolation=cv2.INTER_AREA)
@@ -232,7 +229,8 @@ def train_event_pipeline(
     depth_config, path_config = EventDepthConfig(), PathConfig(classes=len(profile.steering.classes_deg))
     train = load_drives(train_folders, profile, depth_config)
     held_out = load_drives(held_out_folders, profile, depth_config)
-    data = {"train": [_info(f) for f in train_folders], "held_out": [_info(f) for f in held_out_folders],
+    data = {"train": [read_provenance(f) for f in train_folders],
+            "held_out": [read_provenance(f) for f in held_out_folders],
             "options": asdict(options)}  # fmt: skip
     depth_net, depth_metrics = train_depth(train, held_out, options, depth_config)
     print("predicting depth for stage 2", file=sys.stderr)
@@ -248,7 +246,3 @@ def train_event_pipeline(
     shape = (1, path_config.input_height, path_config.input_width)
     _, path_parity = export_checked(path_net, shape, path_contract(path_config, made), path_out)
     return EventModels(depth_out, path_out, depth_metrics, path_metrics, (depth_parity, path_parity))
-
-
-def _info(folder: Path) -> dict[str, Any]:
-    return json.loads((folder / "dataset.json").read_text(encoding="utf-8"))

@@ -21,6 +21,7 @@ from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -38,13 +39,14 @@ from firmware_bridge.world.expert import Expert
 from firmware_bridge.world.scene import Scene, referee_for, scene_for
 from firmware_bridge.world.style import Style
 from profiles import Profile
-from runtime.capture.voxel import voxel_grid
+from runtime.capture.voxel import grid_before
 from runtime.drive import DEPTH_UNIT
 from runtime.infer import decide
 from runtime.pipeline import pipeline_of
 from runtime.preprocess import preprocessor_for
 
 SUBSTEPS = 10  # plant steps per decision period
+PROVENANCE = "dataset.json"
 DEPTH_SUFFIX = ".depth.png"
 TAKEOVER_S = 1.0  # how long the expert drives after the model took the robot near the edge
 
@@ -67,10 +69,8 @@ class Policy:
     def class_of(self, pixels: np.ndarray, t_ns: int) -> int | None:
         """A frame, or an event camera's events before t_ns, binned as capture bins them. None when
         the output is not finite, as the loop would refuse it."""
-        camera = self._camera
-        if camera.format == "events":
-            window_ns = round(camera.event_window_ms * 1e6)
-            pixels = voxel_grid(pixels, camera.event_bins, camera.width, camera.height, t_ns - window_ns, window_ns)
+        if self._camera.format == "events":
+            pixels = grid_before(pixels, self._camera, t_ns)
         decision = decide(self.runner.run(self.preprocess(pixels)))
         if not decision.finite:
             self.runner.reset_state()
@@ -295,7 +295,7 @@ def write_provenance(
     out: Path, profile: Profile, style: Style, seeds: list[int], every: int, wander: Wander, driver: str
 ) -> None:
     """dataset.json: what made the frames, so the trained model's contract can name its course seeds."""
-    (out / "dataset.json").write_text(
+    (out / PROVENANCE).write_text(
         json.dumps(
             {
                 "source": "navrun dataset sim",
@@ -310,3 +310,8 @@ def write_provenance(
         ),
         encoding="utf-8",
     )
+
+
+def read_provenance(folder: Path) -> dict[str, Any]:
+    """A dataset folder's dataset.json, as write_provenance wrote it."""
+    return json.loads((folder / PROVENANCE).read_text(encoding="utf-8"))

@@ -9,6 +9,15 @@ off zero would make the network see motion where there was none.
 
 import numpy as np
 
+from profiles.schema import Camera
+
+
+def grid_before(events: np.ndarray, camera: Camera, end_ns: int) -> np.ndarray:
+    """An event camera's frame at end_ns, as the profile's camera section bins it: the events of
+    [end_ns - ΔT, end_ns), so a frame holds only events from before its time."""
+    window_ns = round(camera.event_window_ms * 1e6)
+    return voxel_grid(events, camera.event_bins, camera.width, camera.height, end_ns - window_ns, window_ns)
+
 
 def voxel_grid(events: np.ndarray, bins: int, width: int, height: int, t0_ns: int, window_ns: int) -> np.ndarray:
     """(bins, height, width) float32 from the events of [t0, t0 + window), in the event layout, normalised."""

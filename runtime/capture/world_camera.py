@@ -7,7 +7,7 @@ import numpy as np
 from firmware_bridge.frame_channel import FrameChannel
 from profiles.schema import Camera as CameraConfig
 from runtime.capture.camera import Camera, Frame
-from runtime.capture.voxel import voxel_grid
+from runtime.capture.voxel import grid_before
 
 
 class WorldCamera(Camera):
@@ -24,10 +24,7 @@ class WorldCamera(Camera):
         self._last_seq = -1
         self._to_frame: Callable[[np.ndarray, int], np.ndarray] | None = None
         if config.format == "events":
-            window_ns = round(config.event_window_ms * 1e6)
-            bins, size = config.event_bins, (config.width, config.height)
-            # A frame at t holds the events before t: its window is [t - ΔT, t).
-            self._to_frame = lambda events, t: voxel_grid(events, bins, *size, t - window_ns, window_ns)
+            self._to_frame = lambda events, t: grid_before(events, config, t)
 
     @property
     def delivery_ns(self) -> int:
