@@ -93,11 +93,8 @@ def load_drives(folders: list[Path], profile: Profile, config: EventDepthConfig)
 
 def depth_rmse_m(net: EventDepthNet, drives: Drives) -> float:
     """RMSE of the depth in metres over every tick of the drives, with depth clipped as trained."""
-    squared = 0.0
-    for start in range(0, len(drives), 256):
-        predicted = predict_depth(net, drives.voxels[start : start + 256])
-        squared += float(((predicted - drives.depth[start : start + 256]) ** 2).sum())
-    return float(np.sqrt(squared / drives.depth.size)) * net.config.max_depth_m
+    error = predict_depth(net, drives.voxels) - drives.depth
+    return float(np.sqrt(np.mean(error**2))) * net.config.max_depth_m
 
 
 def predict_depth(net: EventDepthNet, voxels: np.ndarray) -> np.ndarray:
@@ -176,9 +173,8 @@ def train_path(
         total, count = 0.0, 0
         for step in tqdm(range(steps), desc=f"path epoch {epoch}/{options.path_epochs}", unit="window",
                          leave=False, file=sys.stderr, disable=None):  # fmt: skip
+            # The longest drive has every step's window, so no step is without a lane.
             lanes = [i for i, (s, e) in enumerate(train.bounds) if s + (step + 1) * options.window <= e]
-            if not lanes:
-                break
             keep = (torch.rand(len(lanes), 1, generator=generator) >= options.reset_share).float()
             h, c = hidden[lanes] * keep, cell[lanes] * keep
             first = torch.tensor([train.bounds[i][0] + step * options.window for i in lanes])

@@ -4,6 +4,7 @@ numpy's element-wise work runs on one thread, so this is the cost on one core.
 """
 
 import argparse
+import itertools
 import time
 from collections.abc import Callable
 
@@ -57,12 +58,12 @@ def run(args: argparse.Namespace) -> int:
 
 def _sampled(sensor: EventSensor) -> Callable[[float, float, float], None]:
     """One sample of the sensor per call, a sample period after the one before, as the world takes them."""
-    clock = {"t_ns": 0}
+    times = itertools.count(0, sensor.sample_period_ns)
 
     def sample(x: float, y: float, yaw: float) -> None:
-        sensor.sample(x, y, yaw, clock["t_ns"])
-        sensor.take(before_ns=clock["t_ns"])  # so its pending events never pile up
-        clock["t_ns"] += sensor.sample_period_ns
+        t_ns = next(times)
+        sensor.sample(x, y, yaw, t_ns)
+        sensor.take(before_ns=t_ns)  # so its pending events never pile up
 
     return sample
 
