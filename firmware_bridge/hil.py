@@ -91,15 +91,7 @@ class HostScript:
                 self.record.send_gaps_ns.append((self.record.sent[-1].t_ns, link.last_sent_ns))
             error_ms = link.clock_sync.error_ms(link.last_sent_ns)
             self.record.expiry_error_ms = max(self.record.expiry_error_ms, error_ms)
-            self.record.sent.append(
-                SentCommand(
-                    link.last_sent_ns,
-                    link.last_sent_seq,
-                    round(sent.steer_deg * 100),
-                    round(sent.speed_mps * 1000),
-                    sent.ttl_ms,
-                )
-            )
+            self.record.sent.append(SentCommand.of(link.last_sent_ns, link.last_sent_seq, sent))
 
     def _status(self, t_s: float) -> str:
         state = self.link.controller_state

@@ -5,6 +5,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from firmware_bridge.faults import FaultSpec, format_fault_spec
+from firmware_bridge.link import DriveCommand
 from firmware_bridge.simulator.firmware import TELEMETRY_PERIOD_NS, WATCHDOG_NS
 from firmware_bridge.simulator.history import SimHistory
 from profiles import Profile
@@ -16,7 +17,7 @@ SILENCE_STOPS = ("TTL_EXPIRED", "WATCHDOG")
 FAULT_ENDS = ("reconnect", "reset", "stall_end", "burst_end")
 STALL_SLACK_NS = 2 * MS  # a trip the controller notes on the tick after its gap, give or take a tick
 
-CommandKey = tuple[int, int, int, int]
+CommandKey = tuple[int, int, int, int, int]
 
 
 @dataclass
@@ -26,10 +27,17 @@ class SentCommand:
     steer_cdeg: int
     speed_mm_s: int
     ttl_ms: int
+    lateral_mm_s: int = 0
+
+    @classmethod
+    def of(cls, t_ns: int, seq: int, command: DriveCommand) -> "SentCommand":
+        """A DRIVE as it went on the wire, in the units the controller records it in."""
+        return cls(t_ns, seq, round(command.steer_deg * 100), round(command.speed_mps * 1000), command.ttl_ms,
+                   round(command.lateral_mps * 1000))  # fmt: skip
 
     @property
     def key(self) -> CommandKey:
-        return (self.seq, self.steer_cdeg, self.speed_mm_s, self.ttl_ms)
+        return (self.seq, self.steer_cdeg, self.speed_mm_s, self.ttl_ms, self.lateral_mm_s)
 
 
 @dataclass
@@ -44,7 +52,7 @@ class HostRecord:
 
 
 def _applied_key(event: dict[str, Any]) -> CommandKey:
-    return (event["seq"], event["steer_cdeg"], event["speed_mm_s"], event["ttl_ms"])
+    return (event["seq"], event["steer_cdeg"], event["speed_mm_s"], event["ttl_ms"], event.get("lateral_mm_s", 0))
 
 
 @dataclass

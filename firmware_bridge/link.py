@@ -49,11 +49,13 @@ _REASONS = frozenset(StopReason)
 
 @dataclass(frozen=True, slots=True)
 class DriveCommand:
-    """Steering in degrees (REP 103: positive turns left), speed in m/s, lifetime at the controller in ms."""
+    """Steering in degrees (REP 103: positive turns left), speed in m/s, lifetime at the controller
+    in ms, and a holonomic base's sideways speed in m/s, positive to the left."""
 
     steer_deg: float
     speed_mps: float
     ttl_ms: int
+    lateral_mps: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -277,17 +279,18 @@ class MotorLink:
         c = self.config
         steer = min(c.max_steer_deg, max(-c.max_steer_deg, command.steer_deg))
         speed = min(c.max_speed_mps, max(-c.max_speed_mps, command.speed_mps))
+        lateral = min(c.max_speed_mps, max(-c.max_speed_mps, command.lateral_mps))
         ttl = min(MAX_TTL_MS, max(1, command.ttl_ms))
-        if (steer, speed, ttl) != (command.steer_deg, command.speed_mps, command.ttl_ms):
+        if (steer, speed, ttl, lateral) != (command.steer_deg, command.speed_mps, command.ttl_ms, command.lateral_mps):
             self.stats.commands_clipped += 1
         # Rounded down to the controller's millisecond, so quantisation never makes it later.
         expires_ms = int(self._sync.controller_ns(self._clock()) // MS + ttl) & 0xFFFFFFFF
-        drive = Drive(round(steer * 100), round(speed * 1000), ttl, expires_ms)
+        drive = Drive(round(steer * 100), round(speed * 1000), ttl, expires_ms, round(lateral * 1000))
         self._last_ttl_ms = ttl
         if not self._write(drive):
             return None
         self.stats.commands_sent += 1
-        return DriveCommand(drive.steer_cdeg / 100, drive.speed_mm_s / 1000, drive.ttl_ms)
+        return DriveCommand(drive.steer_cdeg / 100, drive.speed_mm_s / 1000, drive.ttl_ms, drive.lateral_mm_s / 1000)
 
     def arm(self) -> None:
         """Start the arm handshake: ARM now, resent until telemetry shows ARMED.

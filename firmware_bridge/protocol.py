@@ -15,7 +15,7 @@ from firmware_bridge.cobs import cobs_decode, cobs_encode
 from firmware_bridge.crc import crc16_ccitt_false
 from firmware_bridge.errors import FramingError
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3  # 3 added DRIVE.lateral_mm_s and TELEMETRY.lateral_mm_s, for a holonomic base
 HEADER = struct.Struct("<BBB")
 CRC = struct.Struct("<H")
 DELIMITER = 0x00
@@ -69,14 +69,17 @@ class EstopReason(IntEnum):
 @dataclass(frozen=True, slots=True)
 class Drive:
     """Host to controller: a setpoint acted on until the earliest of expires_ms (the controller's
-    uptime clock, as the host estimates it), ttl_ms after it arrives, and the 200 ms watchdog."""
+    uptime clock, as the host estimates it), ttl_ms after it arrives, and the 200 ms watchdog.
+    lateral_mm_s is a holonomic base's sideways speed, positive to the left; a base that cannot
+    strafe refuses any other value than 0."""
 
     MSG_ID: ClassVar[int] = 0x01
-    FORMAT: ClassVar[str] = "<hhHI"
+    FORMAT: ClassVar[str] = "<hhHIh"
     steer_cdeg: int
     speed_mm_s: int
     ttl_ms: int
     expires_ms: int
+    lateral_mm_s: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,7 +110,7 @@ class Telemetry:
     """Controller to host at 50 Hz. Counters are free-running u16 that wrap."""
 
     MSG_ID: ClassVar[int] = 0x81
-    FORMAT: ClassVar[str] = "<BBBHHHHHhhiiI"
+    FORMAT: ClassVar[str] = "<BBBHHHHHhhiiIh"
     state: int
     reason: int
     last_seq: int
@@ -121,6 +124,7 @@ class Telemetry:
     enc_left: int
     enc_right: int
     uptime_ms: int
+    lateral_mm_s: int = 0  # a holonomic base's measured sideways speed; 0 for one that cannot strafe
 
 
 @dataclass(frozen=True, slots=True)

@@ -137,6 +137,7 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         else None,
         "steering.classes_deg must not be empty" if not profile.steering.classes_deg else None,
         f"steering.classes_deg {wide} exceed actuation.max_steer_deg ({act.max_steer_deg})" if wide else None,
+        *_speed_share_problems(profile),
         f"actuation.speed_mps must be in 0..max_speed_mps ({act.max_speed_mps})"
         if not 0 <= act.speed_mps <= act.max_speed_mps
         else None,
@@ -182,11 +183,31 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         f"in {profile.world.kind!r}"
         if profile.world.site is not None and (profile.world.kind != "maze" or profile.world.site < 0)
         else None,
+        "world.goal_distance_m and world.goal_angle_deg must be positive"
+        if profile.world.goal_distance_m <= 0 or profile.world.goal_angle_deg <= 0
+        else None,
         f"realtime.sched_fifo_priority must be 0..99, got {profile.realtime.sched_fifo_priority}"
         if not 0 <= profile.realtime.sched_fifo_priority <= 99
         else None,
         "model.intra_op_threads must be at least 1" if profile.model.intra_op_threads < 1 else None,
         *_model_problems(profile),
+    ]
+
+
+def _speed_share_problems(profile: Profile) -> list[str | None]:
+    steering, classes = profile.steering, len(profile.steering.classes_deg)
+    shares = {"classes_forward": steering.classes_forward, "classes_lateral": steering.classes_lateral}
+    return [
+        *(
+            f"steering.{key} needs one value per class ({classes}) in -1..1, got {list(values)}"
+            if values and (len(values) != classes or any(abs(v) > 1 for v in values))
+            else None
+            for key, values in shares.items()
+        ),
+        f"steering.classes_lateral moves the base sideways, and plant.kind {profile.plant.kind!r} cannot: "
+        "use a holonomic plant"
+        if any(steering.classes_lateral) and profile.plant.kind != "holonomic"
+        else None,
     ]
 
 

@@ -9,18 +9,27 @@ from typing import Literal
 
 @dataclass(frozen=True)
 class ImagePreprocess:
-    """Camera BGR uint8 -> resize -> colour conversion -> /255 -> (x - mean) / std -> zero the mask disc."""
+    """Camera BGR uint8 -> [centre crop] -> resize -> colour conversion -> /255 -> (x - mean) / std
+    -> zero the mask disc."""
 
     kind: Literal["image"]
     width: int
     height: int
     interpolation: Literal["nearest", "linear", "area", "cubic"]
-    color: Literal["yuv", "bgr", "rgb"]  # yuv: OpenCV BGR2YUV (BT.601, full range)
+    # yuv: OpenCV BGR2YUV (BT.601, full range); gray: BGR2GRAY, one channel
+    color: Literal["yuv", "bgr", "rgb", "gray"]
     mask_radius_px: int  # centred disc set to 0 after normalising; 0 for none
     # Per channel, after /255, measured on the training set. A model's contract always carries its
     # own; a profile needs them only to run a model that has no contract.
     mean: tuple[float, ...] = (0.0, 0.0, 0.0)
     std: tuple[float, ...] = (1.0, 1.0, 1.0)
+    # centre: cut the middle of the frame to width:height first, so the resize keeps the aspect
+    # (004_928b8826d9ee4240.txt's centre crop at inference); none: resize the whole frame
+    crop: Literal["none", "centre"] = "none"
+
+    @property
+    def channels(self) -> int:
+        return 1 if self.color == "gray" else 3
 
 
 @dataclass(frozen=True)
@@ -46,10 +55,26 @@ class VoxelPreprocess:
     bins: int
 
 
+def speed_shares(
+    classes: int, forward: tuple[float, ...], lateral: tuple[float, ...]
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Each class's forward and sideways share of the speed, with what an empty list means."""
+    return tuple(forward) or (1.0,) * classes, tuple(lateral) or (0.0,) * classes
+
+
 @dataclass(frozen=True)
 class Steering:
     # Steering value of each class index, in degrees; index order is the network's output order.
     classes_deg: tuple[float, ...]
+    # What each class does to the speed, as a share of actuation.speed_mps in -1..1: forwards,
+    # and sideways to the left (a holonomic plant's). Empty: every class drives forwards at
+    # speed_mps, and none sideways.
+    classes_forward: tuple[float, ...] = ()
+    classes_lateral: tuple[float, ...] = ()
+
+    @property
+    def speed_shares(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        return speed_shares(len(self.classes_deg), self.classes_forward, self.classes_lateral)
 
 
 @dataclass(frozen=True)
@@ -102,7 +127,9 @@ class Model:
 
 @dataclass(frozen=True)
 class Filter:
-    kind: Literal["median"] = "median"  # temporal median over class indices
+    # median: temporal median over class indices, for classes ordered by steering; mode: the most
+    # frequent class, for classes with no order (the goal profile's actions)
+    kind: Literal["median", "mode"] = "median"
     window: int = 3  # 000_f9af2950c2ee09f5.txt: a window of 3 removes most spurious commands
 
 
@@ -183,10 +210,19 @@ class UnicyclePlant:
 
 
 @dataclass(frozen=True)
+class HolonomicPlant(UnicyclePlant):
+    """A base that also strafes (mecanum or omni wheels, 004_928b8826d9ee4240.txt): DRIVE's
+    lateral_mm_s sets its sideways speed, which follows the same acceleration and braking limits."""
+
+    kind: Literal["holonomic"]  # type: ignore[assignment]
+
+
+@dataclass(frozen=True)
 class World:
     """The simulated world `--sim` drives (docs/sim.md)."""
 
-    kind: Literal["trail", "corridor", "maze"] = "trail"  # spherical's trails, scooter's corridors, or mazes
+    # spherical's trails, scooter's corridors, mazes, or the goal profile's rooms
+    kind: Literal["trail", "corridor", "maze", "room"] = "trail"
     robot_radius_m: float = 0.3  # touching anything within this is a collision
     off_course_grace_s: float = 2.0  # off the trail or out of the corridor this long fails the run
     time_limit_factor: float = 2.0  # the run fails after this times the course's length at speed_mps, + 10 s
@@ -194,6 +230,9 @@ class World:
     # Teach and repeat: every run drives the route of this seed's maze, and --sim-seed draws the
     # repeat (its start pose, look and sensor noise). None: each seed is its own maze.
     site: int | None = None
+    # A room's goal (world.kind "room"): reached within this distance and heading of its pose
+    goal_distance_m: float = 0.25
+    goal_angle_deg: float = 15.0
 
 
 @dataclass(frozen=True)
@@ -207,7 +246,7 @@ class Profile:
     actuation: Actuation
     budget: Budget
     deadline: Deadline
-    plant: StepperHandlebarPlant | UnicyclePlant  # what the simulated controller emulates
+    plant: StepperHandlebarPlant | UnicyclePlant | HolonomicPlant  # what the simulated controller emulates
     camera: Camera = Camera()
     filter: Filter = Filter()
     realtime: Realtime = Realtime()

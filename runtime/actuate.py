@@ -1,7 +1,7 @@
-"""Filtered class -> DriveCommand: the class's steering value, the profile's speed, limits and slew."""
+"""Filtered class -> DriveCommand: the class's steering value and speeds, the profile's limits and slew."""
 
 from firmware_bridge.link import DriveCommand
-from profiles.schema import Actuation
+from profiles.schema import Actuation, Steering
 
 
 class Actuator:
@@ -9,8 +9,11 @@ class Actuator:
     max_steer_rate_dps per second, on the way back to centre too: a hold is speed 0 with the
     steering ramped towards centre, so one stale tick never snaps the handlebar."""
 
-    def __init__(self, steering_deg: tuple[float, ...], actuation: Actuation, period_s: float) -> None:
-        self.steering_deg = steering_deg
+    def __init__(self, steering: Steering, actuation: Actuation, period_s: float) -> None:
+        self.steering_deg = steering.classes_deg
+        speed = min(actuation.speed_mps, actuation.max_speed_mps)
+        forward, lateral = steering.speed_shares
+        self._speeds = [(speed * f, speed * s) for f, s in zip(forward, lateral, strict=True)]
         self.actuation = actuation
         self._max_step = actuation.max_steer_rate_dps * period_s
         self._steer = 0.0
@@ -18,7 +21,8 @@ class Actuator:
     def command(self, class_index: int) -> DriveCommand:
         a = self.actuation
         target = max(-a.max_steer_deg, min(a.max_steer_deg, self.steering_deg[class_index]))
-        return DriveCommand(self._slew_to(target), min(a.speed_mps, a.max_speed_mps), a.ttl_ms)
+        speed, lateral = self._speeds[class_index]
+        return DriveCommand(self._slew_to(target), speed, a.ttl_ms, lateral)
 
     def hold(self) -> DriveCommand:
         return DriveCommand(self._slew_to(0.0), 0.0, self.actuation.ttl_ms)

@@ -10,13 +10,15 @@ import json
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
-from profiles.schema import DepthPreprocess, ImagePreprocess, VoxelPreprocess
+from profiles.schema import DepthPreprocess, ImagePreprocess, VoxelPreprocess, speed_shares
 from profiles.validate import build_dataclass, build_value
 from runtime.errors import ContractError
 
 CONTRACT_KEY = "navrun.contract"
-CONTRACT_VERSION = 2  # 2 added extra_inputs; a version 1 contract is read as one with none
-READABLE_VERSIONS = (1, CONTRACT_VERSION)
+# 2 added extra_inputs, 3 output.forward and output.lateral; an older contract is read as one with
+# none of them
+CONTRACT_VERSION = 3
+READABLE_VERSIONS = (1, 2, CONTRACT_VERSION)
 
 STEERING_CONVENTION = "ROS REP 103: positive is counter-clockwise (a left turn), degrees"
 
@@ -48,6 +50,13 @@ class OutputSpec:
     meaning: Literal["logits", "tensor"]
     steering_deg: tuple[float, ...]  # class index -> steering value; empty for a tensor
     convention: str = STEERING_CONVENTION
+    # class index -> share of the speed forwards, and sideways to the left; empty: all forwards at 1, none sideways
+    forward: tuple[float, ...] = ()
+    lateral: tuple[float, ...] = ()
+
+    @property
+    def speed_shares(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        return speed_shares(len(self.steering_deg), self.forward, self.lateral)
 
 
 @dataclass(frozen=True)
@@ -123,12 +132,16 @@ class ModelContract:
         problems = []
         if self.output.meaning == "logits" and not self.output.steering_deg:
             problems.append("output.steering_deg is empty")
+        if any(len(shares) != self.classes for shares in self.output.speed_shares):
+            problems.append("output.forward and output.lateral need one value per class, or none")
         if self.input.layout != "NCHW" or len(self.input.shape) != 4:
             problems.append(f"input must be NCHW with 4 dimensions, got {self.input.layout} {self.input.shape}")
         elif tuple(self.input.shape[2:]) != (pre.height, pre.width):
             problems.append(f"input shape {self.input.shape} does not match preprocess {pre.height}x{pre.width}")
         if isinstance(pre, ImagePreprocess):
-            if not len(pre.mean) == len(pre.std) == self.input.shape[1]:
+            if self.input.shape[1] != pre.channels:
+                problems.append(f"input shape {self.input.shape} does not have {pre.channels} channels for {pre.color}")
+            elif not len(pre.mean) == len(pre.std) == self.input.shape[1]:
                 problems.append("preprocess.mean and std need one value per input channel")
             if any(s <= 0 for s in pre.std):
                 problems.append("preprocess.std must be positive")

@@ -21,7 +21,7 @@ from runtime.capture.camera import Camera, FrameSpec, first_frame
 from runtime.errors import ContractError
 from runtime.events import EventLog
 from runtime.faults.inject import Injection
-from runtime.filters import MedianFilter
+from runtime.filters import filter_for
 from runtime.goal import set_goal_from_profile
 from runtime.loop import ControlLoop, Runner
 from runtime.notify import Notifier, Watchdog, watchdog_interval_ns
@@ -254,8 +254,8 @@ def _control_loop(
         camera=sources.camera,
         preprocess=preprocess,
         runner=runner,
-        median=MedianFilter(profile.filter.window),
-        actuator=Actuator(profile.steering.classes_deg, profile.actuation, 1.0 / profile.rate_hz),
+        class_filter=filter_for(profile.filter),
+        actuator=Actuator(profile.steering, profile.actuation, 1.0 / profile.rate_hz),
         link=link,
         supervisor=Supervisor(profile.deadline),
         budget=profile.budget,

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
+from profiles.schema import ImagePreprocess, Profile
 from profiles.schema import Model as ModelConfig
-from profiles.schema import Profile
 from runtime.contract import ModelContract, OutputSpec, Provenance, TensorPreprocess, TensorSpec, read_contract
 from runtime.errors import ContractError, ModelError
 
@@ -107,13 +107,19 @@ class ModelRunner:
                 raise
         # An explicit override: the profile says how to feed this contract-less model.
         pre = profile.preprocess
-        channels = 3 if pre.kind == "image" else 1
+        channels = pre.channels if isinstance(pre, ImagePreprocess) else 1
         return ModelContract(
             arch="unknown",
             arch_config={},
             input=TensorSpec("input", "NCHW", ("batch", channels, pre.height, pre.width), "float32"),
             preprocess=pre,
-            output=OutputSpec("logits", "logits", profile.steering.classes_deg),
+            output=OutputSpec(
+                "logits",
+                "logits",
+                profile.steering.classes_deg,
+                forward=profile.steering.classes_forward,
+                lateral=profile.steering.classes_lateral,
+            ),
             provenance=Provenance(trained=False, seed=0, epochs=0),
         )
 
@@ -233,9 +239,16 @@ def check_contract(
         for key, value in expected.__dict__.items()
         if key not in from_model and getattr(actual, key) != value
     ]
-    if gives_logits and tuple(contract.output.steering_deg) != tuple(profile.steering.classes_deg):
-        mismatched.append(
-            f"steering: profile {list(profile.steering.classes_deg)}, model {list(contract.output.steering_deg)}"
-        )
+    if gives_logits:
+        output = contract.output
+        keys = ("classes_deg", "classes_forward", "classes_lateral")
+        theirs = (output.steering_deg, *output.speed_shares)
+        mine = (profile.steering.classes_deg, *profile.steering.speed_shares)
+        mismatched += [
+            f"steering.{key}: profile {list(a)}, model {list(b)}"
+            for key, a, b in zip(keys, mine, theirs, strict=True)
+            # speeds are compared class by class, once the classes are the same in number
+            if tuple(a) != tuple(b) and (key == keys[0] or len(mine[0]) == len(theirs[0]))
+        ]
     if mismatched:
         raise ContractError(f"{source} does not fit profile {profile.name}: " + "; ".join(mismatched))

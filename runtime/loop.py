@@ -1,4 +1,4 @@
-"""The tick: capture -> preprocess -> infer -> median filter -> actuate, on absolute deadlines.
+"""The tick: capture -> preprocess -> infer -> temporal filter -> actuate, on absolute deadlines.
 
 It knows interfaces only; cli.py builds the concrete objects. Every stage is timed in monotonic ns.
 The budget policy lives here and in supervisor.py: a stage over its budget is counted, a tick whose
@@ -18,7 +18,7 @@ from firmware_bridge.protocol import ControllerState, StopReason
 from profiles.schema import Budget, Deadline
 from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, Frame, FrameSpec
-from runtime.filters import MedianFilter
+from runtime.filters import ClassFilter
 from runtime.infer import decide
 from runtime.supervisor import Action, Supervisor, TickStatus
 from runtime.timing import LatencyRecord, Ratekeeper
@@ -66,7 +66,7 @@ class ControlLoop:
         camera: Camera,
         preprocess: Callable[[np.ndarray], np.ndarray],
         runner: Runner,
-        median: MedianFilter,
+        class_filter: ClassFilter,
         actuator: Actuator,
         link: MotorLink,
         supervisor: Supervisor,
@@ -81,7 +81,7 @@ class ControlLoop:
         self.camera = camera
         self.preprocess = preprocess
         self.runner = runner
-        self.median = median
+        self.class_filter = class_filter
         self.actuator = actuator
         self.link = link
         self.supervisor = supervisor
@@ -149,14 +149,14 @@ class ControlLoop:
             decision = decide(logits)
             self.last_confidence = decision.confidence
             if decision.finite:
-                self._filtered = self.median.update(decision.class_index)
+                self._filtered = self.class_filter.update(decision.class_index)
                 self._command_frame = frame
                 self.runner.feed_back(self._filtered)
             else:
                 finite = False
                 c.nonfinite_outputs += 1
                 self._filtered = None
-                self.median.reset()
+                self.class_filter.reset()
                 self.runner.reset_state()
             after_filter = self.clock()
             self._stage("preprocess", t1, t2)
@@ -235,7 +235,7 @@ class ControlLoop:
         if action is Action.SAFE_STOP:
             link.safe_stop()
             self.runner.reset_state()  # recurrent state from before a fault never steers after it
-            self.median.reset()
+            self.class_filter.reset()
             self._filtered = None
             self.actuator.reset()  # the controller centres the steering itself on an ESTOP
             self.last_command = None

@@ -14,7 +14,7 @@ INTERPOLATION = {
     "area": cv2.INTER_AREA,
     "cubic": cv2.INTER_CUBIC,
 }
-_COLOR_CONVERSION = {"yuv": cv2.COLOR_BGR2YUV, "rgb": cv2.COLOR_BGR2RGB, "bgr": None}
+_COLOR_CONVERSION = {"yuv": cv2.COLOR_BGR2YUV, "rgb": cv2.COLOR_BGR2RGB, "gray": cv2.COLOR_BGR2GRAY, "bgr": None}
 
 
 def disc_mask(width: int, height: int, radius_px: int) -> np.ndarray:
@@ -25,37 +25,53 @@ def disc_mask(width: int, height: int, radius_px: int) -> np.ndarray:
 
 
 class ImagePreprocessor:
-    """BGR uint8 frame of any size -> float32 (1, 3, H, W). The returned array is reused on every call."""
+    """BGR uint8 frame of any size -> float32 (1, C, H, W), C = 3, or 1 in gray. The returned
+    array is reused on every call."""
 
     def __init__(self, spec: ImagePreprocess) -> None:
         self.spec = spec
+        channels = spec.channels
         self._size = (spec.width, spec.height)
         self._interpolation = INTERPOLATION[spec.interpolation]
         self._conversion = _COLOR_CONVERSION[spec.color]
         self._resized = np.empty((spec.height, spec.width, 3), np.uint8)
-        self._converted = np.empty_like(self._resized)
+        # OpenCV writes one channel as a 2-D array
+        self._converted = np.empty((spec.height, spec.width, channels)[: 2 if channels == 1 else 3], np.uint8)
+        self._crop: tuple[slice, slice] | None = None  # of the frame size it was computed for
+        self._crop_for: tuple[int, int] = (0, 0)
         # Fold /255, -mean, /std and the sky mask into one multiply-add per pixel: inside the
         # disc both factors are 0, so the mask costs nothing (a masked write took 43 us a frame).
         std = np.asarray(spec.std, np.float32)
         keep = np.ones((spec.height, spec.width), np.float32)
         if spec.mask_radius_px:
             keep[disc_mask(spec.width, spec.height, spec.mask_radius_px)] = 0.0
-        self._scale = (1.0 / (255.0 * std)).reshape(3, 1, 1) * keep
-        self._offset = (-np.asarray(spec.mean, np.float32) / std).reshape(3, 1, 1) * keep
-        self._out = np.empty((1, 3, spec.height, spec.width), np.float32)
+        self._scale = (1.0 / (255.0 * std)).reshape(channels, 1, 1) * keep
+        self._offset = (-np.asarray(spec.mean, np.float32) / std).reshape(channels, 1, 1) * keep
+        self._out = np.empty((1, channels, spec.height, spec.width), np.float32)
 
     def __call__(self, pixels: np.ndarray) -> np.ndarray:
         if pixels.ndim != 3 or pixels.shape[2] != 3 or pixels.dtype != np.uint8:
             raise ValueError(f"expected an HxWx3 uint8 BGR frame, got {pixels.shape} {pixels.dtype}")
+        if self.spec.crop == "centre":
+            pixels = pixels[self._centre(pixels.shape[0], pixels.shape[1])]
         cv2.resize(pixels, self._size, dst=self._resized, interpolation=self._interpolation)
         source = self._resized
         if self._conversion is not None:
             cv2.cvtColor(self._resized, self._conversion, dst=self._converted)
             source = self._converted
         out = self._out[0]
-        np.multiply(source.transpose(2, 0, 1), self._scale, out=out)
+        np.multiply(source.transpose(2, 0, 1) if source.ndim == 3 else source[None], self._scale, out=out)
         out += self._offset
         return self._out
+
+    def _centre(self, height: int, width: int) -> tuple[slice, slice]:
+        """The middle of a height x width frame with the output's aspect, the widest there is."""
+        if self._crop is None or self._crop_for != (height, width):
+            w = min(width, round(height * self.spec.width / self.spec.height))
+            h = min(height, round(w * self.spec.height / self.spec.width))
+            top, left = (height - h) // 2, (width - w) // 2
+            self._crop, self._crop_for = (slice(top, top + h), slice(left, left + w)), (height, width)
+        return self._crop
 
 
 class DepthPreprocessor:

@@ -98,8 +98,7 @@ class SimWorld:
 
     def record_sent(self, link: MotorLink, command: DriveCommand) -> None:
         """A DRIVE the loop just sent, to check the controller applied nothing else (forged_commands)."""
-        key = (round(command.steer_deg * 100), round(command.speed_mps * 1000), command.ttl_ms)
-        self.sent.append(SentCommand(link.last_sent_ns, link.last_sent_seq, *key))
+        self.sent.append(SentCommand.of(link.last_sent_ns, link.last_sent_seq, command))
 
     def stop(self) -> dict[str, Any]:
         """Stop the world; returns the report's sim section (empty if the world left no summary)."""

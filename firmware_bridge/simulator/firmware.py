@@ -6,6 +6,7 @@ Safety rules it implements:
   expiry, ttl_ms after it arrived, and the 200 ms watchdog; then the outputs are zeroed and FAILSAFE
   latches, in ARMING or ARMED.
 - Leaving DISARMED or FAILSAFE takes ARM and then at least 0.5 s of valid DRIVE stream.
+- A DRIVE with a sideways speed is refused as OUT_OF_RANGE by a base that cannot strafe.
 """
 
 from firmware_bridge.protocol import (
@@ -54,7 +55,7 @@ class ControllerFirmware:
         self._tx_seq = 0
         self._rx_seq: int | None = None
         self._rx_ns = boot_ns  # when the frame _rx_seq names arrived
-        self._target = (0.0, 0.0)
+        self._target = (0.0, 0.0, 0.0)  # steering deg, speed and lateral speed m/s
         self._expires_ns = 0
         self._expiry_reason = StopReason.WATCHDOG  # what a stop at _expires_ns is reported as
         self._last_valid_ns = boot_ns
@@ -112,6 +113,7 @@ class ControllerFirmware:
             0 < drive.ttl_ms <= MAX_TTL_MS
             and abs(drive.steer_cdeg) <= MAX_STEER_CDEG
             and abs(drive.speed_mm_s) <= MAX_SPEED_MM_S
+            and abs(drive.lateral_mm_s) <= (MAX_SPEED_MM_S if self.plant.strafes else 0)
         ):
             self._reject(RejectReason.OUT_OF_RANGE, now_ns, seq)
             return
@@ -134,13 +136,14 @@ class ControllerFirmware:
             if now_ns - self._stream_start_ns < ARM_STREAM_NS:
                 return
             self._set_state(ControllerState.ARMED, StopReason.NONE, now_ns)
-        self._target = (drive.steer_cdeg / 100.0, drive.speed_mm_s / 1000.0)
+        self._target = (drive.steer_cdeg / 100.0, drive.speed_mm_s / 1000.0, drive.lateral_mm_s / 1000.0)
         self.history.record(
             "apply",
             now_ns,
             seq=seq,
             steer_cdeg=drive.steer_cdeg,
             speed_mm_s=drive.speed_mm_s,
+            lateral_mm_s=drive.lateral_mm_s,
             ttl_ms=drive.ttl_ms,
         )
 
@@ -162,7 +165,8 @@ class ControllerFirmware:
             self._stop(self._expiry_reason, now_ns, ControllerState.FAILSAFE)
         dt_s = max(0, now_ns - self._last_tick_ns) / 1e9
         self._last_tick_ns = now_ns
-        self.plant.step(*self._target, dt_s)
+        steer, speed, lateral = self._target
+        self.plant.step(steer, speed, dt_s, lateral)
         if now_ns >= self._next_telemetry_ns:
             # Absolute schedule, skipping missed slots rather than bursting to catch up.
             missed = (now_ns - self._next_telemetry_ns) // TELEMETRY_PERIOD_NS
@@ -184,7 +188,7 @@ class ControllerFirmware:
 
     def _stop(self, reason: StopReason, now_ns: int, state: ControllerState) -> None:
         was_driving = self.state is ControllerState.ARMED
-        self._target = (0.0, 0.0)
+        self._target = (0.0, 0.0, 0.0)
         self._stream_start_ns = None
         if was_driving or reason in (StopReason.ESTOP, StopReason.DISARM):
             self.history.record(
@@ -226,6 +230,7 @@ class ControllerFirmware:
             enc_left=_wrap_i32(left - self._encoder_base[0]),
             enc_right=_wrap_i32(right - self._encoder_base[1]),
             uptime_ms=self.uptime_ms(now_ns),
+            lateral_mm_s=round(self.plant.lateral_mps * 1000),
         )
 
     def _emit(self, message: Message) -> None:

@@ -3,7 +3,7 @@
 import math
 from typing import Protocol
 
-from profiles.schema import StepperHandlebarPlant, UnicyclePlant
+from profiles.schema import HolonomicPlant, StepperHandlebarPlant, UnicyclePlant
 
 
 def _approach(value: float, target: float, max_step: float) -> float:
@@ -12,14 +12,20 @@ def _approach(value: float, target: float, max_step: float) -> float:
 
 class Plant(Protocol):
     yaw_deg: float  # heading turned through since the start, counter-clockwise
+    strafes: bool  # whether it moves sideways: a lateral setpoint other than 0 is refused if not
 
-    def step(self, steer_target_deg: float, speed_target_mps: float, dt_s: float) -> None: ...
+    def step(
+        self, steer_target_deg: float, speed_target_mps: float, dt_s: float, lateral_target_mps: float = 0.0
+    ) -> None: ...
 
     @property
     def steer_deg(self) -> float: ...
 
     @property
     def speed_mps(self) -> float: ...
+
+    @property
+    def lateral_mps(self) -> float: ...
 
     @property
     def encoder_counts(self) -> tuple[int, int]: ...
@@ -52,6 +58,9 @@ def _track_speed(speed: float, target: float, accel: float, brake: float, dt_s: 
 class StepperHandlebar:
     """A stepper through a ball screw sets the handlebar angle; yaw has the paper's measured shape."""
 
+    strafes = False
+    lateral_mps = 0.0
+
     def __init__(self, config: StepperHandlebarPlant) -> None:
         self.config = config
         self._steps = 0.0
@@ -66,7 +75,9 @@ class StepperHandlebar:
         magnitude = c.yaw_gain_dps_per_deg * (past_deadband + c.saturated_gain_ratio * beyond_linear)
         return math.copysign(magnitude, handlebar_deg) * speed_mps / c.nominal_speed_mps
 
-    def step(self, steer_target_deg: float, speed_target_mps: float, dt_s: float) -> None:
+    def step(
+        self, steer_target_deg: float, speed_target_mps: float, dt_s: float, lateral_target_mps: float = 0.0
+    ) -> None:
         c = self.config
         target_deg = max(-c.travel_deg, min(c.travel_deg, steer_target_deg))
         # The driver emits whole steps, so the handlebar lands on the step grid.
@@ -93,6 +104,9 @@ class StepperHandlebar:
 class Unicycle:
     """Turns a commanded heading offset into a yaw rate, limited in rate and acceleration."""
 
+    strafes = False
+    lateral_mps = 0.0
+
     def __init__(self, config: UnicyclePlant) -> None:
         self.config = config
         self._yaw_rate = 0.0
@@ -100,7 +114,9 @@ class Unicycle:
         self.yaw_deg = 0.0
         self._wheels = _Wheels(config.wheel_circumference_m, config.counts_per_rev, config.track_m)
 
-    def step(self, steer_target_deg: float, speed_target_mps: float, dt_s: float) -> None:
+    def step(
+        self, steer_target_deg: float, speed_target_mps: float, dt_s: float, lateral_target_mps: float = 0.0
+    ) -> None:
         c = self.config
         rate_target = max(-c.max_yaw_rate_dps, min(c.max_yaw_rate_dps, c.heading_gain_per_s * steer_target_deg))
         self._yaw_rate = _approach(self._yaw_rate, rate_target, c.max_yaw_accel_dps2 * dt_s)
@@ -122,7 +138,30 @@ class Unicycle:
         return self._wheels.counts
 
 
-def plant_for(config: StepperHandlebarPlant | UnicyclePlant) -> Plant:
+class Holonomic(Unicycle):
+    """A unicycle that also strafes; the encoders count the forward and turning motion only."""
+
+    strafes = True
+
+    def __init__(self, config: HolonomicPlant) -> None:
+        super().__init__(config)
+        self._lateral = 0.0
+
+    def step(
+        self, steer_target_deg: float, speed_target_mps: float, dt_s: float, lateral_target_mps: float = 0.0
+    ) -> None:
+        super().step(steer_target_deg, speed_target_mps, dt_s)
+        c = self.config
+        self._lateral = _track_speed(self._lateral, lateral_target_mps, c.max_accel_mps2, c.brake_decel_mps2, dt_s)
+
+    @property
+    def lateral_mps(self) -> float:  # type: ignore[override]
+        return self._lateral
+
+
+def plant_for(config: StepperHandlebarPlant | UnicyclePlant | HolonomicPlant) -> Plant:
     if isinstance(config, StepperHandlebarPlant):
         return StepperHandlebar(config)
+    if isinstance(config, HolonomicPlant):
+        return Holonomic(config)
     return Unicycle(config)

@@ -14,6 +14,7 @@ class Body:
         self.x = x
         self.y = y
         self.commanded_steer_deg = 0.0  # what the controller last asked of the plant
+        self.strafes = plant.strafes
 
     @property
     def yaw_rad(self) -> float:
@@ -23,15 +24,19 @@ class Body:
     def yaw_deg(self) -> float:
         return self._plant.yaw_deg
 
-    def step(self, steer_target_deg: float, speed_target_mps: float, dt_s: float) -> None:
+    def step(
+        self, steer_target_deg: float, speed_target_mps: float, dt_s: float, lateral_target_mps: float = 0.0
+    ) -> None:
         self.commanded_steer_deg = steer_target_deg
-        yaw_before, speed_before = self.yaw_rad, self._plant.speed_mps
-        self._plant.step(steer_target_deg, speed_target_mps, dt_s)
-        # The step's mean heading and speed: at 1 ms steps the error is far below a millimetre.
+        plant = self._plant
+        yaw_before, speed_before, lateral_before = self.yaw_rad, plant.speed_mps, plant.lateral_mps
+        plant.step(steer_target_deg, speed_target_mps, dt_s, lateral_target_mps)
+        # The step's mean heading and speeds: at 1 ms steps the error is far below a millimetre.
         heading = (yaw_before + self.yaw_rad) / 2
-        distance = (speed_before + self._plant.speed_mps) / 2 * dt_s
-        self.x += distance * math.cos(heading)
-        self.y += distance * math.sin(heading)
+        forward = (speed_before + plant.speed_mps) / 2 * dt_s
+        sideways = (lateral_before + plant.lateral_mps) / 2 * dt_s
+        self.x += forward * math.cos(heading) - sideways * math.sin(heading)
+        self.y += forward * math.sin(heading) + sideways * math.cos(heading)
 
     @property
     def steer_deg(self) -> float:
@@ -40,6 +45,10 @@ class Body:
     @property
     def speed_mps(self) -> float:
         return self._plant.speed_mps
+
+    @property
+    def lateral_mps(self) -> float:
+        return self._plant.lateral_mps
 
     @property
     def encoder_counts(self) -> tuple[int, int]:

@@ -83,8 +83,7 @@ def sent_this_tick(loop: ControlLoop) -> SentCommand | None:
     command = loop.last_command
     if command is None:
         return None
-    key = (round(command.steer_deg * 100), round(command.speed_mps * 1000), command.ttl_ms)
-    return SentCommand(loop.link.last_sent_ns, loop.link.last_sent_seq, *key)
+    return SentCommand.of(loop.link.last_sent_ns, loop.link.last_sent_seq, command)
 
 
 class DriveWatch:

@@ -117,7 +117,9 @@ class SoakWatch:
     def after_tick(self, loop: ControlLoop) -> None:
         sent = sent_this_tick(loop)
         if sent is not None:
-            self._sent.write(f"{sent.t_ns} {sent.seq} {sent.steer_cdeg} {sent.speed_mm_s} {sent.ttl_ms}\n")
+            self._sent.write(
+                f"{sent.t_ns} {sent.seq} {sent.steer_cdeg} {sent.speed_mm_s} {sent.ttl_ms} {sent.lateral_mm_s}\n"
+            )
         missed = loop.counters.deadline_misses != self._misses
         self._misses = loop.counters.deadline_misses
         if missed:

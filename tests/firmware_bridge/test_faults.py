@@ -65,7 +65,7 @@ def test_format_round_trips():
         ("stall=1+0", "duration must be positive"),
         ("flip=0.1,flip=0.2", "given twice"),
         ("qqq=1", "valid keys"),
-        ("version=2", "other than 2, the host's"),
+        ("version=3", "other than 3, the host's"),
         ("version=16", "1..15"),
         ("version=x", "1..15"),
     ],

@@ -18,7 +18,7 @@ from firmware_bridge.protocol import (
 )
 from firmware_bridge.simulator.firmware import TELEMETRY_PERIOD_NS, ControllerFirmware
 
-from .conftest import MS
+from .conftest import MS, FirmwareHarness
 
 DRIVE = Drive(steer_cdeg=300, speed_mm_s=1500, ttl_ms=150, expires_ms=0)  # stamped on sending
 
@@ -131,6 +131,23 @@ def test_out_of_range_drive_is_rejected_with_an_event(harness):
     assert len(harness.applies()) == before
     events = [m for m in _decoded(harness) if isinstance(m, Event) and m.code == EventCode.COMMAND_REJECTED]
     assert [e.detail for e in events] == [RejectReason.OUT_OF_RANGE] * 4
+
+
+def test_a_base_that_cannot_strafe_refuses_a_sideways_speed(harness):
+    _armed(harness)
+    before = len(harness.applies())
+    harness.send(Drive(0, 500, 150, 0, lateral_mm_s=1))
+    assert len(harness.applies()) == before
+    assert harness.history.of_kind("reject")[-1]["reason"] == "OUT_OF_RANGE"
+
+
+def test_a_holonomic_base_strafes_at_the_commanded_speed():
+    harness = FirmwareHarness("goal")
+    _armed(harness)
+    harness.stream(Drive(0, 0, 150, 0, lateral_mm_s=-200), 2000, 100)
+    assert harness.applies()[-1]["lateral_mm_s"] == -200
+    telemetry = [m for m in _decoded(harness) if isinstance(m, Telemetry)][-1]
+    assert (telemetry.speed_mm_s, telemetry.lateral_mm_s) == (0, -200)  # to the right, REP 103
 
 
 def test_repeated_or_old_sequence_numbers_are_rejected(harness):

@@ -436,7 +436,7 @@ def test_a_controller_of_another_protocol_version_is_named_in_one_line(link, pty
     while link.decode_stats.bad_version < 2 and time.monotonic() < deadline:
         link.poll()
         time.sleep(0.0005)
-    with pytest.raises(LinkError, match="speaks protocol v1 and this navrun speaks v2") as info:
+    with pytest.raises(LinkError, match="speaks protocol v1 and this navrun speaks v3") as info:
         link.wait_for_controller(timeout_s=0.05)
     assert "\n" not in str(info.value)
 

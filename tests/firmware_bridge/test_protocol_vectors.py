@@ -60,9 +60,9 @@ def test_schema_table_in_the_doc_matches_the_code():
 
 
 def test_worked_example_in_the_doc():
-    body = bytes.fromhex("20 01 07 a2 fe dc 05 96 00 40 e2 01 00")
-    assert crc16_ccitt_false(body + bytes([0xFA])) == 0x8ABC
-    assert "crc                0x8abc" in DOC.read_text(encoding="utf-8")
+    body = bytes.fromhex("30 01 07 a2 fe dc 05 96 00 40 e2 01 00 00 00")
+    assert crc16_ccitt_false(body + bytes([0x9E])) == 0xF7EA
+    assert "crc                0xf7ea" in DOC.read_text(encoding="utf-8")
 
 
 def test_crc_check_value():
@@ -113,7 +113,7 @@ def test_a_schema_mismatch_fails_the_crc():
     ("mutate", "counter"),
     [
         (lambda b: bytes([0x10]) + b[1:], "bad_version"),
-        (lambda b: bytes([0x21]) + b[1:], "unknown_flags"),
+        (lambda b: bytes([0x31]) + b[1:], "unknown_flags"),
         (lambda b: b[:1] + b"\x7f" + b[2:], "unknown_ids"),
         (lambda b: b + b"\x55", "bad_lengths"),
         (lambda b: b[:3], "short_frames"),

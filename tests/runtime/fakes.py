@@ -171,8 +171,8 @@ def fake_loop(clock: FakeClock, camera: Camera, runner: FakeRunner, link: FakeLi
         camera=camera,
         preprocess=preprocess,
         runner=runner,
-        median=MedianFilter(3),
-        actuator=Actuator(PROFILE.steering.classes_deg, PROFILE.actuation, 0.01),
+        class_filter=MedianFilter(3),
+        actuator=Actuator(PROFILE.steering, PROFILE.actuation, 0.01),
         link=link,  # type: ignore[arg-type]
         supervisor=Supervisor(
             replace(PROFILE.deadline, miss_limit=3, recover_ticks=5, max_rearms=2, rearm_window_s=10)

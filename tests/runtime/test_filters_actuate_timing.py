@@ -35,7 +35,7 @@ def test_median_window_must_be_odd(window):
 
 def test_actuator_maps_classes_to_steering_with_a_slew_limit():
     profile = load_profile("scooter")  # 20 deg/s at 16 Hz: 1.25 deg per tick
-    actuator = Actuator(profile.steering.classes_deg, profile.actuation, 1 / 16)
+    actuator = Actuator(profile.steering, profile.actuation, 1 / 16)
     steps = [actuator.command(10).steer_deg for _ in range(5)]  # class 10 = +5 deg (left)
     assert steps == pytest.approx([1.25, 2.5, 3.75, 5.0, 5.0])
     command = actuator.command(10)

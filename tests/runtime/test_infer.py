@@ -29,7 +29,7 @@ def test_a_profile_and_model_that_do_not_match_give_one_clear_error():
         check_contract(scooter_model, spherical, "scooter.onnx")
     contract = ModelRunner(model_path(spherical), spherical).contract
     narrow = replace(spherical, steering=replace(spherical.steering, classes_deg=(-90.0, 0.0, 90.0)))
-    with pytest.raises(ContractError, match=r"does not fit profile spherical: steering: profile \[-90.0, 0.0, 90.0\]"):
+    with pytest.raises(ContractError, match=r"does not fit profile spherical: steering.classes_deg: profile \[-90.0, 0.0, 90.0\]"):
         check_contract(contract, narrow, "spherical.onnx")
     sized = replace(spherical, preprocess=replace(spherical.preprocess, width=64, mask_radius_px=10))
     with pytest.raises(ContractError, match=r"preprocess\.width: profile 64, model 101; preprocess\.mask_radius_px"):

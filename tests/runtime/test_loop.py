@@ -220,7 +220,7 @@ def test_one_hang_over_miss_limit_periods_is_a_safe_stop(rig):
 
 def test_a_hold_ramps_the_steering_to_centre_within_the_slew_limit(rig):
     loop, _, camera, runner, link = rig
-    slow = Actuator(PROFILE.steering.classes_deg, replace(PROFILE.actuation, max_steer_rate_dps=500), 0.01)
+    slow = Actuator(PROFILE.steering, replace(PROFILE.actuation, max_steer_rate_dps=500), 0.01)
     loop.actuator = slow  # 5 degrees a tick
     arm(loop)
     runner.cls = 6  # hard left, 90 degrees
