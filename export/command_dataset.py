@@ -49,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sim.add_argument(
         "--profile",
         required=True,
-        help="a bundled profile (spherical, scooter, maze, event) or a profile .toml with a [world]",
+        help="a bundled profile (spherical, scooter, maze, event, goal) or a profile .toml with a [world]",
     )
     sim.add_argument(
         "--seeds", required=True, help="training course seeds, e.g. 100..139 (keep them apart from eval seeds)"

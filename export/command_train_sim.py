@@ -18,10 +18,13 @@ import sys
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from export.augment import NO_AUGMENTATION, Augmentation
 from export.data import read_dataset
 from export.event_train import EventTrainOptions, train_event_pipeline
+from export.goal_data import Pairs, roll_out, sample_pairs
+from export.goal_train import GoalTrainOptions, train_goal_model
 from export.models import ARCHITECTURES, config_for, takes_previous_command
 from export.sim_dataset import make_sim_dataset, read_provenance
 from export.train import TrainOptions, train
@@ -124,9 +127,47 @@ class EventRecipe:
 EVENT_RECIPES = {"event": EventRecipe(seeds="100..109", held_out_seeds="190..191", options=EventTrainOptions())}
 
 
+@dataclass(frozen=True)
+class GoalRecipe:
+    """Views sampled around goals in the training rooms, labelled by the expert; a first model;
+    then DAgger rounds, each the latest model driving from the starts of new rooms, every view it
+    got to labelled by the expert, and the model trained on, on all of it."""
+
+    rooms: str
+    goals_per_room: int
+    per_goal: int
+    held_out_rooms: str  # pairs for the held-out accuracy and confusion while training
+    first: GoalTrainOptions
+    later: GoalTrainOptions  # each model after a DAgger round
+    dagger_rooms: tuple[str, ...] = ()
+    dagger_every: int = 2  # keep every Nth view of a rollout: 10 a second
+
+    def training_seeds(self) -> set[int]:
+        seeds = (self.rooms, self.held_out_rooms, *self.dagger_rooms)
+        return {seed for text in seeds for seed in parse_seeds(text)}
+
+
+GOAL_RECIPES = {
+    "goal": GoalRecipe(
+        rooms="100..339",
+        goals_per_room=4,
+        per_goal=25,
+        held_out_rooms="900..919",
+        first=GoalTrainOptions(epochs=6),
+        # No DAgger round: one on rooms 400..479, then 2 more epochs on all the pairs from where
+        # the model was, lowered rooms 0..19 reached from 13 to 5 at 3e-4 (and from 11 to 8 at
+        # 1e-3, after 4 first epochs): profiles/goal.md. These are the options it was tried with.
+        later=GoalTrainOptions(epochs=2, lr=3e-4),
+    )
+}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--profile", required=True, choices=sorted({*RECIPES, *EVENT_RECIPES}), help="the bundled profile to rebuild"
+        "--profile",
+        required=True,
+        choices=sorted({*RECIPES, *EVENT_RECIPES, *GOAL_RECIPES}),
+        help="the bundled profile to rebuild",
     )
     parser.add_argument("--out", type=Path, required=True, help="folder for the datasets, the runs and model.onnx")
     parser.add_argument("--seed", type=int, default=0, help="seed of the perturbations and of training")
@@ -138,9 +179,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.profile in EVENT_RECIPES:
+    if args.profile in EVENT_RECIPES or args.profile in GOAL_RECIPES:
         if args.arch:
-            raise ValueError(f"--arch: profile {args.profile} trains its own two networks, not one of {ARCHITECTURES}")
+            raise ValueError(f"--arch: profile {args.profile} trains its own networks, not one of {ARCHITECTURES}")
+        if args.profile in GOAL_RECIPES:
+            return _run_goal(GOAL_RECIPES[args.profile], args)
         return _run_event(EVENT_RECIPES[args.profile], args)
     recipe = RECIPES[args.profile]
     if args.arch:
@@ -208,6 +251,50 @@ def _run_event(recipe: EventRecipe, args: argparse.Namespace) -> int:
     )
     names = " and ".join(stages.values())
     print(f"wrote {names} in {out} in {timings['total'] / 60:.1f} min; copy them to profiles/")
+    return 0
+
+
+def _run_goal(recipe: GoalRecipe, args: argparse.Namespace) -> int:
+    profile = load_profile(args.profile)
+    style = load_style("default")
+    out: Path = args.out
+    timings: dict[str, float] = {}
+    began = start = time.monotonic()
+
+    def step(name: str) -> None:
+        nonlocal start
+        timings[name] = round(time.monotonic() - start, 1)
+        print(f"train-sim: {name} took {timings[name] / 60:.1f} min", file=sys.stderr)
+        start = time.monotonic()
+
+    rooms, held_out_rooms = parse_seeds(recipe.rooms), parse_seeds(recipe.held_out_rooms)
+    parts = [sample_pairs(profile, style, rooms, recipe.goals_per_room, recipe.per_goal, args.seed)]
+    held_out = sample_pairs(profile, style, held_out_rooms, 2, recipe.per_goal, args.seed + 1)
+    step("sampled pairs")
+    data: dict[str, Any] = {"rooms": recipe.rooms, "held_out_rooms": recipe.held_out_rooms, "dagger_rooms": []}
+    model = train_goal_model(parts[0], held_out, profile, replace(recipe.first, seed=args.seed), out / "model-0", data)
+    step("model 0")
+    rollouts: list[dict[str, int]] = []
+    for round_, round_rooms in enumerate(recipe.dagger_rooms, start=1):
+        rolled = roll_out(profile, style, parse_seeds(round_rooms), model.path, recipe.dagger_every)
+        parts.append(rolled.pairs)
+        rollouts.append({result: rolled.results.count(result) for result in sorted(set(rolled.results))})
+        print(f"train-sim: DAgger round {round_}: {rollouts[-1]}", file=sys.stderr)
+        step(f"DAgger rollouts {round_}")
+        options = replace(recipe.later, seed=args.seed)
+        data = {**data, "dagger_rooms": [*data["dagger_rooms"], round_rooms]}  # what this model trains on
+        model = train_goal_model(
+            Pairs.join(parts), held_out, profile, options, out / f"model-{round_}", data, start=model.weights
+        )
+        step(f"model {round_}")
+    shutil.copyfile(model.path, out / "model.onnx")
+    timings["total"] = round(time.monotonic() - began, 1)
+    summary = {"recipe": asdict(recipe), "seconds": timings, "metrics": model.metrics, "rollouts": rollouts}
+    (out / "recipe.json").write_text(json.dumps(summary, indent=2))
+    print(f"held-out accuracy {model.metrics['held_out_accuracy']:.3f}; confusion (rows: the expert's move):")
+    for row in model.metrics["confusion"]:
+        print("  " + " ".join(f"{n:5d}" for n in row))
+    print(f"wrote {out / 'model.onnx'} in {timings['total'] / 60:.1f} min; copy it to profiles/{args.profile}.onnx")
     return 0
 
 

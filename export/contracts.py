@@ -5,7 +5,9 @@ import importlib.metadata
 from typing import Any
 
 from export.event_models import EventDepthConfig, PathConfig
+from export.goal_models import GoalConfig
 from export.models import Config, MazeConfig, SphericalConfig, input_shape, takes_previous_command
+from profiles import Profile
 from runtime.contract import (
     DepthPreprocess,
     ExtraInputSpec,
@@ -23,6 +25,7 @@ INPUT_NAME = "input"
 OUTPUT_NAME = "logits"
 PREVIOUS_NAME = "previous_command"
 DEPTH_NAME = "depth"  # the event pipeline's stage 1 output, stage 2's input
+GOAL_NAME = "goal_image"  # the goal profile's target view, beside the current one
 PATH_STATE = ("hidden", "cell")  # the LSTM's state, in PathNet's argument order: hidden_in, cell_in
 DEPTH_CLIP_M = 15.0  # 002_e03da93321323334.txt truncates depth at 15 m
 SCOOTER_STEP_DEG = 1.0  # handlebar classes 1 degree apart
@@ -136,6 +139,30 @@ def path_contract(config: PathConfig, provenance: Provenance) -> ModelContract:
     return contract
 
 
+def goal_contract(config: GoalConfig, profile: Profile, mean: float, std: float, made: Provenance) -> ModelContract:
+    """The goal network: the grey, centre-cropped view and the target view preprocessed alike, to
+    the profile's moves, which the contract carries with their speeds."""
+    shape = ("batch", 1, config.size, config.size)
+    steering = profile.steering
+    contract = ModelContract(
+        arch="goal",
+        arch_config=_config_dict(config),
+        input=TensorSpec(INPUT_NAME, "NCHW", shape, "float32"),
+        preprocess=ImagePreprocess("image", config.size, config.size, "area", "gray", 0, (mean,), (std,), "centre"),
+        output=OutputSpec(
+            OUTPUT_NAME,
+            "logits",
+            steering.classes_deg,
+            forward=steering.classes_forward,
+            lateral=steering.classes_lateral,
+        ),
+        provenance=made,
+        extra_inputs=(ExtraInputSpec(GOAL_NAME, "goal_image", shape),),
+    )
+    contract.check()
+    return contract
+
+
 def provenance(
     trained: bool,
     seed: int,
@@ -162,7 +189,7 @@ def extra_inputs(config: Config) -> tuple[ExtraInputSpec, ...]:
     return ()
 
 
-def _config_dict(config: Config | EventDepthConfig | PathConfig) -> dict[str, Any]:
+def _config_dict(config: Config | EventDepthConfig | PathConfig | GoalConfig) -> dict[str, Any]:
     from dataclasses import asdict
 
     return {"type": type(config).__name__, **asdict(config)}

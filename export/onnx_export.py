@@ -46,11 +46,15 @@ def example_inputs(
     contract: ModelContract, input_shape: tuple[int, ...], batch: int, generator: torch.Generator | None = None
 ) -> dict[str, torch.Tensor]:
     """Random inputs in the model's argument order: the frame, the recurrent state, then the
-    contract's extra inputs. A previous command is one-hot, or none (zeros), as the runtime feeds it."""
+    contract's extra inputs. A previous command is one-hot, or none (zeros), as the runtime feeds
+    it; a goal image is another frame."""
     inputs = {INPUT_NAME: torch.randn(batch, *input_shape, generator=generator)}
     for state in contract.state:
         inputs[state.input] = torch.randn(batch, *state.shape[1:], generator=generator)
     for extra in contract.extra_inputs:
+        if extra.source == "goal_image":
+            inputs[extra.name] = torch.randn(batch, *input_shape, generator=generator)
+            continue
         classes = contract.classes
         index = torch.randint(-1, classes, (batch,), generator=generator)
         inputs[extra.name] = nn.functional.one_hot(index.clamp(min=0), classes).float() * (index >= 0)[:, None]

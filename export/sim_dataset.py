@@ -265,6 +265,11 @@ def make_sim_dataset(
     (spherical), class balancing (scooter), or none (maze). Writes out/labels.csv and out/dataset.json; returns
     the final samples and how many frames were recorded."""
     kind = profile.world.kind
+    if kind == "room":
+        raise ValueError(
+            f"profile {profile.name}'s rooms have no course to record: "
+            f"navrun train-sim --profile {profile.name} samples its view pairs (docs/models.md)"
+        )
     every = every or max(1, round(profile.rate_hz / 10))
     wander = Wander(max_offset=max_offset or {"corridor": 4, "trail": 2, "maze": 1}[kind])
     policy = Policy(driver, profile) if driver else None

@@ -108,6 +108,7 @@ def drive(options: DriveOptions) -> int:
     with contextlib.ExitStack() as stack:
         stack.callback(notifier.close)
         sources = open_sources(stack, profile, options.world, options.configs, options.sets, options.replay)
+        _aim_and_warm_up(runner, profile, preprocess, sources.goal_image)
         loop_runner: Runner = runner
         if options.inject is not None:  # navrun faults: a faulty camera driver or model, on purpose
             sources.camera, loop_runner = options.inject.wrap(sources.camera, runner)
@@ -224,7 +225,7 @@ def _check_report_folder(path: Path | None) -> None:
 
 
 def _load_model(profile: Profile, options: DriveOptions) -> tuple[Pipeline, Callable[[np.ndarray], np.ndarray]]:
-    """The models, each checked against the profile and its place and warmed up, and the preprocessing."""
+    """The models, each checked against the profile and its place, and the preprocessing."""
     pipeline = load_pipeline(profile, options.model)
     for _, runner in pipeline.models:
         if runner.contract.provenance.trained:
@@ -235,11 +236,17 @@ def _load_model(profile: Profile, options: DriveOptions) -> tuple[Pipeline, Call
                 "Set model.allow_untrained=true to do it anyway"
             )
         log.warning("model %s is UNTRAINED (its contract says so): its steering means nothing", runner.path.name)
-    preprocess = preprocessor_for(pipeline.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
-    set_goal_from_profile(pipeline, profile, preprocess)
+    return pipeline, preprocessor_for(pipeline.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+
+
+def _aim_and_warm_up(
+    pipeline: Pipeline, profile: Profile, preprocess: Callable[[np.ndarray], np.ndarray], goal: Path | None
+) -> None:
+    """A model that steers towards a goal view gets it (the world's, else the profile's); then
+    every model runs its warm-up."""
+    set_goal_from_profile(pipeline, profile, preprocess, goal)
     spec = frame_spec(profile)
     pipeline.warm_up(preprocess(np.zeros(spec.shape, spec.dtype)).copy(), profile.model.warmup_runs)
-    return pipeline, preprocess
 
 
 def _control_loop(

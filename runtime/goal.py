@@ -17,15 +17,19 @@ def goal_path(profile: Profile) -> Path:
 
 
 def set_goal_from_profile(
-    pipeline: Pipeline, profile: Profile, preprocess: Callable[[np.ndarray], np.ndarray]
+    pipeline: Pipeline,
+    profile: Profile,
+    preprocess: Callable[[np.ndarray], np.ndarray],
+    given: Path | None = None,
 ) -> Path | None:
-    """Give each model that takes a goal view the profile's; returns the file used, if any was."""
+    """Give each model that takes a goal view the profile's, or the one `given` (the simulated
+    world's); returns the file used, if any was."""
     runners = [runner for _, runner in pipeline.models if runner.needs_goal]
     if not runners:
         return None
-    if not profile.model.goal_image:
+    if given is None and not profile.model.goal_image:
         raise ModelError(f"{runners[0].path} steers towards a goal image: set model.goal_image in the profile")
-    path = goal_path(profile)
+    path = given or goal_path(profile)
     if not path.is_file():
         raise ModelError(f"model.goal_image {path} does not exist")
     try:

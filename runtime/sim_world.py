@@ -18,7 +18,7 @@ from firmware_bridge.frame_channel import FrameChannel
 from firmware_bridge.hil_checks import SentCommand, audit_commands
 from firmware_bridge.link import DriveCommand, MotorLink
 from firmware_bridge.simulator.history import SimHistory
-from firmware_bridge.simulator.process import HISTORY, SimulatorProcess
+from firmware_bridge.simulator.process import GOAL_IMAGE, HISTORY, SimulatorProcess
 from profiles.schema import Camera as CameraConfig
 from runtime.capture.world_camera import WorldCamera
 from runtime.sim_port import is_sim_url, parse_sim_url
@@ -74,6 +74,12 @@ class SimWorld:
         """Start the world; raises SimulatorError with its last error line if it does not come up."""
         self.port = self.process.start()
         self.channel = FrameChannel(self.workdir / "frames")
+
+    @property
+    def goal_image(self) -> Path | None:
+        """The target view of a world with a goal, which it wrote before it came up."""
+        path = self.workdir / GOAL_IMAGE
+        return path if path.exists() else None
 
     def camera(self, config: CameraConfig) -> WorldCamera:
         """config: the profile's camera section, which says how an event camera's events are binned."""

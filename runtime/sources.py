@@ -26,6 +26,7 @@ class Sources:
     world: SimWorld | None = None
     sim_port: SimPort | None = None
     sim_section: dict[str, Any] = field(default_factory=dict)  # the world's part of the report
+    goal_image: Path | None = None  # the world's target view, which replaces the profile's
 
 
 def open_sources(
@@ -44,8 +45,9 @@ def open_sources(
         stack.callback(world.close)
         world.start()
         sources = Sources(
-            world.camera(profile.camera), world.port, world.now_ns, world.sleep if lockstep else time.sleep, world
-        )
+            world.camera(profile.camera), world.port, world.now_ns, world.sleep if lockstep else time.sleep, world,
+            goal_image=world.goal_image,
+        )  # fmt: skip
         # Runs after the link's safe stop and close (registered later, so unwound first): the
         # world's history then holds the whole run.
         stack.callback(lambda: sources.sim_section.update(world.stop()))

@@ -13,6 +13,7 @@ from firmware_bridge.faults import FaultSpec, format_fault_spec
 
 START_TIMEOUT_S = 15.0
 HISTORY = "history.jsonl"  # in the workdir of a simulator or world process
+GOAL_IMAGE = "goal.png"  # in a world process's workdir: the target view of a world with a goal
 
 
 def simulator_command(

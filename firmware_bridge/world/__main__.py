@@ -1,8 +1,9 @@
 """`python -m firmware_bridge.world`: the world process that `navrun --sim` starts.
 
-It prints 'PTY <path>' once its controller's pty and its frame channel (DIR/frames) exist, runs
-until SIGTERM, and then writes DIR/summary.json (the run's result and driven path) and
-DIR/history.jsonl (the simulated controller's history).
+It prints 'PTY <path>' once its controller's pty and its frame channel (DIR/frames) exist, and,
+in a world with a goal, DIR/goal.png, the target view; it runs until SIGTERM, and then writes
+DIR/summary.json (the run's result and driven path) and DIR/history.jsonl (the simulated
+controller's history).
 """
 
 import argparse
@@ -11,10 +12,12 @@ import sys
 from pathlib import Path
 from types import FrameType
 
+import cv2
+
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.frame_channel import FrameChannel, event_shape, shape_of
 from firmware_bridge.simulator.history import SimHistory
-from firmware_bridge.simulator.process import HISTORY
+from firmware_bridge.simulator.process import GOAL_IMAGE, HISTORY
 from firmware_bridge.world.process import World
 from firmware_bridge.world.scene import scene_for
 from firmware_bridge.world.style import load_style
@@ -57,6 +60,8 @@ def main() -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
+    if scene.goal is not None:
+        cv2.imwrite(str(args.dir / GOAL_IMAGE), scene.render_goal())
     world.controller.start()
     print(f"PTY {world.controller.link_path}", flush=True)
     try:

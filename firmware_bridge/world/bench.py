@@ -17,6 +17,8 @@ from firmware_bridge.world.event_sensor import EventSensor
 from firmware_bridge.world.fisheye_camera import FisheyeModel, FisheyeRenderer
 from firmware_bridge.world.maze import generate as generate_maze
 from firmware_bridge.world.maze_camera import MazeCameraModel, MazeRenderer
+from firmware_bridge.world.scene import scene_for
+from firmware_bridge.world.style import load_style
 from firmware_bridge.world.trail import generate as generate_trail
 from profiles import load_profile
 
@@ -40,13 +42,18 @@ def run(args: argparse.Namespace) -> int:
     camera = load_profile("maze").camera
     first_person = MazeRenderer(maze, MazeCameraModel(width=camera.width, height=camera.height))
     events = load_profile("event").camera
+    goal = load_profile("goal")
+    room = scene_for(goal, args.seed, load_style("default"))
     sensor = EventSensor(first_person.render, EventCamera(EventCameraModel(events.width, events.height), args.seed))
-    for name, render, course in (
-        (f"depth {depth.model.width}x{depth.model.height}", depth.render, corridor),
-        (f"fisheye {fisheye.model.size}x{fisheye.model.size}", fisheye.render, trail),
-        (f"maze {camera.width}x{camera.height}", first_person.render, maze),
-    ):
-        ms = _time(render, course.centreline[0], course.start_heading_rad, args.frames)
+    for name, render, (x, y), heading in (
+        (f"depth {depth.model.width}x{depth.model.height}", depth.render, corridor.centreline[0],
+         corridor.start_heading_rad),
+        (f"fisheye {fisheye.model.size}x{fisheye.model.size}", fisheye.render, trail.centreline[0],
+         trail.start_heading_rad),
+        (f"maze {camera.width}x{camera.height}", first_person.render, maze.centreline[0], maze.start_heading_rad),
+        (f"room {goal.camera.width}x{goal.camera.height}", room.render, room.start[:2], room.start[2]),
+    ):  # fmt: skip
+        ms = _time(render, np.array([x, y]), heading, args.frames)
         p50, p99 = np.percentile(ms, (50, 99))
         print(f"{name}: p50 {p50:.2f} ms, p99 {p99:.2f} ms per frame (budget {BUDGET_MS:g} ms)")
     ms = _time(_sampled(sensor), maze.centreline[0], maze.start_heading_rad, args.frames)

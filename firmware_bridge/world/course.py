@@ -119,10 +119,13 @@ class Referee:
         if self._last is not None:
             self.distance_m += math.hypot(x - self._last[0], y - self._last[1])
         self._last = (x, y)
-        if self.result is not Result.RUNNING:
-            return place
-        self.judged_ns = t_ns
-        self.progress_m = max(self.progress_m, place.s_m)
+        if self.result is Result.RUNNING:
+            self.judged_ns = t_ns
+            self.progress_m = max(self.progress_m, place.s_m)
+            self._judge(t_ns, x, y, yaw, place, collided)
+        return place
+
+    def _judge(self, t_ns: int, x: float, y: float, yaw: float, place: Place, collided: bool) -> None:
         self._heading_error_sum += abs(wrap_rad(yaw - place.tangent_rad))
         self._samples += 1
         off = abs(place.lateral_m) > self.half_width_m
@@ -139,7 +142,6 @@ class Referee:
             self._end(Result.OFF_COURSE)
         elif t_ns > self.time_limit_ns:
             self._end(Result.TIMEOUT)
-        return place
 
     def _end(self, result: Result) -> None:
         if result is Result.FINISHED:

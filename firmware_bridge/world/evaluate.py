@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--profile",
         required=True,
-        help="a bundled profile (spherical, scooter, maze, event) or a profile .toml with a [world]",
+        help="a bundled profile (spherical, scooter, maze, event, goal) or a profile .toml with a [world]",
     )
     parser.add_argument("--seeds", default="0..19", help="course seeds, e.g. 0..19 (default), never trained on")
     parser.add_argument("--style", default="default", help="default, alt, or a style file")
@@ -127,6 +127,8 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
         "seeds": [c["seed"] for c in courses],
         "mean_completion": round(float(np.mean(completions)), 4),
         "finished": sum(c["result"] == "finished" for c in courses),
+        # a room's success: the goal's view reached; elsewhere the share of courses finished
+        "success_rate": round(sum(c["result"] == "finished" for c in courses) / len(courses), 4),
         "collisions": sum(c.get("collisions", 0) for c in courses),
         # Of the junctions the robot came to, the share it left by the course's way (003's measure)
         "path_selection": {

@@ -6,6 +6,9 @@ depends on where the robot stands relative to the course, which its camera sees:
   labels, which is why rotating the image by k classes shifts the label by k;
 - scooter: the handlebar angle whose yaw rate, through the plant's measured shape, follows the
   pure-pursuit arc to that point, as the class nearest it.
+
+The goal profile's expert has no course to follow: GoalExpert moves a holonomic base towards a
+pose, one of its moves at a time.
 """
 
 import math
@@ -13,6 +16,7 @@ import math
 import numpy as np
 
 from firmware_bridge.world.course import Track, wrap_rad
+from firmware_bridge.world.room import pose_error
 from profiles import Profile
 from profiles.schema import StepperHandlebarPlant
 
@@ -49,3 +53,28 @@ class Expert:
         else:
             angle = plant.linear_limit_deg + (needed - linear_span) / plant.saturated_gain_ratio
         return math.copysign(min(angle, plant.travel_deg), rate_dps)
+
+
+class GoalExpert:
+    """The move towards a goal pose, as a shortest path of moves would start: turn to the goal's
+    heading first, while it is more than TURN_DEG off, for a view turned away from the goal's
+    shares little of it; then close the larger of the distances ahead and to the side. The moves
+    are the profile's classes, found by what each does (its forward and sideways speed shares,
+    and which way it steers), so the expert follows the profile's class order."""
+
+    TURN_DEG = 10.0  # three columns of the network's 19, and inside the goal's 15 degrees
+
+    def __init__(self, profile: Profile) -> None:
+        forward, lateral = profile.steering.speed_shares
+        turn = np.sign(profile.steering.classes_deg) * (np.abs(np.array(forward)) + np.abs(np.array(lateral)) == 0)
+        self._moves = np.stack([forward, lateral, turn], axis=1)  # (classes, 3)
+
+    def class_at(self, pose: tuple[float, float, float], goal: tuple[float, float, float]) -> int:
+        ahead, left, turn = pose_error(pose, goal)
+        if abs(math.degrees(turn)) > self.TURN_DEG:
+            wanted = (0.0, 0.0, math.copysign(1.0, turn))
+        elif abs(ahead) >= abs(left):
+            wanted = (math.copysign(1.0, ahead), 0.0, 0.0)
+        else:
+            wanted = (0.0, math.copysign(1.0, left), 0.0)
+        return int((self._moves @ np.array(wanted)).argmax())

@@ -1,6 +1,6 @@
-"""A first-person pinhole camera in a maze, ray cast one image column at a time, as the simulator
-of 001_7790bb135aec030c.txt does: each column's ray finds its nearest wall, which spans the rows
-its distance gives; the rows above are ceiling and below are floor.
+"""A first-person pinhole camera among walls (a maze's, a room's), ray cast one image column at a
+time, as the simulator of 001_7790bb135aec030c.txt does: each column's ray finds its nearest
+wall, which spans the rows its distance gives; the rows above are ceiling and below are floor.
 
 Walls are textured along their length, and an arrow wall shows its arrow; the light falls off with
 distance, so that depth reads in the image. Everything that does not depend on the pose (rays,
@@ -73,13 +73,19 @@ def _planks(look: MazeLook) -> np.ndarray:
     return (texture.astype(np.int16) + grain).clip(0, 255).astype(np.uint8)
 
 
-class MazeRenderer:
-    def __init__(self, maze: Maze, model: MazeCameraModel = MazeCameraModel(), look: MazeLook = MazeLook()) -> None:
+class WallRenderer:
+    """The camera among full-height wall faces, each drawn with its own texture of `textures`
+    (k, T, T, 3); the floor, ceiling and light are the look's."""
+
+    def __init__(
+        self, walls: np.ndarray, texture_of_wall: np.ndarray, textures: np.ndarray, model: MazeCameraModel,
+        look: MazeLook,
+    ) -> None:  # fmt: skip
         self.model = model
         m = model
-        self._walls = np.asarray(maze.walls, np.float64)
-        self._texture_of_wall = np.where(maze.arrows > 0, 1, np.where(maze.arrows < 0, 2, 0)).astype(np.intp)
-        self._textures = wall_textures(look)
+        self._walls = np.asarray(walls, np.float64)
+        self._texture_of_wall = np.asarray(texture_of_wall, np.intp)
+        self._textures = textures
         self._focal = (m.width / 2) / np.tan(np.radians(m.hfov_deg) / 2)
         x_c = (np.arange(m.width) + 0.5 - m.width / 2) / self._focal  # right of centre is positive
         self._column_angle = -np.arctan(x_c)  # REP 103: a ray right of centre points clockwise
@@ -124,10 +130,17 @@ class MazeRenderer:
         top = self._horizon - (m.wall_height_m - m.mount_height_m) * self._focal / z
         bottom = self._horizon + m.mount_height_m * self._focal / z
         on_wall = (self._rows >= top) & (self._rows < bottom)  # (H, W)
-        v = ((self._rows - top) / (bottom - top) * TEXTURE_PX).astype(np.intp).clip(0, TEXTURE_PX - 1)
-        u = (along * TEXTURE_PX).astype(np.intp).clip(0, TEXTURE_PX - 1)
+        size = self._textures.shape[1]
+        v = ((self._rows - top) / (bottom - top) * size).astype(np.intp).clip(0, size - 1)
+        u = (along * size).astype(np.intp).clip(0, size - 1)
         texels = self._textures[self._texture_of_wall[wall][None, :], v, u[None, :]]  # (H, W, 3)
         shade = (self._light(distance) * self._illumination).astype(np.float32)
         image = np.where(on_wall[..., None], texels * shade[None, :, None], self._background)
         depth = np.where(on_wall, z.astype(np.float32)[None, :], self._background_z)
         return image.clip(0, 255).astype(np.uint8), depth
+
+
+class MazeRenderer(WallRenderer):
+    def __init__(self, maze: Maze, model: MazeCameraModel = MazeCameraModel(), look: MazeLook = MazeLook()) -> None:
+        texture_of_wall = np.where(maze.arrows > 0, 1, np.where(maze.arrows < 0, 2, 0))
+        super().__init__(maze.walls, texture_of_wall, wall_textures(look), model, look)

@@ -2,7 +2,7 @@
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -12,9 +12,12 @@ from firmware_bridge.world.depth_camera import DepthRenderer
 from firmware_bridge.world.event_camera import EventCamera, EventCameraModel
 from firmware_bridge.world.event_sensor import EventSensor
 from firmware_bridge.world.fisheye_camera import FisheyeModel, FisheyeRenderer
+from firmware_bridge.world.goal_referee import GoalReferee
 from firmware_bridge.world.maze import SIDE
 from firmware_bridge.world.maze import generate as generate_maze
-from firmware_bridge.world.maze_camera import MazeCameraModel, MazeRenderer
+from firmware_bridge.world.maze_camera import MazeCameraModel, MazeRenderer, WallRenderer
+from firmware_bridge.world.room import generate as generate_room
+from firmware_bridge.world.room import pattern_bank
 from firmware_bridge.world.style import Style
 from firmware_bridge.world.trail import generate as generate_trail
 from profiles import Profile
@@ -23,6 +26,8 @@ START_M = 1.0  # the robot starts this far along the centreline, clear of the wa
 # A repeat of a taught route starts within this of the taught start: across the corridor, and in heading
 REPEAT_START_LATERAL_M = 0.2
 REPEAT_START_YAW_DEG = 10.0
+# A room's camera: 70 degrees across, half a metre up, in rooms 2.5 m high
+ROOM_CAMERA = MazeCameraModel(hfov_deg=70.0, mount_height_m=0.5, wall_height_m=2.5, falloff_m=12.0)
 
 
 @dataclass
@@ -39,6 +44,12 @@ class Scene:
     # The depth, in metres along the optical axis, that the camera sees at a pose (the maze's only).
     render_depth: Callable[[float, float, float], np.ndarray] | None = None
     junctions_m: tuple[float, ...] = ()  # where along the track a side branch leaves it (the maze's)
+    goal: tuple[float, float, float] | None = None  # a room's: the pose its target view was taken from
+
+    def render_goal(self) -> np.ndarray:
+        """The target view: what the camera sees from the goal pose."""
+        assert self.goal is not None, "only a room has a goal"
+        return self.render(*self.goal)
 
     def collides(self, x: float, y: float, radius_m: float) -> bool:
         if self.kind == "trail":
@@ -52,6 +63,9 @@ def referee_for(profile: Profile, scene: Scene) -> Referee:
     world.time_limit_factor times the course at actuation.speed_mps, plus 10 s."""
     w = profile.world
     at_speed_s = scene.track.length_m / profile.actuation.speed_mps
+    if scene.goal is not None:
+        return GoalReferee(scene.track, scene.goal, w.goal_distance_m, w.goal_angle_deg,
+                           w.time_limit_factor * at_speed_s + 10.0)  # fmt: skip
     return Referee(scene.track, scene.half_width_m, w.off_course_grace_s, w.time_limit_factor * at_speed_s + 10.0,
                    scene.junctions_m)  # fmt: skip
 
@@ -72,7 +86,7 @@ def build_scene(
     events: bool = False,
     site: int | None = None,
 ) -> Scene:
-    """kind is the profile's world kind: "trail" (spherical), "corridor" (scooter) or "maze";
+    """kind is the profile's world kind: "trail" (spherical), "corridor" (scooter), "maze" or "room" (goal);
     camera_px is the profile's camera width and height, which the fisheye and the maze camera take.
     events: the maze camera is an event camera (docs/events.md), its sensor seeded by the seed.
     site: a taught route (teach and repeat): the maze is always this seed's, and the seed draws
@@ -113,7 +127,15 @@ def build_scene(
         return Scene(kind, seed, track, maze.cell_m / 2, start, renderer_m.render, maze.walls, list(maze.walls),
                      sensor, lambda x, y, yaw: renderer_m.render_with_depth(x, y, yaw)[1],
                      junctions_m)  # fmt: skip
-    raise ValueError(f"unknown world kind {kind!r}; the profile's world.kind is 'trail', 'corridor' or 'maze'")
+    if kind == "room":
+        room = generate_room(seed)
+        look = style.maze_look(seed)
+        camera = replace(ROOM_CAMERA, width=camera_px[0], height=camera_px[1])
+        renderer_r = WallRenderer(room.walls, room.patterns, pattern_bank(look), camera, look)
+        track = Track(np.array([room.start[:2], room.goal[:2]]))
+        return Scene(kind, seed, track, math.inf, room.start, renderer_r.render, room.walls, list(room.walls),
+                     goal=room.goal)  # fmt: skip
+    raise ValueError(f"unknown world kind {kind!r}; the profile's world.kind is 'trail', 'corridor', 'maze' or 'room'")
 
 
 def _repeat_start(taught: tuple[float, float, float], seed: int) -> tuple[float, float, float]:

@@ -44,3 +44,12 @@ def test_scooter_depth_frames_are_balanced_in_the_cameras_units(tmp_path):
     assert depth.dtype.name == "uint16" and depth.shape == (480, 640)
     labels = Counter(int(row["label"]) for row in final)
     assert all(0 <= label <= 10 for label in labels)
+
+
+def test_a_room_has_no_course_to_record_and_says_where_its_pairs_come_from(tmp_path):
+    result = subprocess.run(
+        [NAVRUN, "dataset", "sim", "--profile", "goal", "--seeds", "5", "--out", str(tmp_path / "goal")],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 2 and not (tmp_path / "goal").exists()
+    assert result.stderr.strip().endswith("navrun train-sim --profile goal samples its view pairs (docs/models.md)")

@@ -5,7 +5,7 @@ from dataclasses import asdict
 import pytest
 
 from export.augment import NO_AUGMENTATION, Augmentation
-from export.command_train_sim import EVENT_RECIPES, RECIPES, Recipe
+from export.command_train_sim import EVENT_RECIPES, GOAL_RECIPES, RECIPES, Recipe
 from profiles import load_profile
 from runtime.infer import ModelRunner, model_path
 from runtime.pipeline import load_pipeline
@@ -13,9 +13,12 @@ from runtime.pipeline import load_pipeline
 EVAL_SEEDS = set(range(20))  # the model cards' held-out courses, and CI's seed 0
 
 
-@pytest.mark.parametrize("name", sorted({**RECIPES, **EVENT_RECIPES}))
+ALL_RECIPES = {**RECIPES, **EVENT_RECIPES, **GOAL_RECIPES}
+
+
+@pytest.mark.parametrize("name", sorted(ALL_RECIPES))
 def test_no_recipe_trains_on_an_evaluation_seed(name):
-    assert not {**RECIPES, **EVENT_RECIPES}[name].training_seeds() & EVAL_SEEDS
+    assert not ALL_RECIPES[name].training_seeds() & EVAL_SEEDS
 
 
 def test_the_bundled_event_pipeline_is_trained_on_its_recipe_s_drives_of_the_taught_route():
@@ -28,6 +31,16 @@ def test_the_bundled_event_pipeline_is_trained_on_its_recipe_s_drives_of_the_tau
         assert drives | held_out == recipe.training_seeds() and not drives & held_out
         assert all(folder["profile"] == "event" and folder["style"] == "default" for folder in made.data["train"])
         assert made.data["options"] == asdict(recipe.options)
+
+
+def test_the_bundled_goal_model_is_trained_on_its_recipe_s_rooms():
+    recipe, profile = GOAL_RECIPES["goal"], load_profile("goal")
+    made = ModelRunner(model_path(profile), profile).contract.provenance
+    assert made.trained and made.dataset_sha256
+    assert made.data["rooms"] == recipe.rooms and made.data["held_out_rooms"] == recipe.held_out_rooms
+    assert made.data["dagger_rooms"] == list(recipe.dagger_rooms)
+    confusion = made.metrics["confusion"]
+    assert len(confusion) == len(confusion[0]) == len(profile.steering.classes_deg)
 
 
 @pytest.mark.parametrize("name", ["spherical", "scooter", "maze"])

@@ -1,6 +1,9 @@
+import math
+
 import pytest
 
-from firmware_bridge.simulator.plants import StepperHandlebar, Unicycle, plant_for
+from firmware_bridge.simulator.plants import Holonomic, StepperHandlebar, Unicycle, plant_for
+from firmware_bridge.world.body import Body
 from profiles import load_profile
 
 
@@ -60,3 +63,20 @@ def test_unicycle_turns_toward_the_heading_within_limits():
     assert plant.yaw_deg > 0  # positive heading offset turns left (counter-clockwise)
     left, right = plant.encoder_counts
     assert right > left
+
+
+def test_a_holonomic_base_strafes_and_turns_as_a_unicycle_does():
+    plant = plant_for(load_profile("goal").plant)
+    assert isinstance(plant, Holonomic) and plant.strafes
+    for _ in range(100):
+        plant.step(0.0, 0.0, 0.01, lateral_target_mps=0.25)
+    assert plant.lateral_mps == pytest.approx(0.25)  # reached within 0.25 s at 1 m/s^2
+    assert plant.speed_mps == 0.0 and plant.yaw_deg == 0.0
+    assert not plant_for(load_profile("maze").plant).strafes
+
+
+def test_a_body_moves_sideways_to_its_left():
+    body = Body(plant_for(load_profile("goal").plant), 0.0, 0.0, math.pi / 2)  # facing north
+    for _ in range(1000):
+        body.step(0.0, 0.0, 0.001, 0.25)
+    assert body.x < -0.1 and abs(body.y) < 1e-9  # its left is west

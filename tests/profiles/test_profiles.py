@@ -7,7 +7,7 @@ from profiles.loader import PROFILE_DIR
 
 
 def test_bundled_profiles():
-    assert available_profiles() == ["event", "maze", "scooter", "spherical"]
+    assert available_profiles() == ["event", "goal", "maze", "scooter", "spherical"]
 
 
 def test_seed_defaults():
@@ -89,7 +89,7 @@ def test_bad_toml(tmp_path):
 
 
 def test_unknown_profile_lists_the_available_ones():
-    expected = "unknown profile 'nosuch'; available profiles: event, maze, scooter, spherical"
+    expected = "unknown profile 'nosuch'; available profiles: event, goal, maze, scooter, spherical"
     with pytest.raises(ProfileError, match=expected):
         load_profile("nosuch")
 
@@ -139,6 +139,16 @@ def test_a_taught_site_is_a_maze_seed(tmp_path):
     assert "world.site must be a maze's seed (0 or more) in world.kind 'maze', got 3 in 'corridor'" in message
     message = _error(_replace(tmp_path, "site = 32", "site = -1", base="event"))
     assert "got -1 in 'maze'" in message
+
+
+def test_each_class_speed_share_is_checked_and_only_a_holonomic_base_strafes(tmp_path):
+    goal = load_profile("goal")
+    assert goal.steering.speed_shares == ((1, -1, 0, 0, 0, 0), (0, 0, 1, -1, 0, 0))
+    assert load_profile("maze").steering.speed_shares == ((1.0,) * 3, (0.0,) * 3)
+    message = _error(_replace(tmp_path, "classes_forward = [1, -1, 0, 0, 0, 0]", "classes_forward = [1, -1]", "goal"))
+    assert "steering.classes_forward needs one value per class (6) in -1..1, got [1.0, -1.0]" in message
+    message = _error(_replace(tmp_path, 'kind = "holonomic"', 'kind = "unicycle"', "goal"))
+    assert "steering.classes_lateral moves the base sideways, and plant.kind 'unicycle' cannot" in message
 
 
 def test_layers_apply_in_order_and_later_wins(tmp_path):

@@ -23,7 +23,7 @@ def navrun(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
 def test_list_profiles():
     result = navrun("--list-profiles")
     assert result.returncode == 0
-    assert [line.split()[0] for line in result.stdout.splitlines()] == ["event", "maze", "scooter", "spherical"]
+    assert [line.split()[0] for line in result.stdout.splitlines()] == ["event", "goal", "maze", "scooter", "spherical"]
 
 
 def test_no_command_prints_usage_and_the_commands():
@@ -36,7 +36,7 @@ def test_no_command_prints_usage_and_the_commands():
 def test_unknown_profile_is_one_line_and_exit_2():
     result = navrun("hil", "--profile", "nosuch", "--duration", "1")
     assert result.returncode == 2
-    expected = "navrun hil: unknown profile 'nosuch'; available profiles: event, maze, scooter, spherical"
+    expected = "navrun hil: unknown profile 'nosuch'; available profiles: event, goal, maze, scooter, spherical"
     assert result.stderr.strip() == expected
 
 

@@ -157,7 +157,7 @@ def test_an_untrained_model_never_drives_a_real_port(tmp_path):
 def test_an_unknown_profile_is_one_line_listing_the_profiles():
     result = subprocess.run([NAVRUN, "--profile", "nosuch"], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
-    expected = "navrun: unknown profile 'nosuch'; available profiles: event, maze, scooter, spherical"
+    expected = "navrun: unknown profile 'nosuch'; available profiles: event, goal, maze, scooter, spherical"
     assert result.stderr.strip() == expected
 
 

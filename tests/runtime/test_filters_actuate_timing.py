@@ -2,8 +2,9 @@ import numpy as np
 import pytest
 
 from profiles import load_profile
+from profiles.schema import Filter
 from runtime.actuate import Actuator
-from runtime.filters import MedianFilter
+from runtime.filters import MedianFilter, ModeFilter, filter_for
 from runtime.timing import LatencyRecord, Ratekeeper
 
 from .fakes import MS, FakeClock
@@ -31,6 +32,34 @@ def test_median_reset_forgets():
 def test_median_window_must_be_odd(window):
     with pytest.raises(ValueError, match="odd"):
         MedianFilter(window)
+
+
+def test_mode_of_three_takes_the_most_frequent_class_and_a_tie_goes_to_the_newest():
+    mode = ModeFilter(3)
+    assert [mode.update(x) for x in [1, 5, 1, 4, 4, 2]] == [1, 5, 1, 4, 4, 4]  # [5, 1, 4]: a tie, the newest
+
+
+def test_mode_reset_forgets():
+    mode = ModeFilter(3)
+    for x in (2, 2, 2):
+        mode.update(x)
+    mode.reset()
+    assert mode.update(0) == 0
+
+
+def test_the_profile_picks_the_filter():
+    assert isinstance(filter_for(Filter("mode", 3)), ModeFilter)
+    assert isinstance(filter_for(Filter("median", 3)), MedianFilter)
+
+
+def test_actuator_gives_each_class_its_forward_and_sideways_speed():
+    profile = load_profile("goal")  # forward, backward, strafe-left, strafe-right, CCW, CW at 0.25 m/s
+    actuator = Actuator(profile.steering, profile.actuation, 1 / 20)
+    moves = [actuator.command(c) for c in range(6)]
+    assert [(m.speed_mps, m.lateral_mps) for m in moves] == [
+        (0.25, 0.0), (-0.25, 0.0), (0.0, 0.25), (0.0, -0.25), (0.0, 0.0), (0.0, 0.0)
+    ]  # fmt: skip
+    assert actuator.hold().lateral_mps == 0.0
 
 
 def test_actuator_maps_classes_to_steering_with_a_slew_limit():

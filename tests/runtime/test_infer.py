@@ -12,12 +12,14 @@ from runtime.infer import ModelRunner, check_contract, decide, model_path
 
 
 def test_the_bundled_models_fit_their_profiles_and_run():
-    for name in ("spherical", "scooter", "maze"):
+    for name in ("spherical", "scooter", "maze", "goal"):
         profile = load_profile(name)
         runner = ModelRunner(model_path(profile), profile)
         assert runner.providers[-1] == "CPUExecutionProvider"
         assert runner.contract.provenance.trained is True
         shape = (1, *runner.contract.input.shape[1:])
+        if runner.needs_goal:
+            runner.set_goal(np.zeros(shape, np.float32))
         logits = runner.run(np.zeros(shape, np.float32))
         assert logits.shape == (1, len(profile.steering.classes_deg))
 
@@ -29,7 +31,9 @@ def test_a_profile_and_model_that_do_not_match_give_one_clear_error():
         check_contract(scooter_model, spherical, "scooter.onnx")
     contract = ModelRunner(model_path(spherical), spherical).contract
     narrow = replace(spherical, steering=replace(spherical.steering, classes_deg=(-90.0, 0.0, 90.0)))
-    with pytest.raises(ContractError, match=r"does not fit profile spherical: steering.classes_deg: profile \[-90.0, 0.0, 90.0\]"):
+    with pytest.raises(
+        ContractError, match=r"does not fit profile spherical: steering.classes_deg: profile \[-90.0, 0.0, 90.0\]"
+    ):
         check_contract(contract, narrow, "spherical.onnx")
     sized = replace(spherical, preprocess=replace(spherical.preprocess, width=64, mask_radius_px=10))
     with pytest.raises(ContractError, match=r"preprocess\.width: profile 64, model 101; preprocess\.mask_radius_px"):

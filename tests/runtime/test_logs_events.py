@@ -30,7 +30,7 @@ def test_under_journald_each_line_carries_its_priority(tmp_path):
         env = {**os.environ, "JOURNAL_STREAM": journal_of(stderr)}
         result = subprocess.run([NAVRUN, "--profile", "nosuch"], stderr=out, env=env, timeout=60)
     assert result.returncode == 2
-    expected = "<3>navrun: unknown profile 'nosuch'; available profiles: event, maze, scooter, spherical\n"
+    expected = "<3>navrun: unknown profile 'nosuch'; available profiles: event, goal, maze, scooter, spherical\n"
     assert stderr.read_text() == expected
 
 

@@ -22,6 +22,16 @@ def test_image_matches_the_contract_steps():
     np.testing.assert_allclose(ImagePreprocessor(SPEC)(frame), reference(frame, SPEC), atol=1e-5)
 
 
+def test_grey_with_a_centre_crop_keeps_the_middle_of_the_frame_at_its_aspect():
+    spec = ImagePreprocess("image", 112, 112, "area", "gray", 0, (0.5,), (0.25,), "centre")
+    frame = np.random.default_rng(1).integers(0, 256, (224, 298, 3), dtype=np.uint8)
+    middle = frame[:, 37:261]  # 224 of the 298 columns, centred
+    expected = cv2.cvtColor(cv2.resize(middle, (112, 112), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2GRAY)
+    out = ImagePreprocessor(spec)(frame)
+    assert out.shape == (1, 1, 112, 112)
+    np.testing.assert_allclose(out[0, 0], (expected / 255.0 - 0.5) / 0.25, atol=1e-5)
+
+
 def test_the_sky_disc_is_zero_and_its_radius_is_exact():
     out = ImagePreprocessor(SPEC)(np.full((300, 300, 3), 200, np.uint8))[0]
     assert (out[:, 50, 50] == 0).all() and (out[:, 50, 25] == 0).all()  # on the radius

@@ -27,7 +27,7 @@ def verify(unit: Path) -> subprocess.CompletedProcess:
 
 
 @needs_analyze
-@pytest.mark.parametrize("profile", ["event", "maze", "scooter", "spherical"])
+@pytest.mark.parametrize("profile", ["event", "goal", "maze", "scooter", "spherical"])
 def test_the_unit_of_each_profile_passes_systemd_analyze_verify_silently(tmp_path, profile):
     result = navrun("service", "unit", "--profile", profile)
     assert result.returncode == 0, result.stderr
@@ -86,7 +86,7 @@ def test_install_writes_the_template_the_udev_rule_and_the_robot_config(tmp_path
     assert result.returncode == 0, result.stderr
     template = tmp_path / "etc/systemd/system/navrun@.service"
     assert "--profile %i " in template.read_text()
-    for profile in ("event", "maze", "scooter", "spherical"):
+    for profile in ("event", "goal", "maze", "scooter", "spherical"):
         checked = verify(template.with_name(f"navrun@{profile}.service"))  # the instance, from the template
         assert (checked.returncode, checked.stderr) == (0, "")
         config = tmp_path / f"etc/navrun/{profile}.toml"

@@ -50,6 +50,17 @@ def test_the_event_pipeline_repeats_its_taught_route_past_the_first_junctions_in
     assert report["model"]["trained"] is True and [m["name"] for m in report["pipeline"]] == ["depth", "path"]
 
 
+def test_the_goal_model_reaches_the_target_view_of_room_4_in_lockstep(tmp_path):
+    """CI's goal episode: from room 4's start to the goal's view, which the world hands the model
+    in place of the profile's goal-target.png (room 0's), so reaching it shows the handoff too.
+    Room 4 is one the bundled model reached in each of the 5 runs tried (profiles/goal.md)."""
+    result, report = drive(tmp_path, "--profile", "goal", "--lockstep", "--sim-seed", "4")
+    assert result.returncode == 0, result.stderr
+    sim = report["sim"]
+    assert sim["result"] == "finished" and sim["collisions"] == 0 and sim["forged_commands"] == 0
+    assert report["model"]["trained"] is True
+
+
 def test_any_seed_in_the_alt_style_writes_the_sim_section(tmp_path):
     result, report = drive(
         tmp_path, "--profile", "scooter", "--sim", "--sim-seed", "987654", "--sim-style", "alt", "--lockstep",

@@ -3,6 +3,7 @@
 import json
 import time
 
+import cv2
 import numpy as np
 import pytest
 
@@ -10,7 +11,9 @@ from firmware_bridge.event_format import EVENT_DTYPE, event_array_error
 from firmware_bridge.frame_channel import FrameChannel
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
 from firmware_bridge.protocol import ControllerState
-from firmware_bridge.simulator.process import SimulatorProcess
+from firmware_bridge.simulator.process import GOAL_IMAGE, SimulatorProcess
+from firmware_bridge.world.scene import scene_for
+from firmware_bridge.world.style import load_style
 from profiles import load_profile
 from runtime.capture.world_camera import WorldCamera
 
@@ -65,6 +68,25 @@ def test_armed_and_driven_straight_it_moves_at_the_commanded_speed(tmp_path, wor
     # 2 s at 1 m/s after 1 s of accelerating at 1 m/s^2 is 1.5 m; braking adds up to 0.25 m.
     assert 1.2 < summary["distance_m"] < 2.0
     assert summary["mean_abs_heading_error_deg"] < 2.0  # straight along the corridor
+
+
+def test_a_room_world_writes_its_target_view_before_it_comes_up(tmp_path):
+    command = ["python", "-m", "firmware_bridge.world", "--profile", "goal", "--dir", str(tmp_path), "--seed", "3"]
+    process = SimulatorProcess(command, tmp_path)
+    process.start()
+    try:
+        goal = cv2.imread(str(tmp_path / GOAL_IMAGE))
+        channel = FrameChannel(tmp_path / "frames")
+        deadline, first = time.monotonic() + 5.0, None
+        while first is None and time.monotonic() < deadline:  # its first frame follows the pty
+            first = channel.newest(-1)
+            time.sleep(0.01)
+        channel.close()
+    finally:
+        process.stop()
+    scene = scene_for(load_profile("goal"), 3, load_style("default"))
+    assert np.array_equal(goal, scene.render_goal())  # the goal pose's view, lossless
+    assert first is not None and not np.array_equal(first[0], goal)  # the robot starts elsewhere
 
 
 def test_an_event_camera_world_publishes_the_events_before_each_frame_and_they_bin_into_grids(tmp_path):

@@ -1,0 +1,166 @@
+"""Training pairs for the goal profile: views near a goal pose, each with the goal's view and the
+move the expert would make there (firmware_bridge/world/expert.py's GoalExpert).
+
+Two sources, as the other profiles' recipes have:
+- sampled poses around goals drawn in the training rooms, spread wider than the evaluation's
+  starts, so the network has seen the views on the way to the goal from any of them;
+- rollouts (DAgger): a trained model drives from starts in new rooms, as navrun drives it, and
+  the expert labels every view the model itself got to, mistakes included.
+Every view goes through the runtime's own preprocessing (the centre crop and grey), so training
+and driving see the same pixels. Rooms are drawn by seed; evaluation seeds are never among them.
+"""
+
+import math
+import random
+import sys
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from firmware_bridge.simulator.plants import plant_for
+from firmware_bridge.world.body import Body
+from firmware_bridge.world.course import Result
+from firmware_bridge.world.expert import GoalExpert
+from firmware_bridge.world.room import clearance, free_pose
+from firmware_bridge.world.scene import Scene, referee_for, scene_for
+from firmware_bridge.world.style import Style
+from profiles import Profile
+from profiles.schema import ImagePreprocess
+from runtime.actuate import Actuator
+from runtime.filters import filter_for
+from runtime.infer import decide
+from runtime.pipeline import pipeline_of
+from runtime.preprocess import ImagePreprocessor, preprocessor_for
+
+SUBSTEPS = 10  # plant steps per decision period
+# Sampled poses: up to this far from the goal and turned up to this far from its heading, wider
+# than the starts (0.5..1.5 m, 30 degrees) so that a start's neighbourhood is all inside. Most are
+# turned only a little: that is where every move but turning is made, and where the expert stops
+# turning (GoalExpert.TURN_DEG, 10 degrees).
+SAMPLE_DISTANCE_M = 2.0
+SAMPLE_TURN_DEG = 50.0
+SAMPLE_ALIGNED_DEG = 12.0
+ALIGNED_SHARE = 0.6
+SAMPLE_CLEARANCE_M = 0.3
+
+
+@dataclass
+class Pairs:
+    """Views (N, H, W) uint8 grey, the goal views they pair with (G, H, W), and labels."""
+
+    views: np.ndarray
+    goals: np.ndarray
+    goal_of: np.ndarray  # (N,) index into goals
+    labels: np.ndarray  # (N,) the expert's move
+
+    @staticmethod
+    def join(parts: Iterable["Pairs"]) -> "Pairs":
+        parts = list(parts)
+        offsets = np.cumsum([0] + [len(p.goals) for p in parts[:-1]])
+        return Pairs(
+            np.concatenate([p.views for p in parts]),
+            np.concatenate([p.goals for p in parts]),
+            np.concatenate([p.goal_of + o for p, o in zip(parts, offsets, strict=True)]),
+            np.concatenate([p.labels for p in parts]),
+        )
+
+    def save(self, folder: Path) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        np.savez(folder / "pairs.npz", views=self.views, goals=self.goals, goal_of=self.goal_of, labels=self.labels)
+
+    @staticmethod
+    def load(folder: Path) -> "Pairs":
+        with np.load(folder / "pairs.npz") as data:
+            return Pairs(data["views"], data["goals"], data["goal_of"], data["labels"])
+
+
+class GreyViews:
+    """The runtime's preprocessing with no normalisation: the centre-cropped grey view as uint8."""
+
+    def __init__(self, profile: Profile) -> None:
+        spec = profile.preprocess
+        if not isinstance(spec, ImagePreprocess) or spec.color != "gray":
+            raise ValueError(f"profile {profile.name} does not preprocess to grey images")
+        self._preprocess = ImagePreprocessor(replace(spec, mean=(0.0,), std=(1.0,)))
+
+    def __call__(self, pixels: np.ndarray) -> np.ndarray:
+        return np.rint(self._preprocess(pixels)[0, 0] * 255).astype(np.uint8)
+
+
+def sample_pairs(profile: Profile, style: Style, rooms: list[int], goals_per_room: int, per_goal: int,
+                 seed: int) -> Pairs:  # fmt: skip
+    """Around goals_per_room goal poses of each room, per_goal labelled views."""
+    expert, grey = GoalExpert(profile), GreyViews(profile)
+    rng = random.Random(seed)
+    views, goals, goal_of, labels = [], [], [], []
+    for room_seed in tqdm(rooms, desc="rooms", unit="room", file=sys.stderr, disable=None):
+        scene = scene_for(profile, room_seed, style)
+        for _ in range(goals_per_room):
+            goal = free_pose(rng, scene.obstacles)
+            goals.append(grey(scene.render(*goal)))
+            for _ in range(per_goal):
+                pose = _pose_near(rng, scene, goal)
+                views.append(grey(scene.render(*pose)))
+                goal_of.append(len(goals) - 1)
+                labels.append(expert.class_at(pose, goal))
+    return Pairs(np.array(views), np.array(goals), np.array(goal_of), np.array(labels))
+
+
+def _pose_near(rng: random.Random, scene: Scene, goal: tuple[float, float, float]) -> tuple[float, float, float]:
+    while True:
+        distance, bearing = SAMPLE_DISTANCE_M * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
+        x, y = goal[0] + distance * math.cos(bearing), goal[1] + distance * math.sin(bearing)
+        if clearance(scene.obstacles, x, y) >= SAMPLE_CLEARANCE_M:
+            turn = SAMPLE_ALIGNED_DEG if rng.random() < ALIGNED_SHARE else SAMPLE_TURN_DEG
+            return x, y, goal[2] + math.radians(rng.uniform(-turn, turn))
+
+
+@dataclass(frozen=True)
+class Rollouts:
+    pairs: Pairs
+    results: list[str]  # each room's result: finished, collision or timeout
+
+
+def roll_out(profile: Profile, style: Style, rooms: list[int], model: Path, every: int) -> Rollouts:
+    """The model drives from each room's start to its goal, as navrun does: one decision per
+    period through the profile's filter and actuator into the plant; every `every`th view is kept,
+    labelled by the expert."""
+    expert, grey = GoalExpert(profile), GreyViews(profile)
+    runner = pipeline_of([("model", model)], profile)
+    preprocess = preprocessor_for(runner.first.contract.preprocess)
+    period = 1.0 / profile.rate_hz
+    parts, results = [], []
+    for room_seed in tqdm(rooms, desc="rollouts", unit="room", file=sys.stderr, disable=None):
+        scene = scene_for(profile, room_seed, style)
+        assert scene.goal is not None
+        goal_frame = scene.render_goal()
+        runner.first.set_goal(preprocess(goal_frame).copy())
+        body = Body(plant_for(profile.plant), *scene.start)
+        referee = referee_for(profile, scene)
+        class_filter, actuator = filter_for(profile.filter), Actuator(profile.steering, profile.actuation, period)
+        views, labels = [], []
+        tick = 0
+        while referee.result is Result.RUNNING:
+            pose = (body.x, body.y, body.yaw_rad)
+            frame = scene.render(*pose)
+            if tick % every == 0:
+                views.append(grey(frame))
+                labels.append(expert.class_at(pose, scene.goal))
+            decision = decide(runner.run(preprocess(frame)))
+            if decision.finite:
+                command = actuator.command(class_filter.update(decision.class_index))
+            else:  # as the loop refuses a non-finite output: stop for this tick
+                command = actuator.hold()
+            for _ in range(SUBSTEPS):
+                body.step(command.steer_deg, command.speed_mps, period / SUBSTEPS, command.lateral_mps)
+            tick += 1
+            collided = scene.collides(body.x, body.y, profile.world.robot_radius_m)
+            referee.observe(round(tick * period * 1e9), body.x, body.y, body.yaw_rad, collided)
+        results.append(referee.result.value)
+        if views:
+            parts.append(Pairs(np.array(views), grey(goal_frame)[None], np.zeros(len(views), np.int64),
+                               np.array(labels)))  # fmt: skip
+    return Rollouts(Pairs.join(parts), results)

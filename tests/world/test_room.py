@@ -1,0 +1,105 @@
+"""Rooms for the goal profile: a room, a goal and a start from a seed; the camera among its walls;
+the referee that judges reaching the goal's view; the expert's moves towards it."""
+
+import math
+
+import numpy as np
+import pytest
+
+from firmware_bridge.world.course import Result
+from firmware_bridge.world.expert import GoalExpert
+from firmware_bridge.world.room import CLEARANCE_M, START_DISTANCE_M, START_TURN_DEG, clearance, generate, pose_error
+from firmware_bridge.world.scene import build_scene, referee_for, scene_for
+from firmware_bridge.world.style import load_style
+from profiles import load_profile
+
+PROFILE = load_profile("goal")
+FORWARD, BACKWARD, LEFT, RIGHT, CCW, CW = range(6)
+
+
+def test_the_same_seed_gives_the_same_room_and_another_seed_another():
+    a, b, c = generate(5), generate(5), generate(6)
+    assert np.array_equal(a.walls, b.walls) and a.goal == b.goal and a.start == b.start
+    assert a.goal != c.goal
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_start_is_near_the_goal_and_both_are_clear_of_the_walls(seed):
+    room = generate(seed)
+    ahead, left, turn = pose_error(room.start, room.goal)
+    assert START_DISTANCE_M[0] <= math.hypot(ahead, left) <= START_DISTANCE_M[1]
+    assert abs(math.degrees(turn)) <= START_TURN_DEG + 1e-9
+    for x, y, _ in (room.goal, room.start):
+        assert clearance(room.walls, x, y) >= CLEARANCE_M
+
+
+def test_pose_error_is_the_goal_seen_from_the_robot():
+    ahead, left, turn = pose_error((1.0, 1.0, math.pi / 2), (1.0, 3.0, 0.0))  # facing north, goal 2 m north
+    assert (ahead, left) == pytest.approx((2.0, 0.0))
+    assert turn == pytest.approx(-math.pi / 2)  # its heading is a quarter turn clockwise
+
+
+def test_the_camera_sees_the_room_and_a_turn_shifts_the_view():
+    scene = scene_for(PROFILE, 3, load_style("default"))
+    x, y, yaw = scene.goal
+    view = scene.render(x, y, yaw)
+    assert view.shape == (PROFILE.camera.height, PROFILE.camera.width, 3) and view.dtype == np.uint8
+    assert view.std() > 10  # patterns, not a blank wall
+    # A turn to the left moves what was left of centre towards the centre: columns shift right.
+    column_deg = 70.0 / PROFILE.camera.width
+    turned = scene.render(x, y, yaw + math.radians(20 * column_deg))
+    grey, turned_grey = view.mean(axis=(0, 2)), turned.mean(axis=(0, 2))
+    errors = {s: np.abs(grey[60 - s : 200 - s] - turned_grey[60:200]).mean() for s in range(0, 41)}
+    assert 16 <= min(errors, key=errors.get) <= 24
+
+
+def test_the_referee_finishes_at_the_goal_view_within_distance_and_angle():
+    scene = build_scene("room", 4, load_style("default"), camera_px=(64, 48))
+    referee = referee_for(PROFILE, scene)
+    gx, gy, gyaw = scene.goal
+    tolerance = PROFILE.world.goal_distance_m
+    referee.observe(0, *scene.start, collided=False)
+    assert referee.result is Result.RUNNING and referee.completion == 0.0
+    referee.observe(1, gx + tolerance * 0.9, gy, gyaw + math.radians(PROFILE.world.goal_angle_deg + 5), False)
+    assert referee.result is Result.RUNNING  # at the place, turned too far
+    assert referee.completion > 0.5
+    referee.observe(2, gx + tolerance * 0.9, gy, gyaw, False)
+    assert referee.result is Result.FINISHED and referee.completion == 1.0
+
+
+def test_a_room_run_ends_on_a_collision_or_at_its_time_limit():
+    scene = build_scene("room", 4, load_style("default"), camera_px=(64, 48))
+    referee = referee_for(PROFILE, scene)
+    referee.observe(0, *scene.start, collided=True)
+    assert referee.result is Result.COLLISION and referee.collisions == 1
+    referee = referee_for(PROFILE, scene)
+    referee.observe(referee.time_limit_ns + 1, *scene.start, collided=False)
+    assert referee.result is Result.TIMEOUT
+
+
+def test_the_expert_turns_first_then_closes_the_larger_distance():
+    expert = GoalExpert(PROFILE)
+    here = (0.0, 0.0, 0.0)
+    assert expert.class_at(here, (1.0, 0.5, math.radians(20))) == CCW
+    assert expert.class_at(here, (1.0, 0.5, math.radians(-20))) == CW
+    assert expert.class_at(here, (1.0, 0.5, 0.0)) == FORWARD
+    assert expert.class_at(here, (-1.0, 0.5, 0.0)) == BACKWARD
+    assert expert.class_at(here, (0.2, 0.5, 0.0)) == LEFT
+    assert expert.class_at(here, (0.2, -0.5, 0.0)) == RIGHT
+
+
+def test_the_expert_follows_the_profiles_class_order():
+    from dataclasses import replace
+
+    steering = PROFILE.steering
+    order = [5, 4, 3, 2, 1, 0]  # the same moves, listed backwards
+    reordered = replace(
+        PROFILE,
+        steering=replace(
+            steering,
+            classes_deg=tuple(steering.classes_deg[i] for i in order),
+            classes_forward=tuple(steering.classes_forward[i] for i in order),
+            classes_lateral=tuple(steering.classes_lateral[i] for i in order),
+        ),
+    )
+    assert GoalExpert(reordered).class_at((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)) == order.index(FORWARD)
