@@ -24,7 +24,8 @@ from firmware_bridge.simulator.plants import plant_for
 from firmware_bridge.world.body import Body
 from firmware_bridge.world.course import Result
 from firmware_bridge.world.expert import GoalExpert
-from firmware_bridge.world.room import clearance, free_pose
+from firmware_bridge.world.rays import clearance
+from firmware_bridge.world.room import free_pose
 from firmware_bridge.world.scene import Scene, referee_for, scene_for
 from firmware_bridge.world.style import Style
 from profiles import Profile

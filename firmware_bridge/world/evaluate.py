@@ -127,8 +127,6 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
         "seeds": [c["seed"] for c in courses],
         "mean_completion": round(float(np.mean(completions)), 4),
         "finished": sum(c["result"] == "finished" for c in courses),
-        # a room's success: the goal's view reached; elsewhere the share of courses finished
-        "success_rate": round(sum(c["result"] == "finished" for c in courses) / len(courses), 4),
         "collisions": sum(c.get("collisions", 0) for c in courses),
         # Of the junctions the robot came to, the share it left by the course's way (003's measure)
         "path_selection": {

@@ -1,5 +1,6 @@
-"""Rays from one point against wall segments on the floor plane, every ray against every wall at
-once: the ray casting both the depth camera and the maze camera do, per image column."""
+"""Wall segments on the floor plane: rays from one point against them, every ray against every
+wall at once (the ray casting both the depth camera and the maze camera do, per image column),
+and how far a point is from the nearest (what a robot there touches, and a pose's clearance)."""
 
 import numpy as np
 
@@ -18,3 +19,11 @@ def cast(x: float, y: float, angles: np.ndarray, walls: np.ndarray) -> tuple[np.
         t = (w[..., 0] * e[..., 1] - w[..., 1] * e[..., 0]) / denom
         s = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / denom
     return t, s, denom
+
+
+def clearance(walls: np.ndarray, x: float, y: float) -> float:
+    """The distance from (x, y) to the nearest wall face."""
+    p, q = walls[:, 0], walls[:, 1]
+    e = q - p
+    t = np.clip(((np.array([x, y]) - p) * e).sum(axis=1) / np.maximum((e * e).sum(axis=1), 1e-12), 0, 1)
+    return float(np.linalg.norm(p + t[:, None] * e - (x, y), axis=1).min())

@@ -18,6 +18,7 @@ import numpy as np
 
 from firmware_bridge.world.course import wrap_rad
 from firmware_bridge.world.maze_camera import TEXTURE_PX, MazeLook
+from firmware_bridge.world.rays import clearance
 
 PANEL_M = (0.8, 1.6)  # the length of a wall panel, drawn per panel
 PATTERNS = 24
@@ -113,14 +114,6 @@ def _start_near(rng: random.Random, walls: np.ndarray, goal: tuple[float, float,
         if min(clearance(walls, *p) for p in way) < PATH_CLEARANCE_M:
             continue
         return x, y, wrap_rad(gyaw + math.radians(rng.uniform(-START_TURN_DEG, START_TURN_DEG)))
-
-
-def clearance(walls: np.ndarray, x: float, y: float) -> float:
-    """The distance from (x, y) to the nearest wall face."""
-    p, q = walls[:, 0], walls[:, 1]
-    e = q - p
-    t = np.clip(((np.array([x, y]) - p) * e).sum(axis=1) / np.maximum((e * e).sum(axis=1), 1e-12), 0, 1)
-    return float(np.linalg.norm(p + t[:, None] * e - (x, y), axis=1).min())
 
 
 def pattern_bank(look: MazeLook) -> np.ndarray:

@@ -16,6 +16,7 @@ from firmware_bridge.world.goal_referee import GoalReferee
 from firmware_bridge.world.maze import SIDE
 from firmware_bridge.world.maze import generate as generate_maze
 from firmware_bridge.world.maze_camera import MazeCameraModel, MazeRenderer, WallRenderer
+from firmware_bridge.world.rays import clearance
 from firmware_bridge.world.room import generate as generate_room
 from firmware_bridge.world.room import pattern_bank
 from firmware_bridge.world.style import Style
@@ -55,7 +56,7 @@ class Scene:
         if self.kind == "trail":
             gap = np.hypot(self.obstacles[:, 0] - x, self.obstacles[:, 1] - y) - self.obstacles[:, 2]
             return bool(len(gap)) and float(gap.min()) < radius_m
-        return _segments_distance(self.obstacles, np.array([x, y])) < radius_m
+        return clearance(self.obstacles, x, y) < radius_m
 
 
 def referee_for(profile: Profile, scene: Scene) -> Referee:
@@ -158,10 +159,3 @@ def _corners_for(length_m: float) -> int:
 
 def _normals(track: Track) -> np.ndarray:
     return np.stack([-np.sin(track.tangent), np.cos(track.tangent)], axis=1)
-
-
-def _segments_distance(segments: np.ndarray, point: np.ndarray) -> float:
-    p, q = segments[:, 0], segments[:, 1]
-    e = q - p
-    t = np.clip(((point - p) * e).sum(axis=1) / np.maximum((e * e).sum(axis=1), 1e-12), 0, 1)
-    return float(np.linalg.norm(p + t[:, None] * e - point, axis=1).min())

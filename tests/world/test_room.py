@@ -2,13 +2,15 @@
 the referee that judges reaching the goal's view; the expert's moves towards it."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from firmware_bridge.world.course import Result
 from firmware_bridge.world.expert import GoalExpert
-from firmware_bridge.world.room import CLEARANCE_M, START_DISTANCE_M, START_TURN_DEG, clearance, generate, pose_error
+from firmware_bridge.world.rays import clearance
+from firmware_bridge.world.room import CLEARANCE_M, START_DISTANCE_M, START_TURN_DEG, generate, pose_error
 from firmware_bridge.world.scene import build_scene, referee_for, scene_for
 from firmware_bridge.world.style import load_style
 from profiles import load_profile
@@ -89,8 +91,6 @@ def test_the_expert_turns_first_then_closes_the_larger_distance():
 
 
 def test_the_expert_follows_the_profiles_class_order():
-    from dataclasses import replace
-
     steering = PROFILE.steering
     order = [5, 4, 3, 2, 1, 0]  # the same moves, listed backwards
     reordered = replace(
