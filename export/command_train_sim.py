@@ -191,36 +191,43 @@ def run(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     style = load_style("default")
     out: Path = args.out
-    began = time.monotonic()
-    timings: dict[str, float] = {}
-
-    def step(name: str, start: float) -> None:
-        timings[name] = round(time.monotonic() - start, 1)
-        print(f"train-sim: {name} took {timings[name] / 60:.1f} min", file=sys.stderr)
-
-    start = time.monotonic()
+    steps = StepTimer()
     folders = [out / "data-expert"]
     make_sim_dataset(profile, style, parse_seeds(recipe.seeds), folders[0], every=recipe.every, seed=args.seed)
-    step("expert data", start)
-    start = time.monotonic()
+    steps.done("expert data")
     model = _train(recipe, folders, out / "model-0", recipe.first_epochs, args.seed, recipe.augmentation_of(0))
-    step("model 0", start)
+    steps.done("model 0")
     for round_, round_seeds in enumerate(recipe.dagger_seeds, start=1):
-        start = time.monotonic()
         folders.append(out / f"data-dagger-{round_}")
         make_sim_dataset(
             profile, style, parse_seeds(round_seeds), folders[-1], every=recipe.every, seed=args.seed, driver=[model]
         )
-        step(f"DAgger data {round_}", start)
-        start = time.monotonic()
+        steps.done(f"DAgger data {round_}")
         augmentation = recipe.augmentation_of(round_)
         model = _train(recipe, folders, out / f"model-{round_}", recipe.epochs, args.seed, augmentation)
-        step(f"model {round_}", start)
+        steps.done(f"model {round_}")
     shutil.copyfile(model, out / "model.onnx")
-    timings["total"] = round(time.monotonic() - began, 1)
+    timings = steps.with_total()
     (out / "recipe.json").write_text(json.dumps({"recipe": asdict(recipe), "seconds": timings}, indent=2))
     print(f"wrote {out / 'model.onnx'} in {timings['total'] / 60:.1f} min; copy it to profiles/{args.profile}.onnx")
     return 0
+
+
+class StepTimer:
+    """The seconds each step of a recipe took, each said on stderr as it ends."""
+
+    def __init__(self) -> None:
+        self.began = self._last = time.monotonic()
+        self.seconds: dict[str, float] = {}
+
+    def done(self, name: str) -> None:
+        now = time.monotonic()
+        self.seconds[name] = round(now - self._last, 1)
+        self._last = now
+        print(f"train-sim: {name} took {self.seconds[name] / 60:.1f} min", file=sys.stderr)
+
+    def with_total(self) -> dict[str, float]:
+        return {**self.seconds, "total": round(time.monotonic() - self.began, 1)}
 
 
 def _run_event(recipe: EventRecipe, args: argparse.Namespace) -> int:
@@ -258,37 +265,29 @@ def _run_goal(recipe: GoalRecipe, args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     style = load_style("default")
     out: Path = args.out
-    timings: dict[str, float] = {}
-    began = start = time.monotonic()
-
-    def step(name: str) -> None:
-        nonlocal start
-        timings[name] = round(time.monotonic() - start, 1)
-        print(f"train-sim: {name} took {timings[name] / 60:.1f} min", file=sys.stderr)
-        start = time.monotonic()
-
+    steps = StepTimer()
     rooms, held_out_rooms = parse_seeds(recipe.rooms), parse_seeds(recipe.held_out_rooms)
     parts = [sample_pairs(profile, style, rooms, recipe.goals_per_room, recipe.per_goal, args.seed)]
     held_out = sample_pairs(profile, style, held_out_rooms, 2, recipe.per_goal, args.seed + 1)
-    step("sampled pairs")
+    steps.done("sampled pairs")
     data: dict[str, Any] = {"rooms": recipe.rooms, "held_out_rooms": recipe.held_out_rooms, "dagger_rooms": []}
     model = train_goal_model(parts[0], held_out, profile, replace(recipe.first, seed=args.seed), out / "model-0", data)
-    step("model 0")
+    steps.done("model 0")
     rollouts: list[dict[str, int]] = []
     for round_, round_rooms in enumerate(recipe.dagger_rooms, start=1):
         rolled = roll_out(profile, style, parse_seeds(round_rooms), model.path, recipe.dagger_every)
         parts.append(rolled.pairs)
         rollouts.append({result: rolled.results.count(result) for result in sorted(set(rolled.results))})
         print(f"train-sim: DAgger round {round_}: {rollouts[-1]}", file=sys.stderr)
-        step(f"DAgger rollouts {round_}")
+        steps.done(f"DAgger rollouts {round_}")
         options = replace(recipe.later, seed=args.seed)
         data = {**data, "dagger_rooms": [*data["dagger_rooms"], round_rooms]}  # what this model trains on
         model = train_goal_model(
             Pairs.join(parts), held_out, profile, options, out / f"model-{round_}", data, start=model.weights
         )
-        step(f"model {round_}")
+        steps.done(f"model {round_}")
     shutil.copyfile(model.path, out / "model.onnx")
-    timings["total"] = round(time.monotonic() - began, 1)
+    timings = steps.with_total()
     summary = {"recipe": asdict(recipe), "seconds": timings, "metrics": model.metrics, "rollouts": rollouts}
     (out / "recipe.json").write_text(json.dumps(summary, indent=2))
     print(f"held-out accuracy {model.metrics['held_out_accuracy']:.3f}; confusion (rows: the expert's move):")
