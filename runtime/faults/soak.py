@@ -47,6 +47,9 @@ FAULT_S = {
     "malformed": 0.3,
     "overrun": 0.3,
 }
+# From a fault's end to the next fault at least: a disconnect's reconnect and re-arm took 2.1 s
+# on the 2-core development VM, and a soak with faults every 5 s drew one 2.0 s after another.
+RECOVERY_S = 4.0
 RSS_EVERY_NS = 5_000_000_000
 SETTLE_S = 120.0  # RSS growth is measured from here: arenas fill, and the first minute's summary allocates once
 MEASURED_S = 60.0  # and over at least this long after it, or not at all
@@ -62,14 +65,17 @@ class Fault:
 
 
 def plan(rng: random.Random, duration_s: float, every_s: float) -> list[Fault]:
-    """Faults at random times, one at a time, from 5 s in to 10 s before the end."""
-    faults, t = [], 5.0
+    """Faults at random times, one at a time, from 5 s in to 10 s before the end, each at least
+    RECOVERY_S after the one before ended: a fault that came sooner would be judged unrecovered
+    for want of time, not for a fault of navrun's."""
+    faults, t, ended = [], 5.0, 0.0
     while True:
-        t += rng.uniform(0.5 * every_s, 1.5 * every_s)
+        t = max(t + rng.uniform(0.5 * every_s, 1.5 * every_s), ended + RECOVERY_S)
         if t > duration_s - 10:
             return faults
         kind = rng.choice(LINK_FAULTS + LOOP_FAULTS)
         faults.append(Fault(kind, round(t, 3), FAULT_S.get(kind, 0.0)))
+        ended = t + faults[-1].duration_s
 
 
 def link_spec(faults: list[Fault]) -> str:

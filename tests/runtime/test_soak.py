@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-from runtime.faults.soak import LINK_FAULTS, Fault, injection, link_spec, parse_duration, plan
+from runtime.faults.soak import LINK_FAULTS, RECOVERY_S, Fault, injection, link_spec, parse_duration, plan
 
 from .test_drive import NAVRUN
 
@@ -19,6 +19,13 @@ def test_the_plan_is_one_fault_at_a_time_inside_the_run_and_the_same_for_a_seed(
     assert starts == sorted(starts) and starts[0] > 5 and starts[-1] <= 590
     assert all(b - a >= 15 for a, b in itertools.pairwise(starts))  # half the mean gap at least
     assert 12 <= len(faults) <= 40
+
+
+def test_the_next_fault_waits_until_the_one_before_has_had_time_to_recover():
+    # Faults every 5 s are drawn 2.5 to 7.5 s apart: seed 2 drew a disconnect (1 s) and a fault
+    # 2.96 s after it, before the reconnect and re-arm could be seen.
+    faults = plan(random.Random(2), 600, 5)
+    assert all(b.t_s - (a.t_s + a.duration_s) >= RECOVERY_S - 1e-3 for a, b in itertools.pairwise(faults))
 
 
 def test_link_faults_go_to_the_controller_and_loop_faults_to_the_injection():
@@ -44,7 +51,7 @@ def test_a_bad_duration_is_one_line(text):
 def test_a_short_soak_recovers_from_every_fault_and_forges_nothing(tmp_path):
     report_path = tmp_path / "soak.json"
     result = subprocess.run(
-        [NAVRUN, "soak", "--duration", "40s", "--fault-every", "9", "--seed", "2", "--report", str(report_path)],
+        [NAVRUN, "soak", "--duration", "26s", "--fault-every", "5", "--seed", "10", "--report", str(report_path)],
         capture_output=True,
         text=True,
         timeout=300,
@@ -54,9 +61,9 @@ def test_a_short_soak_recovers_from_every_fault_and_forges_nothing(tmp_path):
     assert result.returncode == 0, (report["checks"], report["faults"], result.stdout)
     assert len(report["faults"]) >= 2 and all(f["recovered"] for f in report["faults"])
     assert report["safety"]["forged_commands"] == 0 and report["safety"]["stale_applies"] == 0
-    assert report["safety"]["commands_applied"] > 1000 and len(report["rss_samples"]) >= 7
+    assert report["safety"]["commands_applied"] > 1000 and len(report["rss_samples"]) >= 5
     assert "ok   no_forged_commands" in result.stdout
-    # 40 s is too short to measure RSS growth: it says so, and does not claim a check it did not make.
+    # 26 s is too short to measure RSS growth: it says so, and does not claim a check it did not make.
     assert report["rss"]["navrun"]["growth_mb"] is None and "rss" not in " ".join(report["checks"])
     assert "RSS growth not measured" in result.stdout
 
