@@ -1,5 +1,6 @@
 """Hardware-in-the-loop: a real MotorLink against the simulated controller process over a real pty."""
 
+import math
 import re
 
 import pytest
@@ -27,11 +28,18 @@ def test_clean_link_drives(profile):
     # loaded machine can stall that long; a trip outside every stall would be the link's doing.
     assert report["unexplained_trips"] == 0
     assert report["crc_errors"] == 0
-    # Only the 0.5 s arming stream is sent and not acted on, give or take 3 ticks of phase.
-    assert report["commands_sent"] - report["commands_applied"] <= report["rate_hz"] * 0.5 + 3
+    # Only the 0.5 s arming stream is sent and not acted on, give or take 3 ticks of phase, and
+    # what the controller refused (late, or while tripped). A stall stales what was queued during
+    # it (flushed by the link, or refused as late); a stall-explained trip (above) costs another
+    # arming stream. With both cores busy, stalls of 47 to 205 ms did each.
+    period_ms = 1000 / report["rate_hz"]
+    not_acted_on = report["commands_sent"] - report["commands_applied"]
+    refused = report["late_rejected"] + report["link"]["controller_rejected"]
+    staled = sum(math.ceil(stall / period_ms) + 1 for stall in report["stalls_ms"])
+    assert not_acted_on <= (1 + report["failsafe_trips"]) * (report["rate_hz"] * 0.5 + 3) + refused + staled
     # Over a pty the best round trip is the host's poll phase (under one period) plus the simulator's
     # 1 ms tick and 1 ms of rounding; 10 ms of margin for a loaded machine.
-    assert report["clock_sync"]["round_trip_ms"] <= 1000 / report["rate_hz"] + 10
+    assert report["clock_sync"]["round_trip_ms"] <= period_ms + 10
 
 
 def test_reconnects_after_a_disconnect():
