@@ -2,6 +2,7 @@
 
 import datetime
 import importlib.metadata
+from dataclasses import asdict
 from typing import Any
 
 from export.event_models import EventDepthConfig, PathConfig
@@ -93,50 +94,50 @@ def make_contract(
     data: dict[str, Any] | None = None,
 ) -> ModelContract:
     channels, height, width = input_shape(config)
-    contract = ModelContract(
-        arch=arch,
-        arch_config=_config_dict(config),
-        input=TensorSpec(INPUT_NAME, "NCHW", ("batch", channels, height, width), "float32"),
-        preprocess=preprocess,
-        output=OutputSpec(OUTPUT_NAME, "logits", steering_table(config)),
-        provenance=provenance(trained, seed, epochs, dataset_sha256, metrics, data),
-        extra_inputs=extra_inputs(config),
+    return _checked(
+        ModelContract(
+            arch=arch,
+            arch_config=_config_dict(config),
+            input=TensorSpec(INPUT_NAME, "NCHW", ("batch", channels, height, width), "float32"),
+            preprocess=preprocess,
+            output=OutputSpec(OUTPUT_NAME, "logits", steering_table(config)),
+            provenance=provenance(trained, seed, epochs, dataset_sha256, metrics, data),
+            extra_inputs=extra_inputs(config),
+        )
     )
-    contract.check()
-    return contract
 
 
 def depth_contract(config: EventDepthConfig, provenance: Provenance) -> ModelContract:
     """Stage 1 of the event pipeline: a voxel grid in, depth over the clip distance out, as a tensor."""
     h, w = config.input_height, config.input_width
-    contract = ModelContract(
-        arch="event_depth",
-        arch_config=_config_dict(config),
-        input=TensorSpec(INPUT_NAME, "NCHW", ("batch", config.bins, h, w), "float32"),
-        preprocess=VoxelPreprocess("voxel", w, h, "area", config.bins),
-        output=OutputSpec(DEPTH_NAME, "tensor", ()),
-        provenance=provenance,
+    return _checked(
+        ModelContract(
+            arch="event_depth",
+            arch_config=_config_dict(config),
+            input=TensorSpec(INPUT_NAME, "NCHW", ("batch", config.bins, h, w), "float32"),
+            preprocess=VoxelPreprocess("voxel", w, h, "area", config.bins),
+            output=OutputSpec(DEPTH_NAME, "tensor", ()),
+            provenance=provenance,
+        )
     )
-    contract.check()
-    return contract
 
 
 def path_contract(config: PathConfig, provenance: Provenance) -> ModelContract:
     """Stage 2: the depth before it in, left / forward / right out, the LSTM's state carried by the runtime."""
     h, w = config.input_height, config.input_width
-    contract = ModelContract(
-        arch="event_path",
-        arch_config=_config_dict(config),
-        input=TensorSpec(INPUT_NAME, "NCHW", ("batch", 1, h, w), "float32"),
-        preprocess=TensorPreprocess("tensor", w, h),
-        output=OutputSpec(
-            OUTPUT_NAME, "logits", steering_table(MazeConfig(classes=config.classes))
-        ),  # the maze's plant
-        provenance=provenance,
-        state=tuple(StateSpec(f"{name}_in", f"{name}_out", (1, config.hidden)) for name in PATH_STATE),
+    return _checked(
+        ModelContract(
+            arch="event_path",
+            arch_config=_config_dict(config),
+            input=TensorSpec(INPUT_NAME, "NCHW", ("batch", 1, h, w), "float32"),
+            preprocess=TensorPreprocess("tensor", w, h),
+            output=OutputSpec(
+                OUTPUT_NAME, "logits", steering_table(MazeConfig(classes=config.classes))
+            ),  # the maze's plant
+            provenance=provenance,
+            state=tuple(StateSpec(f"{name}_in", f"{name}_out", (1, config.hidden)) for name in PATH_STATE),
+        )
     )
-    contract.check()
-    return contract
 
 
 def goal_contract(config: GoalConfig, profile: Profile, mean: float, std: float, made: Provenance) -> ModelContract:
@@ -144,23 +145,23 @@ def goal_contract(config: GoalConfig, profile: Profile, mean: float, std: float,
     the profile's moves, which the contract carries with their speeds."""
     shape = ("batch", 1, config.size, config.size)
     steering = profile.steering
-    contract = ModelContract(
-        arch="goal",
-        arch_config=_config_dict(config),
-        input=TensorSpec(INPUT_NAME, "NCHW", shape, "float32"),
-        preprocess=ImagePreprocess("image", config.size, config.size, "area", "gray", 0, (mean,), (std,), "centre"),
-        output=OutputSpec(
-            OUTPUT_NAME,
-            "logits",
-            steering.classes_deg,
-            forward=steering.classes_forward,
-            lateral=steering.classes_lateral,
-        ),
-        provenance=made,
-        extra_inputs=(ExtraInputSpec(GOAL_NAME, "goal_image", shape),),
+    return _checked(
+        ModelContract(
+            arch="goal",
+            arch_config=_config_dict(config),
+            input=TensorSpec(INPUT_NAME, "NCHW", shape, "float32"),
+            preprocess=ImagePreprocess("image", config.size, config.size, "area", "gray", 0, (mean,), (std,), "centre"),
+            output=OutputSpec(
+                OUTPUT_NAME,
+                "logits",
+                steering.classes_deg,
+                forward=steering.classes_forward,
+                lateral=steering.classes_lateral,
+            ),
+            provenance=made,
+            extra_inputs=(ExtraInputSpec(GOAL_NAME, "goal_image", shape),),
+        )
     )
-    contract.check()
-    return contract
 
 
 def provenance(
@@ -190,6 +191,10 @@ def extra_inputs(config: Config) -> tuple[ExtraInputSpec, ...]:
 
 
 def _config_dict(config: Config | EventDepthConfig | PathConfig | GoalConfig) -> dict[str, Any]:
-    from dataclasses import asdict
-
     return {"type": type(config).__name__, **asdict(config)}
+
+
+def _checked(contract: ModelContract) -> ModelContract:
+    """Every contract a model is exported with has passed the checks the runtime loads it with."""
+    contract.check()
+    return contract

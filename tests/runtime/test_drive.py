@@ -149,7 +149,7 @@ def test_an_untrained_model_never_drives_a_real_port(tmp_path):
     assert result.returncode == 2 and report is None
     assert "is untrained (its contract says so); refusing to drive /dev/ttyUSB9" in result.stderr
     assert "UNTRAINED" in subprocess.run(  # while the world, being simulated, may be driven with it
-        [NAVRUN, "--profile", "scooter", "--model", str(untrained), "--sim-length", "3", "--quiet"],
+        [NAVRUN, "--profile", "scooter", "--model", str(untrained), "--sim-length", "3", "--lockstep", "--quiet"],
         capture_output=True, text=True, timeout=120,
     ).stderr  # fmt: skip
 
