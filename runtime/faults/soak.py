@@ -229,7 +229,7 @@ def _recoveries(faults: list[Fault], history: SimHistory, controller: Controller
     """Each fault with whether the controller applied a command again after it ended, before the next."""
     applies = [e["t_ns"] for e in history.of_kind("apply")]
     ends = [controller.at(f.t_s + f.duration_s) for f in faults]
-    limits = [controller.at(f.t_s) for f in faults[1:]] + [controller.at(duration_s + 5)]
+    limits = [controller.at(f.t_s) for f in faults[1:]] + [controller.at(duration_s + 5)] * bool(faults)
     out = []
     for fault, end, limit in zip(faults, ends, limits, strict=True):
         again = next((t for t in applies if end <= t < limit), None)
@@ -279,6 +279,11 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.report is not None and not args.report.parent.is_dir():
         raise ValueError(f"--report {args.report}: folder {args.report.parent} does not exist")
+    if not plan(random.Random(args.seed), duration_s, args.fault_every):
+        raise ValueError(
+            f"--duration {args.duration} holds no fault at one every ~{args.fault_every:g} s (faults start 5 s in"
+            " and end 10 s before the end): make it longer"
+        )
     load_profile(args.profile)
     print(f"soak: {args.profile} for {duration_s / 60:g} min, a fault every ~{args.fault_every:g} s", file=sys.stderr)
     result = soak(args.profile, duration_s, args.seed, args.fault_every)

@@ -48,6 +48,18 @@ def test_a_bad_duration_is_one_line(text):
         parse_duration(text)
 
 
+def test_a_soak_too_short_to_hold_a_fault_is_one_line_and_exit_2():
+    result = subprocess.run(
+        [NAVRUN, "soak", "--duration", "20s", "--fault-every", "5"],
+        capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        "navrun soak: --duration 20s holds no fault at one every ~5 s (faults start 5 s in and end 10 s before"
+        " the end): make it longer"
+    )
+
+
 def test_a_short_soak_recovers_from_every_fault_and_forges_nothing(tmp_path):
     report_path = tmp_path / "soak.json"
     result = subprocess.run(
