@@ -20,12 +20,13 @@ def test_median_while_filling_returns_a_predicted_class():
     assert [median.update(x) for x in [4, 1]] == [4, 1]
 
 
-def test_median_reset_forgets():
-    median = MedianFilter(3)
+@pytest.mark.parametrize("make", [MedianFilter, ModeFilter])
+def test_reset_forgets(make):
+    class_filter = make(3)
     for x in (6, 6, 6):
-        median.update(x)
-    median.reset()
-    assert median.update(0) == 0
+        class_filter.update(x)
+    class_filter.reset()
+    assert class_filter.update(0) == 0
 
 
 @pytest.mark.parametrize("window", [0, 2, -1])
@@ -37,14 +38,6 @@ def test_median_window_must_be_odd(window):
 def test_mode_of_three_takes_the_most_frequent_class_and_a_tie_goes_to_the_newest():
     mode = ModeFilter(3)
     assert [mode.update(x) for x in [1, 5, 1, 4, 4, 2]] == [1, 5, 1, 4, 4, 4]  # [5, 1, 4]: a tie, the newest
-
-
-def test_mode_reset_forgets():
-    mode = ModeFilter(3)
-    for x in (2, 2, 2):
-        mode.update(x)
-    mode.reset()
-    assert mode.update(0) == 0
 
 
 def test_the_profile_picks_the_filter():
