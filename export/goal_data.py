@@ -22,8 +22,8 @@ from tqdm import tqdm
 
 from firmware_bridge.simulator.plants import plant_for
 from firmware_bridge.world.body import Body
-from firmware_bridge.world.course import Result
-from firmware_bridge.world.expert import GoalExpert
+from firmware_bridge.world.course import Result, wrap_rad
+from firmware_bridge.world.expert import GoalExpert, view_centre
 from firmware_bridge.world.rays import clearance
 from firmware_bridge.world.room import free_pose
 from firmware_bridge.world.scene import Scene, referee_for, scene_for
@@ -37,12 +37,15 @@ from runtime.pipeline import pipeline_of
 from runtime.preprocess import ImagePreprocessor, preprocessor_for
 
 SUBSTEPS = 10  # plant steps per decision period
-# Sampled poses: up to this far from the goal and turned up to this far from its heading, wider
-# than the starts (0.5..1.5 m, 30 degrees) so that a start's neighbourhood is all inside. Most are
-# turned only a little: that is where every move but turning is made, and where the expert stops
-# turning (GoalExpert.TURN_DEG, 10 degrees).
+# Sampled poses: up to this far from the goal, and turned up to this far from facing the point its
+# view is centred on (firmware_bridge/world/expert.py's view_centre), wider than the starts
+# (0.5..1.5 m; that point is up to 60 degrees off in 95 of 100 starts) so that a start's
+# neighbourhood is all inside. Most are turned only a little: that is where every move but
+# turning is made, and where the expert stops turning (GoalExpert.TURN_DEG, 10 degrees). The
+# distance is uniform, not the area: as many views within half a metre of the goal as between 1.5
+# and 2 m, for the last half metre is where the moves differ least in what the camera sees.
 SAMPLE_DISTANCE_M = 2.0
-SAMPLE_TURN_DEG = 50.0
+SAMPLE_TURN_DEG = 60.0
 SAMPLE_ALIGNED_DEG = 12.0
 ALIGNED_SHARE = 0.6
 SAMPLE_CLEARANCE_M = 0.3
@@ -106,17 +109,18 @@ def sample_pairs(profile: Profile, style: Style, rooms: list[int], goals_per_roo
                 pose = _pose_near(rng, scene, goal)
                 views.append(grey(scene.render(*pose)))
                 goal_of.append(len(goals) - 1)
-                labels.append(expert.class_at(pose, goal))
+                labels.append(expert.class_at(pose, goal, scene.obstacles))
     return Pairs(np.array(views), np.array(goals), np.array(goal_of), np.array(labels))
 
 
 def _pose_near(rng: random.Random, scene: Scene, goal: tuple[float, float, float]) -> tuple[float, float, float]:
     while True:
-        distance, bearing = SAMPLE_DISTANCE_M * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
+        distance, bearing = SAMPLE_DISTANCE_M * rng.random(), rng.uniform(-math.pi, math.pi)
         x, y = goal[0] + distance * math.cos(bearing), goal[1] + distance * math.sin(bearing)
         if clearance(scene.obstacles, x, y) >= SAMPLE_CLEARANCE_M:
             turn = SAMPLE_ALIGNED_DEG if rng.random() < ALIGNED_SHARE else SAMPLE_TURN_DEG
-            return x, y, goal[2] + math.radians(rng.uniform(-turn, turn))
+            aim_x, aim_y = view_centre(goal, scene.obstacles)
+            return x, y, wrap_rad(math.atan2(aim_y - y, aim_x - x) + math.radians(rng.uniform(-turn, turn)))
 
 
 @dataclass(frozen=True)
@@ -149,7 +153,7 @@ def roll_out(profile: Profile, style: Style, rooms: list[int], model: Path, ever
             frame = scene.render(*pose)
             if tick % every == 0:
                 views.append(grey(frame))
-                labels.append(expert.class_at(pose, scene.goal))
+                labels.append(expert.class_at(pose, scene.goal, scene.obstacles))
             decision = decide(runner.run(preprocess(frame)))
             if decision.finite:
                 command = actuator.command(class_filter.update(decision.class_index))

@@ -8,7 +8,7 @@ depends on where the robot stands relative to the course, which its camera sees:
   pure-pursuit arc to that point, as the class nearest it.
 
 The goal profile's expert has no course to follow: GoalExpert moves a holonomic base towards a
-pose, one of its moves at a time.
+pose, one of its moves at a time, turning by what its view shows of the goal's.
 """
 
 import math
@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from firmware_bridge.world.course import Track, wrap_rad
+from firmware_bridge.world.rays import cast
 from firmware_bridge.world.room import pose_error
 from profiles import Profile
 from profiles.schema import StepperHandlebarPlant
@@ -56,11 +57,19 @@ class Expert:
 
 
 class GoalExpert:
-    """The move towards a goal pose, as a shortest path of moves would start: turn to the goal's
-    heading first, while it is more than TURN_DEG off, for a view turned away from the goal's
-    shares little of it; then close the larger of the distances ahead and to the side. The moves
-    are the profile's classes, found by what each does (its forward and sideways speed shares,
-    and which way it steers), so the expert follows the profile's class order."""
+    """The move towards a goal pose, one of the profile's moves at a time: turn while the point the
+    goal's view is centred on (where the goal camera's axis meets a wall or cabinet) is more than
+    TURN_DEG to one side, then close the larger of the distances ahead and to the side.
+
+    Turning by that point, not by the heading error, is what the views show: a robot standing to
+    one side of the goal sees its view's content shifted sideways even when it faces the goal's
+    way, by more the nearer the content is, and a turn shifts it alike. The pose error alone asks
+    the network to tell a turn from a sideways offset by parallax, which in these rooms is small;
+    labelled by it, the network turned left and right in turn about a heading 10 to 15 degrees off
+    the goal's (profiles/goal.md). At the goal's place the two agree, so this expert still ends
+    facing the goal's way. The moves are the profile's classes, found by what each does (its
+    forward and sideways speed shares, and which way it steers), so the expert follows the
+    profile's class order."""
 
     TURN_DEG = 10.0  # three columns of the network's 19, and inside the goal's 15 degrees
 
@@ -69,12 +78,27 @@ class GoalExpert:
         turn = np.sign(profile.steering.classes_deg) * (np.abs(np.array(forward)) + np.abs(np.array(lateral)) == 0)
         self._moves = np.stack([forward, lateral, turn], axis=1)  # (classes, 3)
 
-    def class_at(self, pose: tuple[float, float, float], goal: tuple[float, float, float]) -> int:
-        ahead, left, turn = pose_error(pose, goal)
-        if abs(math.degrees(turn)) > self.TURN_DEG:
-            wanted = (0.0, 0.0, math.copysign(1.0, turn))
+    def class_at(self, pose: tuple[float, float, float], goal: tuple[float, float, float], walls: np.ndarray) -> int:
+        """walls: the room's wall and cabinet faces (S, 2, 2), which the goal's view is of."""
+        ahead, left, _ = pose_error(pose, goal)
+        aim_x, aim_y = view_centre(goal, walls)
+        bearing = wrap_rad(math.atan2(aim_y - pose[1], aim_x - pose[0]) - pose[2])
+        if abs(math.degrees(bearing)) > self.TURN_DEG:
+            wanted = (0.0, 0.0, math.copysign(1.0, bearing))
         elif abs(ahead) >= abs(left):
             wanted = (math.copysign(1.0, ahead), 0.0, 0.0)
         else:
             wanted = (0.0, math.copysign(1.0, left), 0.0)
         return int((self._moves @ np.array(wanted)).argmax())
+
+
+def view_centre(pose: tuple[float, float, float], walls: np.ndarray) -> tuple[float, float]:
+    """Where the camera's axis from pose meets the nearest wall face ahead of it."""
+    x, y, yaw = pose
+    t, s, _ = cast(x, y, np.array([yaw]), walls)
+    with np.errstate(invalid="ignore"):
+        ahead = np.where((t > 0) & (s >= 0) & (s <= 1), t, np.inf)
+    distance = float(ahead.min())
+    if not math.isfinite(distance):
+        raise ValueError(f"no wall ahead of the pose {pose}: a room's walls close it all round")
+    return x + distance * math.cos(yaw), y + distance * math.sin(yaw)

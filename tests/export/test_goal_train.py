@@ -66,4 +66,4 @@ def test_a_rollout_labels_every_other_view_it_drove_through(trained):
     assert len(rolled.results) == 1 and rolled.results[0] in ("finished", "collision", "timeout")
     assert len(rolled.pairs.goals) == 1 and len(rolled.pairs.labels) == len(rolled.pairs.views) > 0
     scene = scene_for(PROFILE, 400, STYLE)
-    assert rolled.pairs.labels[0] == GoalExpert(PROFILE).class_at(scene.start, scene.goal)
+    assert rolled.pairs.labels[0] == GoalExpert(PROFILE).class_at(scene.start, scene.goal, scene.obstacles)

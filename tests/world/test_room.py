@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from firmware_bridge.world.course import Result
-from firmware_bridge.world.expert import GoalExpert
+from firmware_bridge.world.expert import GoalExpert, view_centre
 from firmware_bridge.world.rays import clearance
 from firmware_bridge.world.room import CLEARANCE_M, START_DISTANCE_M, START_TURN_DEG, generate, pose_error
 from firmware_bridge.world.scene import build_scene, referee_for, scene_for
@@ -79,15 +79,45 @@ def test_a_room_run_ends_on_a_collision_or_at_its_time_limit():
     assert referee.result is Result.TIMEOUT
 
 
+def box(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+    """The four walls of a rectangular room, (4, 2, 2)."""
+    corners = [(x0, y0), (x0, y1), (x1, y1), (x1, y0)]
+    return np.array([(corners[k], corners[(k + 1) % 4]) for k in range(4)], np.float64)
+
+
+ROOM = box(-5.0, -5.0, 5.0, 5.0)
+
+
 def test_the_expert_turns_first_then_closes_the_larger_distance():
     expert = GoalExpert(PROFILE)
     here = (0.0, 0.0, 0.0)
-    assert expert.class_at(here, (1.0, 0.5, math.radians(20))) == CCW
-    assert expert.class_at(here, (1.0, 0.5, math.radians(-20))) == CW
-    assert expert.class_at(here, (1.0, 0.5, 0.0)) == FORWARD
-    assert expert.class_at(here, (-1.0, 0.5, 0.0)) == BACKWARD
-    assert expert.class_at(here, (0.2, 0.5, 0.0)) == LEFT
-    assert expert.class_at(here, (0.2, -0.5, 0.0)) == RIGHT
+    assert expert.class_at(here, (1.0, 0.5, math.radians(20)), ROOM) == CCW
+    assert expert.class_at(here, (1.0, 0.5, math.radians(-20)), ROOM) == CW
+    assert expert.class_at(here, (1.0, 0.5, 0.0), ROOM) == FORWARD
+    assert expert.class_at(here, (-1.0, 0.5, 0.0), ROOM) == BACKWARD
+    assert expert.class_at(here, (0.2, 0.5, 0.0), ROOM) == LEFT
+    assert expert.class_at(here, (0.2, -0.5, 0.0), ROOM) == RIGHT
+
+
+def test_the_expert_turns_by_where_the_goal_s_view_is_centred_not_by_the_heading_error():
+    expert = GoalExpert(PROFILE)
+    near_wall = box(-5.0, -5.0, 2.0, 5.0)  # the goal looks at a wall 2 m ahead of it
+    goal = (0.0, 1.0, 0.0)
+    assert view_centre(goal, near_wall) == pytest.approx((2.0, 1.0))
+    # Facing the goal's way 1 m to its right, the robot sees the wall the goal sees 27 degrees to
+    # its left: it turns to it rather than strafing, as the view's content is shifted like a turn.
+    assert expert.class_at((0.0, 0.0, 0.0), goal, near_wall) == CCW
+    # Facing that point, it strafes; where the wall is far, the same offset is a strafe at once.
+    assert expert.class_at((0.0, 0.0, math.atan2(1.0, 2.0)), goal, near_wall) == LEFT
+    assert expert.class_at((0.0, 0.0, 0.0), goal, box(-5.0, -5.0, 40.0, 5.0)) == LEFT
+    # At the goal's place, the turn is the heading error, either way.
+    assert expert.class_at((0.0, 1.0, math.radians(-12)), goal, near_wall) == CCW
+    assert expert.class_at((0.0, 1.0, math.radians(12)), goal, near_wall) == CW
+
+
+def test_a_view_needs_a_wall_ahead():
+    with pytest.raises(ValueError, match="no wall ahead"):
+        view_centre((0.0, 0.0, math.pi), box(1.0, -1.0, 2.0, 1.0))
 
 
 def test_the_expert_follows_the_profiles_class_order():
@@ -102,4 +132,4 @@ def test_the_expert_follows_the_profiles_class_order():
             classes_lateral=tuple(steering.classes_lateral[i] for i in order),
         ),
     )
-    assert GoalExpert(reordered).class_at((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)) == order.index(FORWARD)
+    assert GoalExpert(reordered).class_at((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), ROOM) == order.index(FORWARD)
