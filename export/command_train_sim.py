@@ -154,10 +154,12 @@ GOAL_RECIPES = {
         per_goal=25,
         held_out_rooms="900..919",
         first=GoalTrainOptions(epochs=6),
-        # No DAgger round: one on rooms 400..479, then 2 more epochs on all the pairs from where
-        # the model was, lowered rooms 0..19 reached from 13 to 5 at 3e-4 (and from 11 to 8 at
-        # 1e-3, after 4 first epochs): profiles/goal.md. These are the options it was tried with.
+        # Every tenth view of a rollout: every second, with the heading expert, made the failing
+        # rooms' repeated views a fifth of the pairs, and the round lowered rooms 0..19 reached
+        # from 13 to 5 (profiles/goal.md).
         later=GoalTrainOptions(epochs=2, lr=3e-4),
+        dagger_rooms=("400..479",),
+        dagger_every=10,
     )
 }
 
