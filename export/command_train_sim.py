@@ -140,7 +140,10 @@ class GoalRecipe:
     first: GoalTrainOptions
     later: GoalTrainOptions  # each model after a DAgger round
     dagger_rooms: tuple[str, ...] = ()
-    dagger_every: int = 2  # keep every Nth view of a rollout: 10 a second
+    # Keep every Nth view of a rollout: 2 a second. Every second view, with the heading expert,
+    # made the failing rooms' repeated views a fifth of the pairs, and the round lowered rooms
+    # 0..19 reached from 13 to 5 (profiles/goal.md).
+    dagger_every: int = 10
 
     def training_seeds(self) -> set[int]:
         seeds = (self.rooms, self.held_out_rooms, *self.dagger_rooms)
@@ -154,12 +157,8 @@ GOAL_RECIPES = {
         per_goal=25,
         held_out_rooms="900..919",
         first=GoalTrainOptions(epochs=6),
-        # Every tenth view of a rollout: every second, with the heading expert, made the failing
-        # rooms' repeated views a fifth of the pairs, and the round lowered rooms 0..19 reached
-        # from 13 to 5 (profiles/goal.md).
         later=GoalTrainOptions(epochs=2, lr=3e-4),
         dagger_rooms=("400..479",),
-        dagger_every=10,
     )
 }
 
