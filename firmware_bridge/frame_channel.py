@@ -5,14 +5,13 @@ guarded by its own sequence number, so a reader copying one slot never sees it h
 writer marks a slot invalid before writing it and stamps it after, and a reader checks the stamp
 again after its copy.
 
-The file also holds the clock both processes read, so that `--lockstep` can skip idle time:
-- running, it reads CLOCK_MONOTONIC plus an offset that only grows;
-- held, it reads a fixed time while the world renders and steps its controller;
-- navrun, about to sleep until its next release, asks the world to advance to that time instead.
-The world steps its controller and plant through the skipped interval, renders the frames that
-fall in it, and lets the clock run again from the requested time. Time that navrun spends
-computing still passes at the real rate, so its latencies are measured as they are.
-Aligned 8-byte stores are single instructions on x86-64 and AArch64; the generation counter
+The file also holds the clock both processes read:
+- running (the world in real time), it reads CLOCK_MONOTONIC plus an offset that only grows;
+- held (`--lockstep`), it reads a fixed time, which only the world moves on.
+In lockstep navrun, about to sleep until its next release, asks the world to advance to that time
+instead. The world steps its controller and plant through the interval, renders the frames that
+fall in it, and holds the clock at the requested time. A world that dies leaves navrun a running
+clock. Aligned 8-byte stores are single instructions on x86-64 and AArch64; the generation counter
 guards the clock's three fields against a reader between two of them.
 
 Neither side polls for the other: a request and its answer each also write a byte to a named pipe
@@ -199,9 +198,6 @@ class FrameChannel:
     def hold_at(self, t_ns: int) -> None:
         """Stop the clock at t_ns (never earlier than it reads now)."""
         self._set_clock(True, max(t_ns, self.now_ns()))
-
-    def run_from_held(self) -> None:
-        self._set_clock(False, self.now_ns())
 
     def pending_advance(self) -> int | None:
         """The time navrun asked the clock to advance to, if it waits for an answer."""

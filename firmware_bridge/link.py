@@ -248,8 +248,9 @@ class MotorLink:
             "crc_errors": self.crc_errors,
         }
 
-    def wait_for_controller(self, timeout_s: float = 1.0) -> Telemetry:
-        """Block until the first telemetry, for start-up only; raises LinkTimeout naming likely causes."""
+    def wait_for_controller(self, timeout_s: float = 1.0, sleep: Callable[[float], None] = time.sleep) -> Telemetry:
+        """Block until the first telemetry, for start-up only; raises LinkTimeout naming likely causes.
+        sleep: how to wait between polls; a lockstep world's, which lives through the time."""
         deadline = time.monotonic() + timeout_s
         while True:
             self.poll()
@@ -266,7 +267,7 @@ class MotorLink:
                     f"no telemetry from a controller on {self.config.url!r} within {timeout_s:g} s "
                     f"(wrong port, baud {self.config.baud}, or firmware not speaking protocol v{PROTOCOL_VERSION}?)"
                 )
-            time.sleep(0.002)
+            sleep(0.002)
 
     # -- commands ------------------------------------------------------------------------------------
     def send(self, command: DriveCommand) -> DriveCommand | None:

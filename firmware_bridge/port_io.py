@@ -3,7 +3,11 @@
 On POSIX ports both go to the raw file descriptor, which halves their cost: pyserial's write() waits
 in select() after every write, even a complete one, and its read() selects before reading. A read
 asks FIONREAD first: with VMIN=0 a tty read returns nothing both when the port is empty and when the
-device is gone, but FIONREAD on a hung-up tty (USB unplug, pty closed) fails with EIO.
+device is gone, but FIONREAD on a hung-up tty (USB unplug, pty closed) fails with EIO. It then reads
+whatever is there, not only what FIONREAD counted: FIONREAD counts the tty's read queue, and bytes
+the driver has handed to the tty but the kernel's worker has not yet moved there are not in it.
+Right after the other end of a pty wrote, that was about half the time here; a read that finds the
+queue short waits for that worker, so it returns them.
 Other URL handlers (loop://, socket://) go through pyserial.
 """
 
@@ -19,6 +23,7 @@ from typing import Any
 import serial
 
 _FIONREAD_ARG = struct.pack("I", 0)
+READ_CHUNK = 4096
 
 
 class PortIO:
@@ -33,7 +38,10 @@ class PortIO:
         if self._fd is None:
             return self.port.read(4096)
         waiting = struct.unpack("I", fcntl.ioctl(self._fd, termios.FIONREAD, _FIONREAD_ARG))[0]
-        return os.read(self._fd, waiting) if waiting else b""
+        try:
+            return os.read(self._fd, max(waiting, READ_CHUNK))
+        except BlockingIOError:
+            return b""
 
     def write(self, frame: bytes) -> None:
         """Write all of frame within write_timeout_s, or raise SerialTimeoutException."""

@@ -116,7 +116,7 @@ def drive(options: DriveOptions) -> int:
         link = MotorLink(LinkConfig.from_profile(profile, sources.url), clock=clock)
         link.open()
         stack.callback(link.close)
-        link.wait_for_controller(STARTUP_TIMEOUT_S)
+        link.wait_for_controller(STARTUP_TIMEOUT_S, sources.sleep)
         camera.open()
         stack.callback(camera.close)
         loop = _control_loop(profile, options, sources, loop_runner, preprocess, link)
@@ -278,6 +278,7 @@ def _control_loop(
             phase_ns=camera_phase_ns(sources.camera, STARTUP_TIMEOUT_S),
         ),
         clock=sources.clock,
+        tick_clock=sources.tick_clock,
     )
 
 

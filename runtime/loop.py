@@ -76,8 +76,12 @@ class ControlLoop:
         ratekeeper: Ratekeeper,
         model_budget_ms: dict[str, float] | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
+        tick_clock: Callable[[], int] | None = None,
     ) -> None:
-        """model_budget_ms: each of the runner's stage_names' share of budget.infer_ms."""
+        """model_budget_ms: each of the runner's stage_names' share of budget.infer_ms.
+        tick_clock: what time passes within a tick is measured on, from the clock's reading at the
+        tick's wake-up, if not the clock itself; a lockstep world's clock stands still while navrun
+        computes, and its latencies, frame ages and deadlines must still be the real ones."""
         self.camera = camera
         self.preprocess = preprocess
         self.runner = runner
@@ -87,6 +91,8 @@ class ControlLoop:
         self.supervisor = supervisor
         self.ratekeeper = ratekeeper
         self.clock = clock
+        self._tick_clock = tick_clock
+        self._woke_ns = self._woke_tick_ns = 0  # the clock and the tick clock at this tick's wake-up
         self.frame_spec = frame_spec
         self.frame_fault = ""  # why the latest rejected frame was rejected ('' if none was)
         self.model_lines = tuple(f"infer.{name}" for name in runner.stage_names)
@@ -125,15 +131,22 @@ class ControlLoop:
         if duration > self._budget_ns[name]:
             self.counters.stage_overruns[name] += 1
 
+    def _now(self) -> int:
+        if self._tick_clock is None:
+            return self.clock()
+        return self._woke_ns + self._tick_clock() - self._woke_tick_ns
+
     def tick(self) -> None:
         c = self.counters
         release, skipped = self.ratekeeper.wait()
+        if self._tick_clock is not None:
+            self._woke_ns, self._woke_tick_ns = self.clock(), self._tick_clock()
         for series in self.series:
             self.last_tick[series] = -1
         self._record("wake_up", self.ratekeeper.lag_ns)
-        t0 = self.clock()
+        t0 = self._now()
         frame = self._accept(self.camera.read_latest())
-        t1 = self.clock()
+        t1 = self._now()
         self._stage("capture", t0, t1)
         if frame is None:
             c.ticks_without_new_frame += 1
@@ -143,9 +156,9 @@ class ControlLoop:
         after_filter = t1
         if frame is not None and t1 - frame.t_capture_ns <= self._max_age_ns:
             tensor = self.preprocess(frame.pixels)
-            t2 = self.clock()
+            t2 = self._now()
             logits = self.runner.run(tensor)
-            t3 = self.clock()
+            t3 = self._now()
             decision = decide(logits)
             self.last_confidence = decision.confidence
             if decision.finite:
@@ -158,7 +171,7 @@ class ControlLoop:
                 self._filtered = None
                 self.class_filter.reset()
                 self.runner.reset_state()
-            after_filter = self.clock()
+            after_filter = self._now()
             self._stage("preprocess", t1, t2)
             self._stage("infer", t2, t3)
             for line, took in zip(self.model_lines, self.runner.stage_ns(), strict=True):
@@ -191,7 +204,7 @@ class ControlLoop:
         )
         action = self.supervisor.decide(status)
         self._act(action)
-        sent = self.clock()
+        sent = self._now()
         self._stage("actuate", after_filter, sent)
         if action is Action.DRIVE and self._command_frame is not None:
             self._record("end_to_end", sent - self._command_frame.t_capture_ns)
@@ -199,7 +212,7 @@ class ControlLoop:
         for missed_release in skipped:  # releases that never ran: their wait counts too
             self.latency.add("from_release", sent - missed_release)
         link.poll()
-        end = self.clock()
+        end = self._now()
         self._record("telemetry", end - sent)
         c.skipped_releases += len(skipped)
         # The deadline is the command's. A poll that runs long makes the next tick late, and that

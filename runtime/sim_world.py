@@ -24,6 +24,9 @@ from runtime.capture.world_camera import WorldCamera
 from runtime.sim_port import is_sim_url, parse_sim_url
 
 SIM_URI = "sim://"
+# In lockstep, the world's time given to the controller after the run, to act on navrun's last
+# commands (its safe stop): the world's time passes only when navrun asks.
+SETTLE_NS = 100_000_000
 
 
 def uses_world(camera_uri: str, link_url: str) -> bool:
@@ -108,6 +111,8 @@ class SimWorld:
 
     def stop(self) -> dict[str, Any]:
         """Stop the world; returns the report's sim section (empty if the world left no summary)."""
+        if self.options.lockstep and self.channel is not None and self.process.alive:
+            self.sleep(SETTLE_NS / 1e9)
         self.process.stop()
         summary_path, history_path = self.workdir / "summary.json", self.workdir / HISTORY
         if not summary_path.exists():

@@ -23,6 +23,9 @@ class Sources:
     url: str  # the controller's port
     clock: Callable[[], int] = time.monotonic_ns
     sleep: Callable[[float], None] = time.sleep
+    # What the loop measures time within a tick on, if not the clock: a lockstep world's clock
+    # stands still while navrun computes.
+    tick_clock: Callable[[], int] | None = None
     world: SimWorld | None = None
     sim_port: SimPort | None = None
     sim_section: dict[str, Any] = field(default_factory=dict)  # the world's part of the report
@@ -45,8 +48,8 @@ def open_sources(
         stack.callback(world.close)
         world.start()
         sources = Sources(
-            world.camera(profile.camera), world.port, world.now_ns, world.sleep if lockstep else time.sleep, world,
-            goal_image=world.goal_image,
+            world.camera(profile.camera), world.port, world.now_ns, world.sleep if lockstep else time.sleep,
+            time.monotonic_ns if lockstep else None, world, goal_image=world.goal_image,
         )  # fmt: skip
         # Runs after the link's safe stop and close (registered later, so unwound first): the
         # world's history then holds the whole run.

@@ -4,9 +4,14 @@ navrun reaches it as it would a robot: commands over the real serial protocol, f
 shared-memory frame channel. The robot moves only by what the simulated controller does with the
 commands it receives. One loop does everything on the shared clock:
 - every millisecond, a controller tick, which reads the pty, applies commands and steps the plant;
-- every camera period, a frame rendered at the robot's pose, published with that time;
-- when navrun asks to skip ahead (lockstep), the ticks and frames of the skipped time, with the
-  clock held, so rendering costs navrun nothing.
+- every camera period, a frame rendered at the robot's pose, published with that time.
+
+In lockstep the clock is held from the start, and the world's time passes only when navrun asks
+it to skip ahead: the world then lives through the ticks and frames of that time and holds the
+clock again. What navrun computes between two requests takes no world time, so a command acts
+from the time of the frame it came from, and a run repeats exactly whatever the machine's load
+(navrun measures its own latencies on its monotonic clock meanwhile). The models' training
+rollouts (export/) step their plants the same way.
 """
 
 import json
@@ -33,6 +38,7 @@ DELIVERY_WINDOW = 16  # frames whose longest render time the world publishes as 
 DELIVERY_FACTOR = 1.25
 DELIVERY_MARGIN_NS = 1_000_000
 WARMUP_RENDERS = 8  # timed before the first frame, so its delivery time is known
+IDLE_WAIT_S = 0.02  # in lockstep, between navrun's requests: how often to look for a stop
 
 
 @dataclass
@@ -49,7 +55,7 @@ class WorldRun:
     path: list[PathPoint] = field(default_factory=list)
     failure_at: tuple[float, float] | None = None
     frames: int = 0
-    skipped_frames: int = 0  # frame times passed in lockstep without a render, as navrun had overrun
+    skipped_frames: int = 0  # frame times passed in lockstep without a render, navrun having slept past them
     render_ns: list[int] = field(default_factory=list)
 
 
@@ -60,6 +66,8 @@ class World:
         self.profile = profile
         self.scene = scene
         self.channel = channel
+        if lockstep:  # before the controller boots, so that its clock starts where the world's does
+            channel.hold_at(channel.now_ns())
         x, y, yaw = scene.start
         self.body = Body(plant_for(profile.plant), x, y, yaw)
         self.controller = SimulatedController(profile, link_path, faults, fault_seed, clock=channel.now_ns,
@@ -80,15 +88,9 @@ class World:
         clock = self.channel.now_ns
         lockstep = self.run_record.lockstep
         self._start_ns = self._next_tick_ns = self._next_frame_ns = clock()
-        # The first frame, which navrun aligns its releases to; in lockstep with the clock held, as
-        # every later frame will be, so it too is there the moment its time comes.
-        if lockstep:
-            self.channel.hold_at(self._start_ns)
-        else:  # navrun aligns to when frames arrive, so say how long they take before the first
+        if not lockstep:  # navrun aligns to when frames arrive, so say how long they take before the first
             self.run_record.render_ns += [self._timed_render()[1] for _ in range(WARMUP_RENDERS)]
-        self._frame(self._start_ns, render=True)
-        if lockstep:
-            self.channel.run_from_held()
+        self._frame(self._start_ns, render=True)  # the frame navrun aligns its releases to
         self._next_frame_ns += self.period_ns
         try:
             while not self._stopping:
@@ -96,13 +98,14 @@ class World:
                 if target is not None:
                     self._skip_to(target)
                     continue
+                if lockstep:  # nothing happens between navrun's requests
+                    self.channel.wait_for_request(IDLE_WAIT_S)
+                    continue
                 now = clock()
-                # In lockstep, frames are made only in skipped time, with the clock held: a render in
-                # running time would hold up the controller's ticks, and navrun's commands with them.
-                due = self._next_tick_ns if lockstep else min(self._next_tick_ns, self._next_frame_ns)
+                due = min(self._next_tick_ns, self._next_frame_ns)
                 if now >= due:
                     self._tick(now)
-                    if not lockstep and now >= self._next_frame_ns:
+                    if now >= self._next_frame_ns:
                         self._frame(now, render=True)
                         self._next_frame_ns += self.period_ns
                         if self._next_frame_ns <= now:  # a slow render: skip ahead rather than burst
@@ -113,9 +116,11 @@ class World:
             self.controller.close()
 
     def _skip_to(self, target_ns: int) -> None:
-        """Hold the clock and live through every tick and frame up to target_ns, then run from there.
-        Frames keep their grid, so they stay aligned with navrun's releases; of several due in one
-        skip (navrun overran a period), only the last is rendered, as navrun reads only the newest."""
+        """Live through every tick and frame up to target_ns, and hold the clock there. The first
+        tick reads what navrun wrote before it asked, all of it: a pty read that finds its queue
+        short waits for the bytes still on their way. Frames keep their grid, so they stay aligned
+        with navrun's releases; of several due in one skip, only the last is rendered, as navrun
+        reads only the newest."""
         channel = self.channel
         while (t := min(self._next_tick_ns, self._next_frame_ns)) <= target_ns and not self._stopping:
             channel.hold_at(t)
@@ -126,7 +131,6 @@ class World:
                 self._next_frame_ns += self.period_ns
                 self._frame(now, render=self._next_frame_ns > target_ns)
         channel.hold_at(target_ns)
-        channel.run_from_held()
         channel.acknowledge()
 
     def _tick(self, now: int) -> None:
@@ -163,7 +167,7 @@ class World:
             pixels, render_ns = self._timed_render()
             record.render_ns.append(render_ns)
             self.channel.publish(pixels, now)
-        if not record.lockstep:  # in lockstep the clock stood still while it rendered
+        if not record.lockstep:  # in lockstep the clock stands still while it renders
             slowest = max(record.render_ns[-DELIVERY_WINDOW:])
             self.channel.delivery_ns = round(DELIVERY_FACTOR * slowest) + DELIVERY_MARGIN_NS
         record.frames += 1

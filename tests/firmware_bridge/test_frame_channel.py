@@ -78,15 +78,17 @@ def test_a_copy_is_never_torn_while_the_writer_keeps_publishing(ends):
     assert seen > 10
 
 
-def test_a_held_clock_stands_still_and_runs_on_from_where_it_was_held(ends):
+def test_a_held_clock_stands_still_and_is_never_held_earlier(ends):
     writer, reader = ends
+    running = reader.now_ns()
+    time.sleep(0.002)
+    assert reader.now_ns() > running
     writer.hold_at(reader.now_ns() + 5_000_000_000)
     held = reader.now_ns()
     time.sleep(0.01)
     assert reader.now_ns() == held
-    writer.run_from_held()
-    time.sleep(0.01)
-    assert held + 5_000_000 < reader.now_ns() < held + 5_000_000_000
+    writer.hold_at(held - 1_000_000)
+    assert reader.now_ns() == held
 
 
 def test_advance_waits_for_the_world_to_live_through_the_time(ends):
@@ -97,7 +99,6 @@ def test_advance_waits_for_the_world_to_live_through_the_time(ends):
         while (t := world.pending_advance()) is None:
             time.sleep(0.0001)
         world.hold_at(t)
-        world.run_from_held()
         world.acknowledge()
 
     thread = threading.Thread(target=answer)
@@ -105,7 +106,7 @@ def test_advance_waits_for_the_world_to_live_through_the_time(ends):
     began = time.monotonic()
     assert navrun.advance(target, lambda: True)
     thread.join()
-    assert navrun.now_ns() >= target
+    assert navrun.now_ns() == target
     assert time.monotonic() - began < 2.0
 
 

@@ -59,8 +59,8 @@ class Controller:
 
 
 def delivered(link, controller):
-    """Poll until the link has decoded every frame the controller said; the pty moves bytes
-    asynchronously, so one poll right after a write may see nothing yet. Returns the newest telemetry."""
+    """Poll until the link has decoded every frame the controller said, or fail after 2 s.
+    Returns the newest telemetry."""
     deadline = time.monotonic() + 2.0
     newest = None
     while link.decode_stats.frames < controller.said and time.monotonic() < deadline:
@@ -154,6 +154,16 @@ def test_send_quantises_to_wire_units(link, pty):
 def test_poll_does_not_block_and_returns_none_when_nothing_arrived(link):
     assert link.poll() is None
     assert not link.healthy
+
+
+def test_one_poll_right_after_the_controller_wrote_reads_what_it_wrote(link, pty):
+    """In a pty, written bytes reach the reader's queue through a kernel worker; FIONREAD alone
+    missed them about half the time right after the write. Lockstep runs rely on the one poll."""
+    controller = Controller(pty)
+    for uptime in range(1000, 1000 + 20 * 300, 20):
+        controller.say(telemetry(uptime_ms=uptime))
+        assert link.poll().uptime_ms == uptime
+    assert link.stats.telemetry_received == 300
 
 
 def test_telemetry_makes_the_link_healthy_until_it_goes_quiet(link, pty, clock):
@@ -432,7 +442,7 @@ def test_a_controller_of_another_protocol_version_is_named_in_one_line(link, pty
         body = bytearray(cobs_decode(encode_frame(telemetry(uptime_ms=uptime), 0)[:-1]))
         body[0] = 0x10  # a version 1 controller
         pty.write(cobs_encode(bytes(body)) + b"\x00")
-    deadline = time.monotonic() + 2.0  # the pty moves bytes asynchronously: wait until both are read
+    deadline = time.monotonic() + 2.0
     while link.decode_stats.bad_version < 2 and time.monotonic() < deadline:
         link.poll()
         time.sleep(0.0005)
@@ -444,6 +454,19 @@ def test_a_controller_of_another_protocol_version_is_named_in_one_line(link, pty
 def test_wait_for_controller_returns_the_first_telemetry(link, pty):
     Controller(pty).say(telemetry(uptime_ms=1234))
     assert link.wait_for_controller().uptime_ms == 1234
+
+
+def test_wait_for_controller_waits_with_the_sleep_it_is_given(link, pty):
+    """A lockstep world's time passes only when navrun sleeps through it, so the wait must too."""
+    controller, slept = Controller(pty), []
+
+    def sleep(seconds: float) -> None:
+        slept.append(seconds)
+        if len(slept) == 3:
+            controller.say(telemetry(uptime_ms=1234))
+
+    assert link.wait_for_controller(sleep=sleep).uptime_ms == 1234
+    assert len(slept) == 3
 
 
 def test_an_unknown_state_from_newer_firmware_is_discarded(link, pty):

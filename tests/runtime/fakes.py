@@ -165,7 +165,9 @@ def preprocess(pixels: np.ndarray) -> np.ndarray:
     return np.zeros((1, 3, 4, 4), np.float32)
 
 
-def fake_loop(clock: FakeClock, camera: Camera, runner: FakeRunner, link: FakeLink) -> ControlLoop:
+def fake_loop(
+    clock: FakeClock, camera: Camera, runner: FakeRunner, link: FakeLink, tick_clock: FakeClock | None = None
+) -> ControlLoop:
     """The real loop and supervisor over fakes, with a short policy: 3 misses, 5 ticks to recover."""
     return ControlLoop(
         camera=camera,
@@ -182,6 +184,7 @@ def fake_loop(clock: FakeClock, camera: Camera, runner: FakeRunner, link: FakeLi
         frame_spec=FrameSpec((4, 4, 3), np.dtype(np.uint8)),
         ratekeeper=Ratekeeper(PROFILE.period_ns, clock=clock, sleep=clock.sleep),
         clock=clock,
+        tick_clock=tick_clock,
     )
 
 

@@ -10,7 +10,7 @@ from firmware_bridge.protocol import ControllerState, StopReason
 from runtime.actuate import Actuator
 from runtime.supervisor import Action, State
 
-from .fakes import MS, PROFILE, arm, run
+from .fakes import MS, PROFILE, FakeCamera, FakeClock, FakeLink, FakeRunner, arm, fake_loop, run
 
 
 def test_a_healthy_run_drives_at_the_rate_with_no_misses(rig):
@@ -382,3 +382,34 @@ def test_the_filtered_class_is_fed_back_and_a_fault_forgets_it(rig):
     runner.nan = True
     run(loop, 1)
     assert len(runner.fed_back) == fed and runner.resets > resets  # nothing fed back from a NaN tick
+
+
+def held_world_rig():
+    """The loop as a lockstep world runs it: the world's clock moves only while the loop sleeps,
+    and what the loop computes passes on a second clock, the tick clock."""
+    world, tick = FakeClock(), FakeClock(start_ns=0)
+    camera, runner, link = FakeCamera(world), FakeRunner(tick), FakeLink()
+    return fake_loop(world, camera, runner, link, tick_clock=tick), world, tick, camera, runner, link
+
+
+def test_on_a_held_world_clock_latencies_ages_and_deadlines_come_from_the_tick_clock():
+    loop, world, _, _, runner, _ = held_world_rig()
+    start = world.now
+    arm(loop)
+    runner.infer_ms = 3.0
+    run(loop, 10)
+    assert world.now - start == 11 * PROFILE.period_ns  # computing took none of the world's time
+    assert loop.latency.summary_ms("infer")["p50"] == pytest.approx(3.0)
+    assert loop.last_tick["from_release"] == 3 * MS and loop.counters.deadline_misses == 0
+    runner.infer_ms = 11.0
+    run(loop, 1)
+    assert loop.counters.deadline_misses == 1  # the world stood still; the command still left late
+
+
+def test_on_a_held_world_clock_frame_age_counts_the_time_spent_computing():
+    loop, _, _, camera, runner, link = held_world_rig()
+    camera.age_ms, runner.infer_ms = 29.0, 0.5
+    arm(loop)
+    runner.infer_ms = 2.0  # young enough when read (max 30 ms), 31 ms old when a command could leave
+    run(loop, 1)
+    assert runner.calls > 0 and loop.last_action is Action.HOLD and link.sent[-1].speed_mps == 0.0

@@ -37,11 +37,30 @@ def test_the_bundled_model_finishes_a_short_course_in_lockstep(tmp_path, profile
     assert report["supervisor"]["stopped_because"] == "the camera source ended"  # the course is over
 
 
+def test_a_lockstep_run_repeats_exactly_even_beside_a_busy_loop(tmp_path):
+    """The world's time passes only when navrun asks, and a command acts from its frame's time, so
+    two runs of one course drive the same path to the millimetre and send the same commands."""
+    args = ("--profile", "spherical", "--lockstep", "--sim-seed", "3", "--sim-length", "10")
+    for run in ("a", "b"):
+        (tmp_path / run).mkdir()
+    first, first_report = drive(tmp_path / "a", *args)
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        second, second_report = drive(tmp_path / "b", *args)
+    finally:
+        busy.kill()
+        busy.wait()
+    assert first.returncode == second.returncode == 0, first.stderr + second.stderr
+    one, other = first_report["sim"], second_report["sim"]
+    assert len(one["path"]) > 50 and one["path"] == other["path"]
+    assert (one["result"], one["time_s"], one["frames"]) == (other["result"], other["time_s"], other["frames"])
+    assert first_report["link"]["commands_sent"] == second_report["link"]["commands_sent"]
+
+
 def test_the_event_pipeline_repeats_its_taught_route_past_the_first_junctions_in_lockstep(tmp_path):
     """CI's event episode: 600 ticks (30 s) of repeat 0, about 15 m of the taught route. A shorter
     course is another maze, which was never taught, and the whole route is not asserted: the
-    model collides at route cell 14 in 13 of 20 repeats (profiles/event.md), and which ones varies
-    from run to run, as commands reach the world's controller in real time even in lockstep."""
+    model collides at route cell 14 in 13 of 20 repeats (profiles/event.md)."""
     result, report = drive(tmp_path, "--profile", "event", "--lockstep", "--sim-seed", "0", "--frames", "600")
     assert result.returncode == 0, result.stderr
     sim = report["sim"]
