@@ -72,9 +72,7 @@ def test_the_event_pipeline_repeats_its_taught_route_past_the_first_junctions_in
 def test_the_goal_model_reaches_the_target_view_of_room_2_in_lockstep(tmp_path):
     """CI's goal episode: from room 2's start to the goal's view, which the world hands the model
     in place of the profile's goal-target.png (room 0's), so reaching it shows the handoff too.
-    Lockstep runs do not repeat exactly (profiles/goal.md), so the room is one the bundled model
-    reached in each of 10 runs tried, 5 of them beside two busy loops, and in both evaluations of
-    rooms 0..19; room 4, in which the model before it was tried, it reached in 3 runs of 5."""
+    A lockstep run repeats exactly, so this is the same drive in every run."""
     result, report = drive(tmp_path, "--profile", "goal", "--lockstep", "--sim-seed", "2")
     assert result.returncode == 0, result.stderr
     sim = report["sim"]
