@@ -16,7 +16,7 @@ import json
 import shutil
 import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -138,7 +138,7 @@ class GoalRecipe:
     per_goal: int
     held_out_rooms: str  # pairs for the held-out accuracy and confusion while training
     first: GoalTrainOptions
-    later: GoalTrainOptions  # each model after a DAgger round
+    later: GoalTrainOptions = field(default_factory=lambda: GoalTrainOptions(epochs=2, lr=3e-4))  # after a DAgger round
     dagger_rooms: tuple[str, ...] = ()
     # Keep every Nth view of a rollout: 2 a second. Every second view, with the heading expert,
     # made the failing rooms' repeated views a fifth of the pairs, and the round lowered rooms
@@ -157,8 +157,8 @@ GOAL_RECIPES = {
         per_goal=25,
         held_out_rooms="900..919",
         first=GoalTrainOptions(epochs=6),
-        later=GoalTrainOptions(epochs=2, lr=3e-4),
-        dagger_rooms=("400..479",),
+        # No DAgger round: with the centre crop of before, one on rooms 400..479 added 1 room of
+        # 100; with the whole frame it is not tried yet (profiles/goal.md).
     )
 }
 

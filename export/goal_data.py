@@ -6,7 +6,7 @@ Two sources, as the other profiles' recipes have:
   starts, so the network has seen the views on the way to the goal from any of them;
 - rollouts (DAgger): a trained model drives from starts in new rooms, as navrun drives it, and
   the expert labels every view the model itself got to, mistakes included.
-Every view goes through the runtime's own preprocessing (the centre crop and grey), so training
+Every view goes through the runtime's own preprocessing (the profile's crop, if any, and grey), so training
 and driving see the same pixels. Rooms are drawn by seed; evaluation seeds are never among them.
 """
 
@@ -82,7 +82,7 @@ class Pairs:
 
 
 class GreyViews:
-    """The runtime's preprocessing with no normalisation: the centre-cropped grey view as uint8."""
+    """The runtime's preprocessing with no normalisation: the profile's grey view as uint8."""
 
     def __init__(self, profile: Profile) -> None:
         spec = profile.preprocess

@@ -29,7 +29,7 @@ def trained(pairs, tmp_path_factory):
         return train_goal_model(pairs, pairs, PROFILE, GoalTrainOptions(epochs=1, base=4), out, {"rooms": "100..101"})
 
 
-def test_pairs_are_grey_crops_with_the_goal_they_pair_with_and_the_expert_s_move(pairs):
+def test_pairs_are_grey_views_with_the_goal_they_pair_with_and_the_expert_s_move(pairs):
     assert pairs.views.shape == (24, 224, 224) and pairs.views.dtype == np.uint8
     assert pairs.goals.shape == (4, 224, 224)
     assert list(pairs.goal_of) == [g for g in range(4) for _ in range(6)]
@@ -55,6 +55,7 @@ def test_the_exported_model_steers_towards_a_goal_image_in_the_runtime(trained):
     contract = runner.contract
     assert contract.provenance.trained and contract.arch == "goal" and runner.needs_goal
     assert contract.output.speed_shares == PROFILE.steering.speed_shares
+    assert contract.preprocess.crop == PROFILE.preprocess.crop  # as the pairs were made
     assert len(trained.metrics["confusion"]) == 6 and trained.parity.ok
     zeros = np.zeros((1, 1, 224, 224), np.float32)
     runner.set_goal(zeros)
