@@ -2,7 +2,7 @@
 
 import datetime
 import importlib.metadata
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any
 
 from export.event_models import EventDepthConfig, PathConfig
@@ -141,20 +141,19 @@ def path_contract(config: PathConfig, provenance: Provenance) -> ModelContract:
 
 
 def goal_contract(config: GoalConfig, profile: Profile, mean: float, std: float, made: Provenance) -> ModelContract:
-    """The goal network: the grey view, cropped as the profile crops it (its training pairs went
-    through the profile's preprocessing), and the target view preprocessed alike, to the
+    """The goal network: the grey view preprocessed as the profile does it (its training pairs went
+    through that preprocessing), with the pairs' mean and std, and the target view alike, to the
     profile's moves, which the contract carries with their speeds."""
     shape = ("batch", 1, config.size, config.size)
     steering = profile.steering
     if not isinstance(profile.preprocess, ImagePreprocess):
         raise ValueError(f"profile {profile.name} does not preprocess images")
-    crop = profile.preprocess.crop
     return _checked(
         ModelContract(
             arch="goal",
             arch_config=_config_dict(config),
             input=TensorSpec(INPUT_NAME, "NCHW", shape, "float32"),
-            preprocess=ImagePreprocess("image", config.size, config.size, "area", "gray", 0, (mean,), (std,), crop),
+            preprocess=replace(profile.preprocess, mean=(mean,), std=(std,)),
             output=OutputSpec(
                 OUTPUT_NAME,
                 "logits",
