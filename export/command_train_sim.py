@@ -91,7 +91,9 @@ RECIPES = {
         augmentations=(NO_AUGMENTATION, Augmentation(mirror=True), Augmentation(mirror=True)),
     ),
     # 001's "wandering" data: the expert drives every maze and now and then turns the wrong way for
-    # a moment; a DAgger round then adds the states the model itself gets into. The frames are not
+    # a moment; two DAgger rounds then add the states the model itself gets into, with its own
+    # previous commands (the second raised 40 validation mazes finished from 38 to 40, and 100
+    # evaluation mazes from 90 to 96: profiles/maze.md). The frames are not
     # mirrored: an arrow mirrored points the other way, and the previous command would have to follow.
     # Half the frames train with no previous command, so the frame decides and the command only
     # helps (profiles/maze.md: fed on every frame, the command was copied into side openings).
@@ -101,9 +103,9 @@ RECIPES = {
         first_epochs=10,
         epochs=8,
         every=4,  # 5 frames a second of maze: at 0.5 m/s, 10 cm apart
-        dagger_seeds=("160..189",),
+        dagger_seeds=("160..189", "190..219"),
         lr=0.002,
-        augmentations=(Augmentation(hide_command=0.5), Augmentation(hide_command=0.5)),
+        augmentations=(Augmentation(hide_command=0.5),) * 3,
     ),
 }
 

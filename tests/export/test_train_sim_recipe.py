@@ -71,7 +71,9 @@ def test_each_model_of_a_recipe_trains_with_its_own_augmentation():
 
 
 def test_the_maze_recipe_for_the_image_only_network_hides_no_command():
-    image_only = RECIPES["maze"].for_arch("maze")
+    recipe = RECIPES["maze"]
+    models = range(len(recipe.dagger_seeds) + 1)
+    image_only = recipe.for_arch("maze")
     assert image_only.arch == "maze"
-    assert all(image_only.augmentation_of(m).hide_command == 0.0 for m in range(2))
-    assert RECIPES["maze"].augmentation_of(1).hide_command > 0  # the command network's own recipe hides some
+    assert all(image_only.augmentation_of(m).hide_command == 0.0 for m in models)
+    assert all(recipe.augmentation_of(m).hide_command > 0 for m in models)  # the command network's own hide some
