@@ -23,6 +23,7 @@ from profiles import Profile, load_profile
 from runtime.bench_compare import compare, format_table
 from runtime.drive import DriveOptions, drive
 from runtime.loop import SERIES, ControlLoop
+from runtime.options import add_record_arguments
 from runtime.report import write_report
 from runtime.supervisor import Action
 
@@ -156,6 +157,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--csv", type=Path, help="one row per tick, every stage in microseconds")
     parser.add_argument("--plot", type=Path, help="PNG: per-stage histograms and the timeline (needs matplotlib)")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
+    add_record_arguments(parser)
     parser.add_argument(
         "--compare",
         action="store_true",
@@ -185,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
     max_rate = _max_rate(args.profile, base) if args.max_rate else None
     duration_s = None if args.frames else (args.duration or DEFAULT_DURATION_S)
     options = _bench_options(args.profile, base, rate, args.frames, duration_s, args.report, args.quiet)
+    options.record, options.record_codec = args.record, args.record_codec
     expected = args.frames or round((duration_s or 0) * rate)
     log = TickLog(expected, round(min(base.budget.total_ms, 1000 / rate) * 1e6), max_rate)
     options.observer = log

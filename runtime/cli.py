@@ -17,7 +17,7 @@ from pathlib import Path
 from profiles import available_profiles, load_profile
 from runtime.drive import DriveOptions, drive
 from runtime.logs import configure_logging
-from runtime.options import add_profile_arguments
+from runtime.options import add_profile_arguments, add_record_arguments
 from runtime.sim_world import WorldOptions
 
 log = logging.getLogger("navrun")
@@ -42,6 +42,7 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
     parser.add_argument("--report", type=Path, help="write the JSON run report here")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
     parser.add_argument("--loop", action="store_true", help="replay a video file or image folder round and round")
+    add_record_arguments(parser)
     world = parser.add_argument_group("simulated world (the default of the bundled profiles; docs/sim.md)")
     world.add_argument("--sim", action="store_true", help="drive the simulated world: --camera sim:// --port sim://")
     world.add_argument("--sim-seed", type=int, default=0, help="course seed (default 0)")
@@ -100,6 +101,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         replay=options.loop,
         sim=options.sim,
         world=WorldOptions(options.sim_seed, options.sim_style, options.lockstep, options.sim_length),
+        record=options.record,
+        record_codec=options.record_codec,
     )
     return _guarded("navrun", lambda: drive(drive_options), debug)
 

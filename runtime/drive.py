@@ -18,16 +18,18 @@ from firmware_bridge.protocol import EstopReason
 from profiles import Profile, load_profile
 from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, FrameSpec, first_frame
+from runtime.decider import Runner
 from runtime.errors import ContractError
 from runtime.events import EventLog
 from runtime.faults.inject import Injection
 from runtime.filters import filter_for
 from runtime.goal import set_goal_from_profile
-from runtime.loop import ControlLoop, Runner
+from runtime.loop import ControlLoop
 from runtime.notify import Notifier, Watchdog, watchdog_interval_ns
 from runtime.pipeline import Pipeline, load_pipeline
 from runtime.preprocess import preprocessor_for
 from runtime.realtime import apply_realtime
+from runtime.record import Recorder
 from runtime.report import StatusLine, build_report, service_status, sha256_of, summary_line, write_report
 from runtime.report_publisher import ReportPublisher
 from runtime.sim_port import is_sim_url
@@ -58,6 +60,8 @@ class DriveOptions:
     sim: bool = False  # shorthand for --camera sim:// --port sim://: drive the simulated world
     world: WorldOptions = field(default_factory=WorldOptions)
     observer: "TickObserver | None" = None  # navrun bench's per-tick record
+    record: Path | None = None  # --record FILE.mcap (runtime/record.py)
+    record_codec: str = "png"
     inject: Injection | None = None  # navrun faults' camera and model faults; never from the command line
 
 
@@ -100,7 +104,8 @@ def camera_phase_ns(camera: Camera, timeout_s: float) -> int:
 
 def drive(options: DriveOptions) -> int:
     profile = resolve_profile(options)
-    _check_report_folder(options.report)
+    _check_writable_folder("--report", options.report)
+    _check_writable_folder("--record", options.record)
     runner, preprocess = _load_model(profile, options)
     # Read before any child process starts, so the world and controller never inherit them.
     notifier = Notifier.from_environment()
@@ -108,7 +113,7 @@ def drive(options: DriveOptions) -> int:
     with contextlib.ExitStack() as stack:
         stack.callback(notifier.close)
         sources = open_sources(stack, profile, options.world, options.configs, options.sets, options.replay)
-        _aim_and_warm_up(runner, profile, preprocess, sources.goal_image)
+        goal = _aim_and_warm_up(runner, profile, preprocess, sources.goal_image)
         loop_runner: Runner = runner
         if options.inject is not None:  # navrun faults: a faulty camera driver or model, on purpose
             sources.camera, loop_runner = options.inject.wrap(sources.camera, runner)
@@ -119,6 +124,13 @@ def drive(options: DriveOptions) -> int:
         link.wait_for_controller(STARTUP_TIMEOUT_S, sources.sleep)
         camera.open()
         stack.callback(camera.close)
+        observers = [observer for observer in (options.observer,) if observer is not None]
+        if options.record is not None:
+            # Closed after the shutdown's safe stop below: writing out the queue never delays it.
+            recorder = Recorder(options.record, profile, runner, options.record_codec, clock(), goal)
+            stack.callback(recorder.close)
+            recorder.start()  # before realtime: a thread started after would inherit SCHED_FIFO
+            observers.append(recorder)
         loop = _control_loop(profile, options, sources, loop_runner, preprocess, link)
         # On SIGINT/SIGTERM the next tick commands the safe stop; the loop ends after it.
         stack.callback(link.safe_stop, EstopReason.SHUTDOWN)
@@ -126,7 +138,7 @@ def drive(options: DriveOptions) -> int:
         make_report = _report_builder(loop, profile, runner, sources, Service(notifier, watchdog), realtime)
         publisher = ReportPublisher(make_report, options.report)
         stack.callback(publisher.close)
-        publisher.start()  # before realtime: a thread started after would inherit SCHED_FIFO
+        publisher.start()  # before realtime too
         realtime.update(apply_realtime(profile.realtime))
 
         def request_stop() -> None:
@@ -138,10 +150,10 @@ def drive(options: DriveOptions) -> int:
         )
         # The model is warm, the camera has delivered a frame and the controller has reported.
         notifier.ready(f"driving {profile.name} at {profile.rate_hz:g} Hz")
-        _run(loop, options, sources, RunHooks(EventLog(loop), notifier, watchdog))
+        _run(loop, options, sources, RunHooks(EventLog(loop), notifier, watchdog, observers))
     report = make_report()
-    if options.observer is not None:
-        report.update(options.observer.report(loop))
+    for observer in observers:  # the recorder's counts are final: it closed with the stack
+        report.update(observer.report(loop))
     if sources.world is not None:
         report["sim"] = sources.sim_section
     log.info("%s", summary_line(report))
@@ -218,10 +230,10 @@ def _on_signals(stack: contextlib.ExitStack, actions: dict[signal.Signals, Calla
     stack.callback(lambda: [signal.signal(s, h) for s, h in previous.items()])
 
 
-def _check_report_folder(path: Path | None) -> None:
-    """A report that cannot be written is found at the start, not after a run whose report is then lost."""
+def _check_writable_folder(option: str, path: Path | None) -> None:
+    """A report or recording that cannot be written is found at the start, not after the run."""
     if path is not None and not (path.parent.is_dir() and os.access(path.parent, os.W_OK)):
-        raise ValueError(f"--report {path}: folder {path.parent} does not exist or is not writable")
+        raise ValueError(f"{option} {path}: folder {path.parent} does not exist or is not writable")
 
 
 def _load_model(profile: Profile, options: DriveOptions) -> tuple[Pipeline, Callable[[np.ndarray], np.ndarray]]:
@@ -241,12 +253,13 @@ def _load_model(profile: Profile, options: DriveOptions) -> tuple[Pipeline, Call
 
 def _aim_and_warm_up(
     pipeline: Pipeline, profile: Profile, preprocess: Callable[[np.ndarray], np.ndarray], goal: Path | None
-) -> None:
+) -> Path | None:
     """A model that steers towards a goal view gets it (the world's, else the profile's); then
-    every model runs its warm-up."""
-    set_goal_from_profile(pipeline, profile, preprocess, goal)
+    every model runs its warm-up. Returns the goal view's file, if a model took one."""
+    used = set_goal_from_profile(pipeline, profile, preprocess, goal)
     spec = frame_spec(profile)
     pipeline.warm_up(preprocess(np.zeros(spec.shape, spec.dtype)).copy(), profile.model.warmup_runs)
+    return used
 
 
 def _control_loop(
@@ -289,6 +302,7 @@ class RunHooks:
     events: EventLog
     notifier: Notifier
     watchdog: Watchdog
+    observers: list[TickObserver]
 
 
 def _run(loop: ControlLoop, options: DriveOptions, sources: Sources, hooks: RunHooks) -> None:
@@ -304,8 +318,8 @@ def _run(loop: ControlLoop, options: DriveOptions, sources: Sources, hooks: RunH
             hooks.watchdog.tick_completed()
             hooks.events.observe()
             status.observe(loop)
-            if options.observer is not None:
-                options.observer.after_tick(loop)
+            for observer in hooks.observers:
+                observer.after_tick(loop)
             now = time.monotonic_ns()
             if world is not None and loop.last_command is not None:
                 world.record_sent(loop.link, loop.last_command)

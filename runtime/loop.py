@@ -9,7 +9,6 @@ of misses, stale frames, non-finite outputs and link faults into safe stops.
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 
@@ -18,8 +17,8 @@ from firmware_bridge.protocol import ControllerState, StopReason
 from profiles.schema import Budget, Deadline
 from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, Frame, FrameSpec
+from runtime.decider import Decider, Inference, Runner
 from runtime.filters import ClassFilter
-from runtime.infer import decide
 from runtime.supervisor import Action, Supervisor, TickStatus
 from runtime.timing import LatencyRecord, Ratekeeper
 
@@ -29,19 +28,6 @@ STAGES = ("capture", "preprocess", "infer", "filter", "actuate")
 # delays no command; what it reads is the next tick's news.
 SERIES = (*STAGES, "end_to_end", "from_release", "wake_up", "telemetry")
 MS = 1_000_000
-
-
-class Runner(Protocol):
-    # A pipeline's models, each with its own latency and budget line infer.<name>; () for one model.
-    stage_names: tuple[str, ...]
-
-    def run(self, tensor: np.ndarray) -> np.ndarray: ...
-
-    def stage_ns(self) -> list[int]: ...
-
-    def reset_state(self) -> None: ...
-
-    def feed_back(self, class_index: int) -> None: ...
 
 
 @dataclass
@@ -83,10 +69,7 @@ class ControlLoop:
         tick's wake-up, if not the clock itself; a lockstep world's clock stands still while navrun
         computes, and its latencies, frame ages and deadlines must still be the real ones."""
         self.camera = camera
-        self.preprocess = preprocess
-        self.runner = runner
-        self.class_filter = class_filter
-        self.actuator = actuator
+        self.decider = Decider(preprocess, runner, class_filter, actuator)
         self.link = link
         self.supervisor = supervisor
         self.ratekeeper = ratekeeper
@@ -112,12 +95,18 @@ class ControlLoop:
         self._max_age_ns = round(deadline.max_frame_age_ms * MS)
         self._frame: Frame | None = None  # newest frame seen
         self._command_frame: Frame | None = None  # the frame the current filtered class came from
-        self._filtered: int | None = None
         self._missed = False
         self.stop_requested = False
-        self.last_command: DriveCommand | None = None
+        self.last_asked: DriveCommand | None = None  # what this tick asked for; None: a safe stop
+        self.last_command: DriveCommand | None = None  # what went on the wire this tick
         self.last_confidence = 0.0
         self.last_action = Action.HOLD
+        self.last_inference: Inference | None = None  # this tick's; None if it inferred no frame
+        self.last_frame: Frame | None = None  # the frame this tick inferred
+
+    @property
+    def runner(self) -> Runner:
+        return self.decider.runner
 
     def _record(self, series: str, value_ns: int) -> None:
         self.latency.add(series, value_ns)
@@ -154,23 +143,17 @@ class ControlLoop:
             self._frame = frame
         finite = True
         after_filter = t1
+        self.last_inference = self.last_frame = None
         if frame is not None and t1 - frame.t_capture_ns <= self._max_age_ns:
-            tensor = self.preprocess(frame.pixels)
-            t2 = self._now()
-            logits = self.runner.run(tensor)
-            t3 = self._now()
-            decision = decide(logits)
-            self.last_confidence = decision.confidence
-            if decision.finite:
-                self._filtered = self.class_filter.update(decision.class_index)
+            inference = self.decider.infer(frame.pixels, self._now)
+            t2, t3 = inference.preprocessed_ns, inference.inferred_ns
+            self.last_confidence = inference.decision.confidence
+            if inference.filtered is not None:
                 self._command_frame = frame
-                self.runner.feed_back(self._filtered)
             else:
                 finite = False
                 c.nonfinite_outputs += 1
-                self._filtered = None
-                self.class_filter.reset()
-                self.runner.reset_state()
+            self.last_inference, self.last_frame = inference, frame
             after_filter = self._now()
             self._stage("preprocess", t1, t2)
             self._stage("infer", t2, t3)
@@ -183,7 +166,7 @@ class ControlLoop:
         # The command in hand is usable only while the frame it came from is young enough, judged
         # now, just before it is sent, not when the frame was read.
         fresh = (
-            self._filtered is not None
+            self.decider.filtered is not None
             and self._command_frame is not None
             and after_filter - self._command_frame.t_capture_ns <= self._max_age_ns
         )
@@ -241,19 +224,11 @@ class ControlLoop:
     def _act(self, action: Action) -> None:
         self.counters.actions[action.value] += 1
         self.last_action = action
-        link = self.link
-        if action is Action.DRIVE and self._filtered is not None:
-            self.last_command = link.send(self.actuator.command(self._filtered))
-            return
-        if action is Action.SAFE_STOP:
-            link.safe_stop()
-            self.runner.reset_state()  # recurrent state from before a fault never steers after it
-            self.class_filter.reset()
-            self._filtered = None
-            self.actuator.reset()  # the controller centres the steering itself on an ESTOP
+        command = self.last_asked = self.decider.command_for(action)
+        if command is None:
+            self.link.safe_stop()
             self.last_command = None
             return
         if action is Action.ARM:
-            link.arm()
-            self.runner.reset_state()  # a re-arm starts from a clean state too
-        self.last_command = link.send(self.actuator.hold())
+            self.link.arm()
+        self.last_command = self.link.send(command)

@@ -1,7 +1,9 @@
-"""Command-line options shared by `navrun --profile` and `navrun check`."""
+"""Command-line options shared by `navrun --profile`, `navrun check` and `navrun bench`."""
 
 import argparse
 from pathlib import Path
+
+from runtime.record_schema import FRAME_CODECS
 
 
 def add_profile_arguments(parser: argparse.ArgumentParser, required: bool) -> None:
@@ -15,3 +17,14 @@ def add_profile_arguments(parser: argparse.ArgumentParser, required: bool) -> No
     parser.add_argument("--camera", help="camera URI (synthetic://, /dev/video0, 0, a file, a folder, gst:...)")
     parser.add_argument("--port", help="controller port URL (sim://, /dev/ttyUSB0, socket://host:port)")
     parser.add_argument("--model", help="ONNX model, instead of the profile's")
+
+
+def add_record_arguments(parser: argparse.ArgumentParser) -> None:
+    """--record, for `navrun --profile` and `navrun bench` (docs/record.md)."""
+    parser.add_argument("--record", type=Path, metavar="FILE.mcap", help="record every tick in an MCAP log")
+    parser.add_argument(
+        "--record-codec",
+        choices=FRAME_CODECS,
+        default="png",
+        help="colour frames: png (lossless: replay is exact, the default) or jpeg (smaller)",
+    )

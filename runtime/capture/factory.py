@@ -10,6 +10,8 @@ from runtime.capture.event_file import SUFFIX as EVENT_FILE_SUFFIX
 from runtime.capture.event_file import EventFileCamera
 from runtime.capture.folder import FolderCamera
 from runtime.capture.opencv_source import OpenCVCamera
+from runtime.capture.recorded import SCHEME as RECORDING_SCHEME
+from runtime.capture.recorded import RecordedCamera
 from runtime.capture.synthetic import SyntheticCamera
 from runtime.errors import CameraError
 
@@ -21,6 +23,8 @@ def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_
         return SyntheticCamera(
             config.format, config.width, config.height, config.fps, clock, config.event_bins, config.event_window_ms
         )
+    if uri.startswith(RECORDING_SCHEME):
+        return RecordedCamera(Path(uri.removeprefix(RECORDING_SCHEME)), config.format, clock, replay)
     if config.format == "events":
         if not uri.endswith(EVENT_FILE_SUFFIX):
             raise CameraError(

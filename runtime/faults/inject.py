@@ -18,7 +18,7 @@ import numpy as np
 
 from firmware_bridge.faults import Window
 from runtime.capture.camera import Camera, Frame
-from runtime.loop import Runner
+from runtime.decider import Runner
 
 
 @dataclass(frozen=True)

@@ -221,7 +221,7 @@ def test_one_hang_over_miss_limit_periods_is_a_safe_stop(rig):
 def test_a_hold_ramps_the_steering_to_centre_within_the_slew_limit(rig):
     loop, _, camera, runner, link = rig
     slow = Actuator(PROFILE.steering, replace(PROFILE.actuation, max_steer_rate_dps=500), 0.01)
-    loop.actuator = slow  # 5 degrees a tick
+    loop.decider.actuator = slow  # 5 degrees a tick
     arm(loop)
     runner.cls = 6  # hard left, 90 degrees
     run(loop, 6)
@@ -347,7 +347,7 @@ def test_injected_model_faults_are_nan_then_inf_and_each_stops_the_drive(rig):
     arm(loop)
     # Injection windows run on the real monotonic clock, as the harness's controller does.
     window = (Window(0.0, 600.0),)
-    _, loop.runner = Injection(nonfinite=window, clock=Clock(time.monotonic_ns())).wrap(loop.camera, runner)
+    _, loop.decider.runner = Injection(nonfinite=window, clock=Clock(time.monotonic_ns())).wrap(loop.camera, runner)
     seen = []
     for _ in range(2):
         logits = loop.runner.run(np.zeros((1, 3, 4, 4), np.float32))

@@ -127,7 +127,7 @@ def test_a_hung_loop_sends_no_more_watchdog_while_other_threads_live(tmp_path):
     address = str(tmp_path / "notify")
     sock = listener(address)
     notifier = Notifier(address)
-    hooks = RunHooks(EventLog(loop), notifier, Watchdog(notifier, 1 * MS))  # as often as the loop allows
+    hooks = RunHooks(EventLog(loop), notifier, Watchdog(notifier, 1 * MS), [])  # as often as the loop allows
     driver = threading.Thread(
         target=_run, args=(loop, DriveOptions(profile="spherical", quiet=True), Sources(camera, "fake"), hooks)
     )

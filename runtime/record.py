@@ -1,0 +1,275 @@
+"""`--record FILE.mcap`: every tick of a run in an MCAP log that Foxglove opens and `navrun replay` reruns.
+
+The control thread only hands references to a bounded queue, after the tick: it never encodes,
+never waits on the disk, and never blocks. When the queue is full the tick's record is dropped,
+and counted. A writer thread encodes and writes; it holds the GIL for no long stretch, because
+the encoders (OpenCV, json, base64, zstd) run in C.
+
+Frames are lossless by default (PNG), so that a replay with the same model makes bit-identical
+commands; JPEG makes logs about a third the size, and a replay of them is no longer exact.
+Channels and fields: docs/record.md.
+"""
+
+import base64
+import json
+import logging
+import queue
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from profiles import Profile
+from runtime.loop import ControlLoop
+from runtime.pipeline import Pipeline
+from runtime.record_schema import CHANNELS, FRAME_CODECS, GOAL_ATTACHMENT, META_MODEL, META_RUN, Channel
+from runtime.report import sha256_of
+
+QUEUE_BYTES = 64 * 1024 * 1024  # frames waiting to be written: about a second of 202x202 colour at 100 fps
+JPEG_QUALITY = 90
+CLOSE_TIMEOUT_S = 10.0  # to write out a full queue: about 1.2 s of PNG encoding here
+RECORDED_FORMATS = {"bgr8", "depth16_mm"}
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """What the control thread hands over: references and numbers, nothing encoded."""
+
+    log_ns: int
+    fields: dict[str, Any]
+    pixels: np.ndarray | None
+    t_capture_ns: int
+    telemetry: dict[str, Any] | None
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    log_ns: int
+    level: int
+    message: str
+    file: str
+    line: int
+
+
+class Recorder:
+    """A TickObserver (runtime/drive.py) that writes each tick to FILE.mcap."""
+
+    def __init__(
+        self,
+        path: Path,
+        profile: Profile,
+        pipeline: Pipeline,
+        codec: str,
+        clock_ns: int,
+        goal_image: Path | None = None,
+        queue_bytes: int = QUEUE_BYTES,
+    ) -> None:
+        """clock_ns: the loop clock's reading now; log times are that clock's, from the wall-clock
+        time the recording began, so Foxglove shows the drive at the time it happened.
+        goal_image: the target view a goal model steers towards, attached so a replay has it.
+        queue_bytes: how many frames' worth may wait for the writer."""
+        if profile.camera.format not in RECORDED_FORMATS:
+            kinds = ", ".join(sorted(RECORDED_FORMATS))
+            raise ValueError(f"--record: {profile.camera.format} frames are not recorded yet (only {kinds})")
+        if codec not in FRAME_CODECS:
+            raise ValueError(f"--record-codec {codec}: choose one of {', '.join(FRAME_CODECS)}")
+        if codec == "jpeg" and profile.camera.format != "bgr8":
+            raise ValueError("--record-codec jpeg: only colour frames can be JPEG; depth is kept as 16-bit PNG")
+        self.path = path
+        self._codec = codec
+        self._offset_ns = time.time_ns() - clock_ns
+        self._stream = path.open("wb")  # a folder that is not there is found here, before the run
+        self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="navrun")
+        self._channels = {name: self._register(channel) for name, channel in CHANNELS.items()}
+        self._writer.add_metadata(META_RUN, _run_metadata(profile, codec))
+        for name, runner in pipeline.models:
+            self._writer.add_metadata(
+                f"{META_MODEL}{name}",
+                {"path": str(runner.path), "sha256": sha256_of(runner.path), "contract": runner.contract.to_json()},
+            )
+        if goal_image is not None:
+            now = time.time_ns()
+            self._writer.add_attachment(now, now, GOAL_ATTACHMENT, "image/png", _as_png(goal_image))
+        frame_bytes = profile.camera.height * profile.camera.width * 3
+        capacity = max(8, queue_bytes // frame_bytes)
+        self._queue: queue.Queue[TickRecord | LogRecord | None] = queue.Queue(maxsize=capacity)
+        self.dropped = {"ticks": 0, "log_messages": 0}
+        self.written = {"ticks": 0, "frames": 0, "telemetry": 0, "log_messages": 0}
+        self._telemetry_seen = 0
+        self._error: str | None = None
+        self._log_handler = _QueueHandler(self)
+        self._thread = threading.Thread(target=self._run, name="navrun-record", daemon=True)
+
+    def start(self) -> None:
+        """Before realtime settings: a thread started after them would inherit SCHED_FIFO."""
+        logging.getLogger("navrun").addHandler(self._log_handler)
+        self._thread.start()
+
+    def close(self) -> None:
+        """After the run: everything queued is written, then the file's index and summary. A
+        writer stuck on a hung disk is left behind after CLOSE_TIMEOUT_S, so that navrun still
+        exits; the file then has no index (the mcap tools can recover its messages)."""
+        logging.getLogger("navrun").removeHandler(self._log_handler)
+        deadline = time.monotonic() + CLOSE_TIMEOUT_S
+        try:
+            self._queue.put(None, timeout=CLOSE_TIMEOUT_S)
+            self._thread.join(max(0.0, deadline - time.monotonic()))
+        except queue.Full:
+            pass
+        if self._thread.is_alive():
+            self._error = f"the writer did not finish within {CLOSE_TIMEOUT_S:g} s"
+            logging.getLogger("navrun").error("recording to %s: %s; the file has no index", self.path, self._error)
+            return
+        try:
+            self._writer.finish()
+        finally:
+            self._stream.close()
+
+    # -- the control thread ------------------------------------------------------------------------
+    def after_tick(self, loop: ControlLoop) -> None:
+        frame, inference, command = loop.last_frame, loop.last_inference, loop.last_command
+        stats = loop.link.stats
+        telemetry = None
+        if stats.telemetry_received != self._telemetry_seen and loop.link.telemetry is not None:
+            self._telemetry_seen = stats.telemetry_received
+            telemetry = asdict(loop.link.telemetry)
+        fields: dict[str, Any] = {
+            "tick": loop.counters.ticks - 1,  # this tick's number, from 0
+            "state": loop.supervisor.state.value,
+            "action": loop.last_action.value,
+            "frame_seq": None if frame is None else frame.seq,
+            "t_capture_ns": None if frame is None else frame.t_capture_ns,
+            "logits": None if inference is None else inference.logits[0].tolist(),
+            "class": None if inference is None or not inference.decision.finite else inference.decision.class_index,
+            "filtered": loop.decider.filtered,
+            "command": None if loop.last_asked is None else asdict(loop.last_asked),
+            "sent": None if command is None else asdict(command),
+            "stages_us": {k: v // 1000 for k, v in loop.last_tick.items() if v >= 0},
+        }
+        record = TickRecord(
+            loop.clock() + self._offset_ns,
+            fields,
+            None if frame is None else frame.pixels,
+            0 if frame is None else frame.t_capture_ns + self._offset_ns,
+            telemetry,
+        )
+        try:
+            self._queue.put_nowait(record)
+        except queue.Full:
+            self.dropped["ticks"] += 1
+
+    def offer_log(self, record: logging.LogRecord) -> None:
+        entry = LogRecord(time.time_ns(), record.levelno, record.getMessage(), record.pathname, record.lineno)
+        try:
+            self._queue.put_nowait(entry)
+        except queue.Full:
+            self.dropped["log_messages"] += 1
+
+    def report(self, loop: ControlLoop) -> dict[str, Any]:
+        return {
+            "record": {
+                "path": str(self.path),
+                "codec": self._codec,
+                "queue_capacity": self._queue.maxsize,
+                "written": dict(self.written),
+                "dropped": dict(self.dropped),
+                "error": self._error,
+            }
+        }
+
+    # -- the writer thread -------------------------------------------------------------------------
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is not None:
+                continue  # the disk failed: the run goes on, and the report says why the log stops
+            try:
+                self._write(item)
+            except (OSError, cv2.error) as exc:
+                self._error = str(exc)
+                logging.getLogger("navrun").error("recording to %s stopped: %s", self.path, exc)
+
+    def _write(self, item: TickRecord | LogRecord) -> None:
+        if isinstance(item, LogRecord):
+            self._add("log", item.log_ns, _log_message(item))
+            self.written["log_messages"] += 1
+            return
+        if item.pixels is not None:
+            self._add("camera", item.t_capture_ns, self._image_message(item.pixels, item.t_capture_ns))
+            self.written["frames"] += 1
+        self._add("tick", item.log_ns, item.fields)
+        self.written["ticks"] += 1
+        if item.telemetry is not None:
+            self._add("telemetry", item.log_ns, item.telemetry)
+            self.written["telemetry"] += 1
+
+    def _image_message(self, pixels: np.ndarray, t_ns: int) -> dict[str, Any]:
+        if self._codec == "jpeg":
+            ok, data = cv2.imencode(".jpg", pixels, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        else:
+            ok, data = cv2.imencode(".png", pixels, [cv2.IMWRITE_PNG_COMPRESSION, 1])  # lossless, and fast
+        if not ok:
+            raise OSError(f"OpenCV could not encode a {pixels.dtype} {pixels.shape} frame as {self._codec}")
+        return {
+            "timestamp": _stamp(t_ns),
+            "frame_id": "camera",
+            "data": base64.b64encode(data.tobytes()).decode("ascii"),
+            "format": self._codec,
+        }
+
+    def _register(self, channel: Channel) -> int:
+        schema = self._writer.register_schema(channel.schema, "jsonschema", json.dumps(channel.json_schema).encode())
+        return self._writer.register_channel(channel.topic, "json", schema)
+
+    def _add(self, channel: str, log_ns: int, message: dict[str, Any]) -> None:
+        self._writer.add_message(self._channels[channel], log_ns, json.dumps(message).encode(), log_ns)
+
+
+class _QueueHandler(logging.Handler):
+    """navrun's log lines (supervisor transitions, faults) into the recording, without waiting."""
+
+    def __init__(self, recorder: Recorder) -> None:
+        super().__init__(logging.INFO)
+        self._recorder = recorder
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self._recorder.offer_log(record)
+
+
+def _stamp(t_ns: int) -> dict[str, int]:
+    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+
+
+# foxglove.Log's levels: 1 debug, 2 info, 3 warning, 4 error, 5 fatal.
+_LOG_LEVEL = {logging.DEBUG: 1, logging.INFO: 2, logging.WARNING: 3, logging.ERROR: 4, logging.CRITICAL: 5}
+
+
+def _log_message(item: LogRecord) -> dict[str, Any]:
+    return {
+        "timestamp": _stamp(item.log_ns),
+        "level": _LOG_LEVEL.get(item.level, 0),
+        "message": item.message,
+        "name": "navrun",
+        "file": item.file,
+        "line": item.line,
+    }
+
+
+def _as_png(path: Path) -> bytes:
+    pixels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    ok, data = (False, None) if pixels is None else cv2.imencode(".png", pixels)
+    if not ok or data is None:
+        raise ValueError(f"--record: the goal image {path} does not read as an image")
+    return data.tobytes()
+
+
+def _run_metadata(profile: Profile, codec: str) -> dict[str, str]:
+    return {"profile": profile.name, "profile_json": json.dumps(asdict(profile), default=str), "frame_codec": codec}
