@@ -64,7 +64,13 @@ def open_sources(
 
 
 def camera_report(camera: Camera, uri: str) -> dict[str, Any]:
-    return {"uri": uri, "ended": camera.ended, "error": camera.error, "reopens": camera.reopens}
+    return {
+        "uri": uri,
+        "ended": camera.ended,
+        "error": camera.error,
+        "reopens": camera.reopens,
+        "timestamps": camera.timestamps,
+    }
 
 
 def port_report(sources: Sources) -> dict[str, Any]:

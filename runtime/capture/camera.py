@@ -57,6 +57,10 @@ class Camera(ABC):
     ended = False  # the source has no more frames (end of a file, or a failed device)
     error: str | None = None  # why a device failed, for the report
     reopens = 0  # times a failed device was opened again
+    # What t_capture_ns is, for the report: "arrival" (the host's clock when the frame reached
+    # navrun), "sensor" (the source's own capture stamp, on CLOCK_MONOTONIC), "render" (a
+    # simulated world's render time) or "schedule" (a synthetic frame's due time).
+    timestamps = "arrival"
     delivery_ns = 0  # how long after its capture time a frame can first be read
     # How much later than that a frame may still arrive: the loop's releases wait this long after
     # the frame times, so that a frame that is a little late is read on its own tick, not the next.
@@ -129,6 +133,10 @@ class GrabberCamera(Camera):
     @abstractmethod
     def disconnect(self) -> None: ...
 
+    def capture_ns(self) -> int:
+        """When the frame grab() just returned was captured: by default, now (its arrival)."""
+        return self._clock()
+
     def open(self) -> None:
         self.connect()
         self._running = True
@@ -158,7 +166,7 @@ class GrabberCamera(Camera):
                     return
                 self._reopen()
                 continue
-            frame = Frame(pixels, self._clock(), self._seq, self.name)
+            frame = Frame(pixels, self.capture_ns(), self._seq, self.name)
             self._seq += 1
             with self._lock:
                 if self._latest is not None:

@@ -9,7 +9,9 @@ from runtime.capture.camera import Camera
 from runtime.capture.event_file import SUFFIX as EVENT_FILE_SUFFIX
 from runtime.capture.event_file import EventFileCamera
 from runtime.capture.folder import FolderCamera
-from runtime.capture.opencv_source import OpenCVCamera
+from runtime.capture.gstreamer import SCHEME as GST_SCHEME
+from runtime.capture.gstreamer import GstCamera, has_bindings
+from runtime.capture.opencv_source import OpenCVCamera, has_gstreamer
 from runtime.capture.recorded import SCHEME as RECORDING_SCHEME
 from runtime.capture.recorded import RecordedCamera
 from runtime.capture.synthetic import SyntheticCamera
@@ -23,6 +25,8 @@ def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_
         return SyntheticCamera(
             config.format, config.width, config.height, config.fps, clock, config.event_bins, config.event_window_ms
         )
+    if uri.startswith(GST_SCHEME) and (has_bindings() or not has_gstreamer()):
+        return GstCamera(uri, config.format, clock, replay)  # without either, it says how to install them
     if uri.startswith(RECORDING_SCHEME):
         return RecordedCamera(Path(uri.removeprefix(RECORDING_SCHEME)), config.format, clock, replay)
     if config.format == "events":

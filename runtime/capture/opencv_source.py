@@ -1,7 +1,8 @@
 """OpenCV sources: a V4L2 device or index, a video file, or a GStreamer pipeline.
 
-pip's opencv-python-headless is built without GStreamer, so "gst:" pipelines (Jetson CSI cameras)
-need an OpenCV built with it, such as JetPack's; open() says so when it is missing.
+pip's opencv-python-headless is built without GStreamer, so "gst:" pipelines come here only from
+an OpenCV built with it, such as JetPack's, where GStreamer's own bindings are not installed
+(gstreamer.py is the other way).
 """
 
 import re
@@ -43,12 +44,7 @@ class OpenCVCamera(GrabberCamera):
         self._next_ns = 0
 
     def connect(self) -> None:
-        if self.uri.startswith("gst:"):
-            if not has_gstreamer():
-                raise CameraError(
-                    f"{self.uri!r}: this OpenCV has no GStreamer (pip's opencv-python-headless never does); "
-                    "use JetPack's OpenCV or a V4L2 device"
-                )
+        if self.uri.startswith("gst:"):  # only with an OpenCV built with GStreamer, such as JetPack's
             capture = cv2.VideoCapture(self.uri[4:], cv2.CAP_GSTREAMER)
         elif self.uri.isdigit():
             capture = cv2.VideoCapture(int(self.uri), cv2.CAP_V4L2)

@@ -51,6 +51,8 @@ class SyntheticCamera(Camera):
     """Frames of a profile's camera format; for `events`, voxel grids binned afresh on every read
     from generated events, so that a profile's capture stage pays the binning a real one does."""
 
+    timestamps = "schedule"
+
     arrival_margin_ns = 0  # frame n exists at its time exactly: computed from the clock, never late
 
     def __init__(

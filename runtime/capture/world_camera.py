@@ -17,6 +17,8 @@ class WorldCamera(Camera):
     the camera ends with the error, so the loop stops the robot rather than waiting for frames.
     """
 
+    timestamps = "render"
+
     def __init__(self, channel: FrameChannel, world_alive: Callable[[], bool], config: CameraConfig) -> None:
         """config: the profile's camera section, which says how an event camera's events are binned."""
         self._channel = channel

@@ -1,5 +1,6 @@
 """Camera sources: each hands out only its newest frame and counts what it dropped."""
 
+import sys
 import time
 
 import cv2
@@ -98,10 +99,10 @@ def test_a_missing_device_is_one_clear_error():
 
 
 @pytest.mark.skipif(has_gstreamer(), reason="this OpenCV has GStreamer")
-def test_gstreamer_without_support_says_why():
-    camera = open_camera(CameraConfig(uri="gst:videotestsrc ! appsink"))
-    with pytest.raises(CameraError, match="no GStreamer"):
-        camera.open()
+def test_gstreamer_without_its_bindings_says_how_to_install_them(monkeypatch):
+    monkeypatch.setitem(sys.modules, "gi", None)  # as where PyGObject is not installed
+    with pytest.raises(CameraError, match=r"pip install 'navrun\[gstreamer\]'"):
+        open_camera(CameraConfig(uri="gst:videotestsrc ! appsink"))
 
 
 class _FlakyDevice(GrabberCamera):

@@ -119,7 +119,13 @@ def test_a_recording_drives_the_live_loop_as_its_camera(recorded, tmp_path):
                     "--report", str(report))  # fmt: skip
     assert result.returncode == 0, result.stderr
     driven = json.loads(report.read_text())
-    assert driven["camera"] == {"uri": f"replay:{mcap}", "ended": True, "error": None, "reopens": 0}
+    assert driven["camera"] == {
+        "uri": f"replay:{mcap}",
+        "ended": True,
+        "error": None,
+        "reopens": 0,
+        "timestamps": "arrival",
+    }
     assert driven["supervisor"]["stopped_because"] == "the camera source ended"
     assert driven["actions"]["DRIVE"] > 0
     depth = navrun("--profile", "scooter", "--camera", f"replay:{mcap}", "--port", "sim://", "--quiet")
