@@ -12,6 +12,8 @@ from runtime.capture.folder import FolderCamera
 from runtime.capture.gstreamer import SCHEME as GST_SCHEME
 from runtime.capture.gstreamer import GstCamera, has_bindings
 from runtime.capture.opencv_source import OpenCVCamera, has_gstreamer
+from runtime.capture.realsense import SCHEME as REALSENSE_SCHEME
+from runtime.capture.realsense import RealSenseCamera, parse_uri
 from runtime.capture.recorded import SCHEME as RECORDING_SCHEME
 from runtime.capture.recorded import RecordedCamera
 from runtime.capture.synthetic import SyntheticCamera
@@ -27,6 +29,9 @@ def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_
         )
     if uri.startswith(GST_SCHEME) and (has_bindings() or not has_gstreamer()):
         return GstCamera(uri, config.format, clock, replay)  # without either, it says how to install them
+    if uri.startswith(REALSENSE_SCHEME):
+        mode = parse_uri(uri, config.width, config.height, config.fps)
+        return RealSenseCamera(uri, config.format, mode, clock)
     if uri.startswith(RECORDING_SCHEME):
         return RecordedCamera(Path(uri.removeprefix(RECORDING_SCHEME)), config.format, clock, replay)
     if config.format == "events":
