@@ -99,6 +99,9 @@ class Camera:
     fps: float = 30.0
     event_bins: int = 5  # 003_77cedada8b6b7b1d.txt: B = 5
     event_window_ms: float = 50.0  # 003_77cedada8b6b7b1d.txt: ΔT = 50 ms
+    # realsense:// only: the camera's inter_cam_sync_mode, 0 to free-run; a D4xx external trigger
+    # mode makes each frame on the trigger, at the loop's rate (docs/deploy.md, docs/latency.md).
+    realsense_sync_mode: int = 0
 
 
 @dataclass(frozen=True)

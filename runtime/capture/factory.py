@@ -31,7 +31,7 @@ def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_
         return GstCamera(uri, config.format, clock, replay)  # without either, it says how to install them
     if uri.startswith(REALSENSE_SCHEME):
         mode = parse_uri(uri, config.width, config.height, config.fps)
-        return RealSenseCamera(uri, config.format, mode, clock)
+        return RealSenseCamera(uri, config.format, mode, clock, sync_mode=config.realsense_sync_mode)
     if uri.startswith(RECORDING_SCHEME):
         return RecordedCamera(Path(uri.removeprefix(RECORDING_SCHEME)), config.format, clock, replay)
     if config.format == "events":

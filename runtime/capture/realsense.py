@@ -86,14 +86,17 @@ class RealSenseCamera(GrabberCamera):
         mode: RealSenseMode,
         clock: Callable[[], int] = time.monotonic_ns,
         device: Any = None,
+        sync_mode: int = 0,
     ) -> None:
-        """device: the camera to read; None finds it by the URI's serial when opened."""
+        """device: the camera to read; None finds it by the URI's serial when opened.
+        sync_mode: the profile's camera.realsense_sync_mode, set before streaming unless 0."""
         super().__init__(uri, clock)
         if fmt != "depth16_mm":
             raise CameraError(f"{uri!r}: navrun reads a RealSense camera's depth, as depth16_mm, not {fmt}")
         self._rs = _rs()
         self.mode = mode
         self._device = device
+        self._sync_mode = sync_mode
         self._sensor: Any = None
         self._queue: Any = None
         self._units = MM
@@ -120,6 +123,8 @@ class RealSenseCamera(GrabberCamera):
         )
         if profile is None:
             raise CameraError(f"{self.name!r}: the camera has no {m.width}x{m.height} z16 depth mode at {m.fps} fps")
+        if self._sync_mode:
+            self._set_sync_mode(sensor)
         self._units = float(sensor.get_option(rs.option.depth_units))
         self._queue = rs.frame_queue(1)  # the newest frame only: an older one is stale
         sensor.open(profile)
@@ -149,6 +154,17 @@ class RealSenseCamera(GrabberCamera):
             self._sensor.stop()
             self._sensor.close()
             self._sensor = None
+
+    def _set_sync_mode(self, sensor: Any) -> None:
+        option = self._rs.option.inter_cam_sync_mode
+        wanted = self._sync_mode
+        if not sensor.supports(option):
+            raise CameraError(f"{self.name!r}: camera.realsense_sync_mode {wanted}: the camera has no sync mode")
+        allowed = sensor.get_option_range(option)
+        if not allowed.min <= wanted <= allowed.max:
+            takes = f"{allowed.min:g} to {allowed.max:g}"
+            raise CameraError(f"{self.name!r}: camera.realsense_sync_mode {wanted}: this camera takes {takes}")
+        sensor.set_option(option, wanted)
 
     def _find(self) -> Any:
         rs = self._rs

@@ -17,11 +17,14 @@ W, H, FPS = 64, 48, 30
 URI = "realsense://"
 
 
-def software_camera(units: float) -> tuple[object, object, object]:
-    """A software device with one depth sensor of W x H z16 at FPS, in `units` metres."""
+def software_camera(units: float, sync: bool = False) -> tuple[object, object, object]:
+    """A software device with one depth sensor of W x H z16 at FPS, in `units` metres; with
+    sync, it has a D4xx's inter_cam_sync_mode (0 to 260)."""
     device = rs.software_device()
     sensor = device.add_sensor("Stereo Module")
     sensor.add_read_only_option(rs.option.depth_units, units)
+    if sync:
+        sensor.add_option(rs.option.inter_cam_sync_mode, rs.option_range(0, 260, 1, 0), True)
     stream = rs.video_stream()
     stream.type, stream.index, stream.uid = rs.stream.depth, 0, 0
     stream.width, stream.height, stream.fps, stream.bpp, stream.fmt = W, H, FPS, 2, rs.format.z16
@@ -126,3 +129,17 @@ def test_the_grabber_keeps_reading_while_frames_stream():
             stop.set()
             thread.join()
     assert values == sorted(values) and len(set(values)) == 5 and camera.error is None
+
+
+def test_the_profile_s_sync_mode_is_set_before_streaming_and_a_camera_without_one_is_refused():
+    device, sensor, _ = software_camera(0.001, sync=True)
+    camera = RealSenseCamera(URI, "depth16_mm", RealSenseMode("", W, H, FPS), device=device, sync_mode=4)
+    with camera:
+        assert sensor.get_option(rs.option.inter_cam_sync_mode) == 4
+    too_far = RealSenseCamera(URI, "depth16_mm", RealSenseMode("", W, H, FPS), device=device, sync_mode=300)
+    with pytest.raises(CameraError, match=r"camera\.realsense_sync_mode 300: this camera takes 0 to 260"):
+        too_far.open()
+    plain, _, _ = software_camera(0.001)
+    without = RealSenseCamera(URI, "depth16_mm", RealSenseMode("", W, H, FPS), device=plain, sync_mode=4)
+    with pytest.raises(CameraError, match=r"camera\.realsense_sync_mode 4: the camera has no sync mode"):
+        without.open()
