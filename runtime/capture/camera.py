@@ -122,6 +122,7 @@ class GrabberCamera(Camera):
         self._seq = 0
         self._running = False
         self._thread: threading.Thread | None = None
+        self._first_delivery_ns: int | None = None
 
     @abstractmethod
     def connect(self) -> None:
@@ -136,6 +137,13 @@ class GrabberCamera(Camera):
     def capture_ns(self) -> int:
         """When the frame grab() just returned was captured: by default, now (its arrival)."""
         return self._clock()
+
+    @property
+    def delivery_ns(self) -> int:
+        """How long after its capture time the first frame arrived. A source stamped by the
+        sensor delivers a frame after its exposure and transfer, and the loop's releases are
+        aligned to when frames arrive, not to when they were captured; 0 for arrival stamps."""
+        return self._first_delivery_ns or 0
 
     def open(self) -> None:
         self.connect()
@@ -166,7 +174,10 @@ class GrabberCamera(Camera):
                     return
                 self._reopen()
                 continue
-            frame = Frame(pixels, self.capture_ns(), self._seq, self.name)
+            captured = self.capture_ns()
+            if self._first_delivery_ns is None:
+                self._first_delivery_ns = max(0, self._clock() - captured)
+            frame = Frame(pixels, captured, self._seq, self.name)
             self._seq += 1
             with self._lock:
                 if self._latest is not None:

@@ -68,7 +68,6 @@ class GstCamera(GrabberCamera):
         self._pipeline: Any = None
         self._sink: Any = None
         self._capture_ns = 0
-        self._first_delivery_ns: int | None = None
 
     def connect(self) -> None:
         Gst = self._Gst
@@ -112,19 +111,10 @@ class GstCamera(GrabberCamera):
         finally:
             buffer.unmap(mapped)
         self._capture_ns = self._stamp(buffer.pts)
-        if self._first_delivery_ns is None:
-            self._first_delivery_ns = max(0, self._clock() - self._capture_ns)
         return pixels.reshape(info.height, info.width, channels) if channels > 1 else pixels
 
     def capture_ns(self) -> int:
         return self._capture_ns
-
-    @property
-    def delivery_ns(self) -> int:
-        """How long after its capture the first frame arrived: a live source delivers a buffer
-        after its exposure (videotestsrc: a frame period after its PTS), and the loop's releases
-        are aligned to when frames arrive, not to when they were captured."""
-        return self._first_delivery_ns or 0
 
     def disconnect(self) -> None:
         if self._pipeline is not None:

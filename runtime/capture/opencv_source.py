@@ -16,6 +16,10 @@ import numpy as np
 from runtime.capture.camera import GrabberCamera
 from runtime.errors import CameraError
 
+# A V4L2 buffer stamp older than this at arrival is not on CLOCK_MONOTONIC (a driver that stamps
+# with the wall clock, or not at all): the frame keeps its arrival time.
+MAX_STAMP_AGE_NS = 1_000_000_000
+
 
 def has_gstreamer() -> bool:
     return re.search(r"GStreamer:\s+YES", cv2.getBuildInformation()) is not None
@@ -42,6 +46,7 @@ class OpenCVCamera(GrabberCamera):
         self._capture: cv2.VideoCapture | None = None
         self._pace_ns = round(1e9 / fps) if self.is_file else 0
         self._next_ns = 0
+        self._v4l2 = False
 
     def connect(self) -> None:
         if self.uri.startswith("gst:"):  # only with an OpenCV built with GStreamer, such as JetPack's
@@ -50,6 +55,7 @@ class OpenCVCamera(GrabberCamera):
             capture = cv2.VideoCapture(int(self.uri), cv2.CAP_V4L2)
         else:
             capture = cv2.VideoCapture(self.uri, cv2.CAP_V4L2 if self.uri.startswith("/dev/") else cv2.CAP_ANY)
+        self._v4l2 = self.uri.isdigit() or self.uri.startswith("/dev/")
         if not capture.isOpened():
             raise CameraError(f"camera {self.uri!r} could not be opened")
         if not self.is_file:
@@ -77,6 +83,19 @@ class OpenCVCamera(GrabberCamera):
         if self.fmt == "depth16_mm" and pixels.dtype != np.uint16:
             raise CameraError(f"{self.uri!r} delivered {pixels.dtype} frames, not 16-bit depth")
         return pixels
+
+    def capture_ns(self) -> int:
+        """A V4L2 device's buffer time, where the driver stamps it on CLOCK_MONOTONIC (UVC does):
+        OpenCV's CAP_PROP_POS_MSEC is that stamp, in ms. Else the arrival time."""
+        now = self._clock()
+        if not self._v4l2 or self._capture is None:
+            return now
+        stamp = round(self._capture.get(cv2.CAP_PROP_POS_MSEC) * 1e6)
+        if 0 <= now - stamp <= MAX_STAMP_AGE_NS:
+            self.timestamps = "sensor"
+            return stamp
+        self.timestamps = "arrival"
+        return now
 
     def disconnect(self) -> None:
         if self._capture is not None:

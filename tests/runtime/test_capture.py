@@ -162,3 +162,49 @@ def test_a_folder_replays_from_the_top_when_asked(tmp_path):
                 seen.append(frame.seq)
             time.sleep(0.001)
     assert len(seen) == 8 and not camera.ended  # more frames than the folder holds
+
+
+class _StampingV4L2:
+    """cv2.VideoCapture as a V4L2 device gives it: frames, and CAP_PROP_POS_MSEC the buffer's
+    driver stamp in ms (here set by the test)."""
+
+    stamp_ms = 0.0
+
+    def __init__(self, source: object, api: int) -> None:
+        assert api == cv2.CAP_V4L2
+
+    def isOpened(self) -> bool:
+        return True
+
+    def set(self, prop: int, value: float) -> bool:
+        return True
+
+    def get(self, prop: int) -> float:
+        return self.stamp_ms if prop == cv2.CAP_PROP_POS_MSEC else 0.0
+
+    def read(self) -> tuple[bool, np.ndarray]:
+        return True, np.zeros((4, 4, 3), np.uint8)
+
+    def release(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize(
+    ("age_ms", "expected"),
+    [(3.0, "sensor"), (None, "arrival"), (-5.0, "arrival"), (1e9, "arrival")],
+    ids=["monotonic", "no stamp", "in the future", "wall clock"],
+)
+def test_a_v4l2_frame_is_stamped_with_its_buffer_time_where_that_is_monotonic(monkeypatch, age_ms, expected):
+    clock = FakeClock()
+    clock.now = 50 * 1_000_000_000
+    stamp_ms = 0.0 if age_ms is None else clock.now / 1e6 - age_ms
+    if age_ms == 1e9:
+        stamp_ms = 1.8e12  # an epoch time in ms: a driver on the wall clock
+    monkeypatch.setattr(cv2, "VideoCapture", _StampingV4L2)
+    monkeypatch.setattr(_StampingV4L2, "stamp_ms", stamp_ms)
+    camera = OpenCVCamera("/dev/video9", "bgr8", 4, 4, 30, clock=lambda: clock.now)
+    camera.connect()
+    camera.grab()
+    captured = camera.capture_ns()
+    assert camera.timestamps == expected
+    assert captured == (round(stamp_ms * 1e6) if expected == "sensor" else clock.now)
