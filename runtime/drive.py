@@ -127,7 +127,7 @@ def drive(options: DriveOptions) -> int:
         observers = [observer for observer in (options.observer,) if observer is not None]
         if options.record is not None:
             # Closed after the shutdown's safe stop below: writing out the queue never delays it.
-            recorder = Recorder(options.record, profile, runner, options.record_codec, clock(), goal)
+            recorder = Recorder(options.record, profile, runner, options.record_codec, clock, goal)
             stack.callback(recorder.close)
             recorder.start()  # before realtime: a thread started after would inherit SCHED_FIFO
             observers.append(recorder)

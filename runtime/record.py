@@ -2,8 +2,9 @@
 
 The control thread only hands references to a bounded queue, after the tick: it never encodes,
 never waits on the disk, and never blocks. When the queue is full the tick's record is dropped,
-and counted. A writer thread encodes and writes; it holds the GIL for no long stretch, because
-the encoders (OpenCV, json, base64, zstd) run in C.
+and counted. A writer thread encodes and writes. Its work is in C calls of a millisecond or less
+each (OpenCV's encoders, which let go of the GIL; json, base64 and zstd), so it never holds the
+control thread off the GIL for long.
 
 Frames are lossless by default (PNG), so that a replay with the same model makes bit-identical
 commands; JPEG makes logs about a third the size, and a replay of them is no longer exact.
@@ -16,6 +17,7 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -30,7 +32,7 @@ from runtime.pipeline import Pipeline
 from runtime.record_schema import CHANNELS, FRAME_CODECS, GOAL_ATTACHMENT, META_MODEL, META_RUN, Channel
 from runtime.report import sha256_of
 
-QUEUE_BYTES = 64 * 1024 * 1024  # frames waiting to be written: about a second of 202x202 colour at 100 fps
+QUEUE_BYTES = 64 * 1024 * 1024  # frames waiting to be written: 5.5 s of 202x202 colour at 100 fps
 JPEG_QUALITY = 90
 CLOSE_TIMEOUT_S = 10.0  # to write out a full queue: about 1.2 s of PNG encoding here
 RECORDED_FORMATS = {"bgr8", "depth16_mm"}
@@ -65,12 +67,12 @@ class Recorder:
         profile: Profile,
         pipeline: Pipeline,
         codec: str,
-        clock_ns: int,
+        clock: Callable[[], int],
         goal_image: Path | None = None,
         queue_bytes: int = QUEUE_BYTES,
     ) -> None:
-        """clock_ns: the loop clock's reading now; log times are that clock's, from the wall-clock
-        time the recording began, so Foxglove shows the drive at the time it happened.
+        """clock: the loop's. Log times are on it, from the wall-clock time the recording began, so
+        Foxglove shows the drive at the time it happened, and a lockstep run at its world's pace.
         goal_image: the target view a goal model steers towards, attached so a replay has it.
         queue_bytes: how many frames' worth may wait for the writer."""
         if profile.camera.format not in RECORDED_FORMATS:
@@ -80,10 +82,12 @@ class Recorder:
             raise ValueError(f"--record-codec {codec}: choose one of {', '.join(FRAME_CODECS)}")
         if codec == "jpeg" and profile.camera.format != "bgr8":
             raise ValueError("--record-codec jpeg: only colour frames can be JPEG; depth is kept as 16-bit PNG")
+        goal_png = None if goal_image is None else _as_png(goal_image)
         self.path = path
         self._codec = codec
-        self._offset_ns = time.time_ns() - clock_ns
-        self._stream = path.open("wb")  # a folder that is not there is found here, before the run
+        self._clock = clock
+        self._offset_ns = time.time_ns() - clock()
+        self._stream = path.open("wb")
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="navrun")
         self._channels = {name: self._register(channel) for name, channel in CHANNELS.items()}
@@ -93,9 +97,9 @@ class Recorder:
                 f"{META_MODEL}{name}",
                 {"path": str(runner.path), "sha256": sha256_of(runner.path), "contract": runner.contract.to_json()},
             )
-        if goal_image is not None:
+        if goal_png is not None:
             now = time.time_ns()
-            self._writer.add_attachment(now, now, GOAL_ATTACHMENT, "image/png", _as_png(goal_image))
+            self._writer.add_attachment(now, now, GOAL_ATTACHMENT, "image/png", goal_png)
         frame_bytes = profile.camera.height * profile.camera.width * 3
         capacity = max(8, queue_bytes // frame_bytes)
         self._queue: queue.Queue[TickRecord | LogRecord | None] = queue.Queue(maxsize=capacity)
@@ -153,7 +157,7 @@ class Recorder:
             "stages_us": {k: v // 1000 for k, v in loop.last_tick.items() if v >= 0},
         }
         record = TickRecord(
-            loop.clock() + self._offset_ns,
+            self._clock() + self._offset_ns,
             fields,
             None if frame is None else frame.pixels,
             0 if frame is None else frame.t_capture_ns + self._offset_ns,
@@ -165,7 +169,9 @@ class Recorder:
             self.dropped["ticks"] += 1
 
     def offer_log(self, record: logging.LogRecord) -> None:
-        entry = LogRecord(time.time_ns(), record.levelno, record.getMessage(), record.pathname, record.lineno)
+        entry = LogRecord(
+            self._clock() + self._offset_ns, record.levelno, record.getMessage(), record.pathname, record.lineno
+        )
         try:
             self._queue.put_nowait(entry)
         except queue.Full:

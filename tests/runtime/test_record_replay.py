@@ -157,7 +157,7 @@ def test_a_full_queue_drops_and_counts_ticks_and_never_waits(tmp_path):
     clock = FakeClock()
     camera, runner, link = FakeCamera(clock), FakeRunner(clock), FakeLink()
     loop = fake_loop(clock, camera, runner, link)
-    recorder = Recorder(tmp_path / "r.mcap", PROFILE, load_pipeline(PROFILE), "png", clock.now, queue_bytes=0)
+    recorder = Recorder(tmp_path / "r.mcap", PROFILE, load_pipeline(PROFILE), "png", lambda: clock.now, queue_bytes=0)
     stalled, took = threading.Event(), threading.Event()
     write = recorder._write
 
@@ -189,7 +189,7 @@ def test_a_writer_stuck_on_a_hung_disk_does_not_hold_up_the_exit(tmp_path, monke
     monkeypatch.setattr(record, "CLOSE_TIMEOUT_S", 0.2)
     clock = FakeClock()
     loop = fake_loop(clock, FakeCamera(clock), FakeRunner(clock), FakeLink())
-    recorder = Recorder(tmp_path / "r.mcap", PROFILE, load_pipeline(PROFILE), "png", clock.now)
+    recorder = Recorder(tmp_path / "r.mcap", PROFILE, load_pipeline(PROFILE), "png", lambda: clock.now)
     hung, took = threading.Event(), threading.Event()
 
     def hung_write(item):
