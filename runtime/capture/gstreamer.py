@@ -142,7 +142,9 @@ class GstCamera(GrabberCamera):
         clock = self._pipeline.get_clock()
         monotonic = isinstance(clock, Gst.SystemClock) and clock.props.clock_type == Gst.ClockType.MONOTONIC
         if pts == Gst.CLOCK_TIME_NONE or not monotonic:
+            self.timestamps = "arrival"
             return self._clock()
+        self.timestamps = "sensor"
         return int(self._pipeline.get_base_time() + pts)
 
     def _bus_error(self, pipeline: Any) -> str:
