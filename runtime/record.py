@@ -8,6 +8,7 @@ control thread off the GIL for long.
 
 Frames are lossless by default (PNG), so that a replay with the same model makes bit-identical
 commands; JPEG makes logs about a third the size, and a replay of them is no longer exact.
+Frames that are no image (an event camera's voxel grids, float32 depth) are recorded raw.
 Channels and fields: docs/record.md.
 """
 
@@ -27,15 +28,15 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from profiles import Profile
+from runtime.capture.camera import FrameSpec
 from runtime.loop import ControlLoop
 from runtime.pipeline import Pipeline
-from runtime.record_schema import CHANNELS, FRAME_CODECS, GOAL_ATTACHMENT, META_MODEL, META_RUN, Channel
+from runtime.record_schema import CHANNELS, FRAME_CODECS, GOAL_ATTACHMENT, IMAGE_FORMATS, META_MODEL, META_RUN, Channel
 from runtime.report import sha256_of
 
 QUEUE_BYTES = 64 * 1024 * 1024  # frames waiting to be written: 5.5 s of 202x202 colour at 100 fps
 JPEG_QUALITY = 90
 CLOSE_TIMEOUT_S = 10.0  # to write out a full queue: about 1.2 s of PNG encoding here
-RECORDED_FORMATS = {"bgr8", "depth16_mm"}
 
 
 @dataclass(frozen=True)
@@ -75,23 +76,21 @@ class Recorder:
         Foxglove shows the drive at the time it happened, and a lockstep run at its world's pace.
         goal_image: the target view a goal model steers towards, attached so a replay has it.
         queue_bytes: how many frames' worth may wait for the writer."""
-        if profile.camera.format not in RECORDED_FORMATS:
-            kinds = ", ".join(sorted(RECORDED_FORMATS))
-            raise ValueError(f"--record: {profile.camera.format} frames are not recorded yet (only {kinds})")
         if codec not in FRAME_CODECS:
             raise ValueError(f"--record-codec {codec}: choose one of {', '.join(FRAME_CODECS)}")
         if codec == "jpeg" and profile.camera.format != "bgr8":
             raise ValueError("--record-codec jpeg: only colour frames can be JPEG; depth is kept as 16-bit PNG")
         goal_png = None if goal_image is None else _as_png(goal_image)
         self.path = path
-        self._codec = codec
+        self._image = profile.camera.format in IMAGE_FORMATS
+        self._codec = codec if self._image else "raw"
         self._clock = clock
         self._offset_ns = time.time_ns() - clock()
         self._stream = path.open("wb")
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="navrun")
         self._channels = {name: self._register(channel) for name, channel in CHANNELS.items()}
-        self._writer.add_metadata(META_RUN, _run_metadata(profile, codec))
+        self._writer.add_metadata(META_RUN, _run_metadata(profile, self._codec))
         for name, runner in pipeline.models:
             self._writer.add_metadata(
                 f"{META_MODEL}{name}",
@@ -100,7 +99,9 @@ class Recorder:
         if goal_png is not None:
             now = time.time_ns()
             self._writer.add_attachment(now, now, GOAL_ATTACHMENT, "image/png", goal_png)
-        frame_bytes = profile.camera.height * profile.camera.width * 3
+        c = profile.camera
+        spec = FrameSpec.of(c.format, c.width, c.height, c.event_bins)
+        frame_bytes = int(np.prod(spec.shape)) * spec.dtype.itemsize
         capacity = max(8, queue_bytes // frame_bytes)
         self._queue: queue.Queue[TickRecord | LogRecord | None] = queue.Queue(maxsize=capacity)
         self.dropped = {"ticks": 0, "log_messages": 0}
@@ -209,7 +210,10 @@ class Recorder:
             self.written["log_messages"] += 1
             return
         if item.pixels is not None:
-            self._add("camera", item.t_capture_ns, self._image_message(item.pixels, item.t_capture_ns))
+            if self._image:
+                self._add("camera", item.t_capture_ns, self._image_message(item.pixels, item.t_capture_ns))
+            else:
+                self._add("raw_frame", item.t_capture_ns, _raw_message(item.pixels, item.t_capture_ns))
             self.written["frames"] += 1
         self._add("tick", item.log_ns, item.fields)
         self.written["ticks"] += 1
@@ -266,6 +270,16 @@ def _log_message(item: LogRecord) -> dict[str, Any]:
         "name": "navrun",
         "file": item.file,
         "line": item.line,
+    }
+
+
+def _raw_message(pixels: np.ndarray, t_ns: int) -> dict[str, Any]:
+    little = pixels.astype(pixels.dtype.newbyteorder("<"), copy=False)
+    return {
+        "timestamp": _stamp(t_ns),
+        "shape": list(pixels.shape),
+        "dtype": little.dtype.name,
+        "data": base64.b64encode(np.ascontiguousarray(little).tobytes()).decode("ascii"),
     }
 
 

@@ -8,7 +8,8 @@ schema names must be exactly Foxglove's.
 from dataclasses import dataclass
 from typing import Any
 
-FRAME_CODECS = ("png", "jpeg")
+FRAME_CODECS = ("png", "jpeg")  # for colour; depth is PNG, and other frames are raw
+IMAGE_FORMATS = ("bgr8", "depth16_mm")  # the camera formats recorded as images, on /camera
 META_RUN = "navrun"  # the profile and how frames were encoded
 META_MODEL = "navrun.model."  # one per model of the pipeline: path, sha256 and contract
 GOAL_ATTACHMENT = "goal_image.png"  # the target view a goal model steered towards
@@ -49,6 +50,19 @@ CHANNELS = {
                 "frame_id": {"type": "string"},
                 "data": {"type": "string", "contentEncoding": "base64"},
                 "format": {"type": "string"},
+            }
+        ),
+    ),
+    # Frames that are no image (an event camera's voxel grids, float32 depth), exact and raw.
+    "raw_frame": Channel(
+        "/camera/raw",
+        "navrun.RawFrame",
+        _object(
+            {
+                "timestamp": _TIME,
+                "shape": {"type": "array", "items": {"type": "integer"}},
+                "dtype": {"type": "string", "description": "numpy's name, little-endian: float32"},
+                "data": {"type": "string", "contentEncoding": "base64"},
             }
         ),
     ),

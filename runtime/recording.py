@@ -20,6 +20,8 @@ from profiles import Profile, ProfileError
 from profiles.validate import build_dataclass
 from runtime.record_schema import CHANNELS, GOAL_ATTACHMENT, META_MODEL, META_RUN
 
+FRAME_TOPICS = [CHANNELS["camera"].topic, CHANNELS["raw_frame"].topic]
+
 
 class RecordingError(ValueError):
     """A file that is not a navrun recording, or one that cannot be read; one line, exit 2."""
@@ -73,13 +75,13 @@ class Recording:
 
     def ticks(self) -> Iterator[RecordedTick]:
         """Every recorded tick in order, with the frame it inferred."""
-        wanted = {CHANNELS["camera"].topic, CHANNELS["tick"].topic}
+        wanted = {*FRAME_TOPICS, CHANNELS["tick"].topic}
         frame: np.ndarray | None = None
         with self.path.open("rb") as stream:
             for _, channel, message in make_reader(stream).iter_messages(topics=wanted, log_time_order=False):
                 data = json.loads(message.data)
-                if channel.topic == CHANNELS["camera"].topic:
-                    frame = _decode(data, self.path)
+                if channel.topic in FRAME_TOPICS:
+                    frame = _decode(channel.topic, data, self.path)
                     continue
                 inferred = data["frame_seq"] is not None
                 if inferred and frame is None:
@@ -90,16 +92,21 @@ class Recording:
     def frames(self) -> Iterator[tuple[int, np.ndarray]]:
         """Every recorded frame in order, with its capture time on the recording's log clock."""
         with self.path.open("rb") as stream:
-            for _, _, message in make_reader(stream).iter_messages(topics=[CHANNELS["camera"].topic]):
+            for _, channel, message in make_reader(stream).iter_messages(topics=FRAME_TOPICS):
                 data = json.loads(message.data)
-                yield _stamp_ns(data), _decode(data, self.path)
+                yield _stamp_ns(data), _decode(channel.topic, data, self.path)
 
 
 def _stamp_ns(message: dict[str, Any]) -> int:
     return int(message["timestamp"]["sec"]) * 1_000_000_000 + int(message["timestamp"]["nsec"])
 
 
-def _decode(message: dict[str, Any], path: Path) -> np.ndarray:
+def _decode(topic: str, message: dict[str, Any], path: Path) -> np.ndarray:
+    if topic == CHANNELS["raw_frame"].topic:
+        dtype = np.dtype(message["dtype"]).newbyteorder("<")
+        return (
+            np.frombuffer(base64.b64decode(message["data"]), dtype).reshape(message["shape"]).astype(message["dtype"])
+        )
     buffer = np.frombuffer(base64.b64decode(message["data"]), np.uint8)
     pixels = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
     if pixels is None:

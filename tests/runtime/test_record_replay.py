@@ -145,10 +145,18 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path):
     assert nowhere.returncode == 2 and "--record" in nowhere.stderr and "does not exist" in nowhere.stderr
 
 
-def test_events_are_refused_with_the_formats_that_are_recorded(tmp_path):
-    result = navrun("--profile", "event", "--frames", "10", "--record", str(tmp_path / "e.mcap"))
-    assert result.returncode == 2
-    assert "--record: events frames are not recorded yet (only bgr8, depth16_mm)" in result.stderr
+def test_an_event_pipeline_s_voxel_grids_are_recorded_raw_and_replay_through_its_recurrent_state(tmp_path):
+    mcap, out = tmp_path / "event.mcap", tmp_path / "replay.json"
+    recorded = navrun("--profile", "event", "--frames", "40", "--quiet", "--record", str(mcap))
+    assert recorded.returncode == 0, recorded.stderr
+    with mcap.open("rb") as stream:
+        frame = next(json.loads(m.data) for _, _, m in make_reader(stream).iter_messages(topics=["/camera/raw"]))
+    assert frame["shape"] == [5, 96, 128] and frame["dtype"] == "float32"
+    result = navrun("replay", str(mcap), "--report", str(out))
+    assert result.returncode == 0, result.stderr
+    replayed = json.loads(out.read_text())
+    assert replayed["frame_codec"] == "raw" and replayed["inferred"] == 40
+    assert replayed["identical_logits"] == 40 and replayed["changed_commands"] == 0
 
 
 def test_a_full_queue_drops_and_counts_ticks_and_never_waits(tmp_path):
