@@ -21,7 +21,7 @@ import numpy as np
 
 from profiles import Profile, load_profile
 from runtime.bench_compare import compare, format_table
-from runtime.drive import DriveOptions, drive
+from runtime.drive import DriveOptions, check_writable_folder, drive
 from runtime.loop import SERIES, ControlLoop
 from runtime.options import add_record_arguments
 from runtime.report import write_report
@@ -178,8 +178,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         _check_matplotlib()
     for option, path in (("--csv", args.csv), ("--plot", args.plot), ("--report", args.report)):
-        if path is not None and not path.parent.is_dir():
-            raise ValueError(f"{option} {path}: folder {path.parent} does not exist")
+        check_writable_folder(option, path)
     base = load_profile(args.profile)
     rate = args.rate or base.rate_hz
     if args.compare:

@@ -104,8 +104,8 @@ def camera_phase_ns(camera: Camera, timeout_s: float) -> int:
 
 def drive(options: DriveOptions) -> int:
     profile = resolve_profile(options)
-    _check_writable_folder("--report", options.report)
-    _check_writable_folder("--record", options.record)
+    check_writable_folder("--report", options.report)
+    check_writable_folder("--record", options.record)
     runner, preprocess = _load_model(profile, options)
     # Read before any child process starts, so the world and controller never inherit them.
     notifier = Notifier.from_environment()
@@ -230,7 +230,7 @@ def _on_signals(stack: contextlib.ExitStack, actions: dict[signal.Signals, Calla
     stack.callback(lambda: [signal.signal(s, h) for s, h in previous.items()])
 
 
-def _check_writable_folder(option: str, path: Path | None) -> None:
+def check_writable_folder(option: str, path: Path | None) -> None:
     """A report or recording that cannot be written is found at the start, not after the run."""
     if path is not None and not (path.parent.is_dir() and os.access(path.parent, os.W_OK)):
         raise ValueError(f"{option} {path}: folder {path.parent} does not exist or is not writable")

@@ -18,7 +18,7 @@ from typing import Any
 
 from runtime.actuate import Actuator
 from runtime.decider import Decider, Inference
-from runtime.drive import DEPTH_UNIT
+from runtime.drive import DEPTH_UNIT, check_writable_folder
 from runtime.errors import ModelError
 from runtime.filters import filter_for
 from runtime.goal import set_goal_from_profile
@@ -41,8 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.report is not None and not args.report.parent.is_dir():
-        raise ValueError(f"--report {args.report}: folder {args.report.parent} does not exist")
+    check_writable_folder("--report", args.report)
     recording = Recording(args.recording)
     pipeline = _pipeline(recording, args.model)
     result = replay(recording, pipeline)
