@@ -30,3 +30,7 @@ class LinkClosed(LinkError):
 
 class SimulatorError(BridgeError, RuntimeError):
     """The simulated controller could not be started or stopped cleanly."""
+
+
+class FirmwareBuildError(BridgeError, RuntimeError):
+    """The C firmware could not be compiled: no compiler here, or it refused the sources."""

@@ -13,6 +13,7 @@ from firmware_bridge.faults import FaultSpec, Window
 from firmware_bridge.hil_checks import HostRecord, SentCommand, evaluate
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
 from firmware_bridge.protocol import EstopReason
+from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import HISTORY, simulator_command, spawn_simulator
 from profiles import Profile, load_profile
@@ -109,14 +110,16 @@ def run_hil(
     duration_s: float,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    firmware: str = DEFAULT_FIRMWARE,
 ) -> dict[str, Any]:
-    """Run one HIL session and return its report (see hil_checks.evaluate)."""
+    """Run one HIL session and return its report (see hil_checks.evaluate). firmware: a name in
+    FIRMWARES, the controller implementation the simulator runs."""
     profile = load_profile(profile_ref)
     controller_faults = replace(faults, host_stall=())
     with tempfile.TemporaryDirectory(prefix="navrun-hil-") as tmp:
         history_path = Path(tmp) / HISTORY
         epoch_ns = time.monotonic_ns()
-        command = simulator_command(profile_ref, Path(tmp), controller_faults, seed, epoch_ns)
+        command = simulator_command(profile_ref, Path(tmp), controller_faults, seed, epoch_ns, firmware=firmware)
         with spawn_simulator(command, Path(tmp)) as pty_path:
             link = MotorLink(LinkConfig.from_profile(profile, url=pty_path))
             host = HostScript(profile, link, faults.host_stall, epoch_ns, progress)
@@ -126,5 +129,5 @@ def run_hil(
                 link.safe_stop(EstopReason.SHUTDOWN)
         history = SimHistory.load(history_path)
     report = evaluate(profile, faults, host.record, history, link.counters())
-    report.update(duration_s=duration_s, seed=seed, clock_sync=link.clock_sync.summary())
+    report.update(duration_s=duration_s, seed=seed, firmware=firmware, clock_sync=link.clock_sync.summary())
     return report

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.hil import run_hil
+from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE, FIRMWARES
 
 HELP = "hardware-in-the-loop run against the simulated controller; exits 1 if a safety check fails"
 
@@ -16,6 +17,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fault", default="", metavar="SPEC", help="e.g. 'flip=0.01,reset=5,host_stall=7+1'")
     parser.add_argument("--duration", type=float, default=10.0, help="seconds to run (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
+    parser.add_argument(
+        "--firmware",
+        choices=sorted(FIRMWARES),
+        default=DEFAULT_FIRMWARE,
+        help="the simulated controller's implementation: the Python reference or the C library (default %(default)s)",
+    )
     parser.add_argument("--report", type=Path, help="write the JSON report here")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -28,11 +35,12 @@ def run(args: argparse.Namespace) -> int:
     def progress(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    report = run_hil(args.profile, faults, args.duration, args.seed, None if args.quiet else progress)
+    report = run_hil(args.profile, faults, args.duration, args.seed, None if args.quiet else progress, args.firmware)
     if args.report:
         args.report.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     print(
-        f"hil {report['profile']}: sent {report['commands_sent']}, applied {report['commands_applied']}, "
+        f"hil {report['profile']} ({args.firmware} firmware): "
+        f"sent {report['commands_sent']}, applied {report['commands_applied']}, "
         f"forged {report['forged_commands']}, stale {report['stale_applies']}, late refused {report['late_rejected']}, "
         f"crc errors {report['crc_errors']}, "
         f"reconnects {report['reconnects']}, failsafe trips {report['failsafe_trips']}, "
@@ -42,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
     if report["late_cause"]:
         print(f"hil: the controller refused commands as late: {report['late_cause']}")
     if report["stalls_ms"]:
-        print(f"hil: this machine stalled a process; longest gaps {report['stalls_ms']} ms")
+        # Injected faults (host_stall, a disconnect, a reset's re-arm) make these gaps as well as the machine.
+        print(f"hil: longest gaps in the host's sending or the controller's ticks: {report['stalls_ms']} ms")
     failed = [name for name, ok in report["checks"].items() if not ok]
     if failed:
         print(f"hil: FAILED checks: {', '.join(failed)}", file=sys.stderr)

@@ -3,6 +3,7 @@
 import argparse
 import sys
 
+from firmware_bridge.errors import FirmwareBuildError
 from firmware_bridge.simulator import command
 
 
@@ -14,6 +15,9 @@ def main() -> int:
     except ValueError as exc:  # profile and fault SPEC errors: one line, no traceback
         print(f"navrun sim-controller: {exc}", file=sys.stderr)
         return 2
+    except FirmwareBuildError as exc:  # no compiler for --firmware c: the parent shows this line
+        print(f"navrun sim-controller: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

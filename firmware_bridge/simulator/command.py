@@ -10,6 +10,7 @@ from types import FrameType
 
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.simulator.controller import SimulatedController
+from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE, FIRMWARES
 from firmware_bridge.simulator.history import SimHistory
 from profiles import load_profile
 
@@ -20,6 +21,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", required=True, help="platform profile whose plant to emulate")
     parser.add_argument("--fault", default="", metavar="SPEC", help="e.g. 'flip=0.01,disconnect=2+1,reset=5'")
     parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
+    parser.add_argument(
+        "--firmware",
+        choices=sorted(FIRMWARES),
+        default=DEFAULT_FIRMWARE,
+        help="the controller's implementation: the Python reference or the C library (default %(default)s)",
+    )
     parser.add_argument("--link", type=Path, help="where to put the pty symlink (default: a temp dir)")
     parser.add_argument("--history", type=Path, help="write the timestamped history here, a JSON line per event")
     parser.add_argument("--duration", type=float, help="exit after this many seconds (default: until SIGTERM)")
@@ -35,7 +42,15 @@ def run(args: argparse.Namespace) -> int:
         if args.link is None:
             args.link = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="navrun-sim-"))) / "tty"
         history = SimHistory.counting() if args.history is None else SimHistory.to_file(args.history)
-        sim = SimulatedController(profile, args.link, faults, seed=args.seed, epoch_ns=args.epoch_ns, history=history)
+        sim = SimulatedController(
+            profile,
+            args.link,
+            faults,
+            seed=args.seed,
+            epoch_ns=args.epoch_ns,
+            history=history,
+            firmware=FIRMWARES[args.firmware],
+        )
         _serve(sim, args.duration)
     return 0
 

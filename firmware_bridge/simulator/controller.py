@@ -8,6 +8,7 @@ from pathlib import Path
 from firmware_bridge.faults import ByteCorruptor, DelayLine, FaultSpec, Window
 from firmware_bridge.protocol import PROTOCOL_VERSION
 from firmware_bridge.simulator.firmware import MS, ControllerFirmware
+from firmware_bridge.simulator.firmwares import Firmware, FirmwareFactory
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import Plant, plant_for
 from firmware_bridge.simulator.pty_port import PtyPort
@@ -29,9 +30,11 @@ class SimulatedController:
         clock: Callable[[], int] = time.monotonic_ns,
         plant: Plant | None = None,
         history: SimHistory | None = None,
+        firmware: FirmwareFactory = ControllerFirmware,
     ) -> None:
         """plant: what the firmware drives; by default the profile's, standing still.
-        history: where its events go; by default kept in memory, which only a short run can afford."""
+        history: where its events go; by default kept in memory, which only a short run can afford.
+        firmware: which implementation of the controller runs; each reset boots a new one of it."""
         self.faults = faults or FaultSpec()
         self.clock = clock
         self.epoch_ns = clock() if epoch_ns is None else epoch_ns
@@ -49,7 +52,8 @@ class SimulatedController:
         self.rx_delay = DelayLine(round(f.latency_ms * MS), jitter_ns, random.Random(rng.getrandbits(64)))
         self.tx_delay = DelayLine(round(f.latency_ms * MS), jitter_ns, random.Random(rng.getrandbits(64)))
         self._version = f.version or PROTOCOL_VERSION
-        self.firmware: ControllerFirmware | None = self._boot(self.clock())
+        self._firmware_factory = firmware
+        self.firmware: Firmware | None = self._boot(self.clock())
         self._boot_at_ns = 0
         self._pending_resets = sorted(f.reset)
         self._pending_trips = sorted(f.trip)
@@ -113,8 +117,8 @@ class SimulatedController:
         if not holding:
             self.port.write(self.tx_delay.pop_ready(now_ns))
 
-    def _boot(self, now_ns: int) -> ControllerFirmware:
-        return ControllerFirmware(self.plant, self.history, now_ns, self._version)
+    def _boot(self, now_ns: int) -> Firmware:
+        return self._firmware_factory(self.plant, self.history, now_ns, self._version)
 
     def _stalled(self, now_ns: int) -> bool:
         return self._in(self.faults.stall, now_ns)

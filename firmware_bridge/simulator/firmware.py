@@ -213,7 +213,6 @@ class ControllerFirmware:
         return ((now_ns - self.boot_ns) // MS) & 0xFFFFFFFF
 
     def telemetry(self, now_ns: int) -> Telemetry:
-        left, right = self.plant.encoder_counts
         stats = self.decoder.stats
         age_ms = NO_AGE if self._rx_seq is None else min(NO_AGE - 1, (now_ns - self._rx_ns) // MS)
         return Telemetry(
@@ -225,17 +224,25 @@ class ControllerFirmware:
             seq_gaps=self.seq_gaps & 0xFFFF,
             rejected=(stats.discarded - stats.crc_errors + self.commands_rejected) & 0xFFFF,
             late_rejected=self.late_rejected & 0xFFFF,
-            steer_cdeg=round(self.plant.steer_deg * 100),
-            speed_mm_s=round(self.plant.speed_mps * 1000),
-            enc_left=_wrap_i32(left - self._encoder_base[0]),
-            enc_right=_wrap_i32(right - self._encoder_base[1]),
             uptime_ms=self.uptime_ms(now_ns),
-            lateral_mm_s=round(self.plant.lateral_mps * 1000),
+            **measurements(self.plant, self._encoder_base),
         )
 
     def _emit(self, message: Message) -> None:
         self._outbox += encode_frame(message, self._tx_seq, self.version)
         self._tx_seq = (self._tx_seq + 1) & 0xFF
+
+
+def measurements(plant: Plant, encoder_base: tuple[int, int]) -> dict[str, int]:
+    """What the controller's sensors read, in TELEMETRY's units; encoders count from its boot."""
+    left, right = plant.encoder_counts
+    return {
+        "steer_cdeg": round(plant.steer_deg * 100),
+        "speed_mm_s": round(plant.speed_mps * 1000),
+        "lateral_mm_s": round(plant.lateral_mps * 1000),
+        "enc_left": _wrap_i32(left - encoder_base[0]),
+        "enc_right": _wrap_i32(right - encoder_base[1]),
+    }
 
 
 def _wrap_i32(value: int) -> int:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from firmware_bridge.errors import SimulatorError
 from firmware_bridge.faults import FaultSpec, format_fault_spec
+from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE
 
 START_TIMEOUT_S = 15.0
 HISTORY = "history.jsonl"  # in the workdir of a simulator or world process
@@ -24,9 +25,11 @@ def simulator_command(
     epoch_ns: int,
     configs: Sequence[Path] = (),
     sets: Sequence[str] = (),
+    firmware: str = DEFAULT_FIRMWARE,
 ) -> list[str]:
     """The command line; it writes its history to workdir/history.jsonl as it runs. The profile's
-    override layers go along, so the simulated plant is the one the host was configured for."""
+    override layers go along, so the simulated plant is the one the host was configured for.
+    firmware: a name in FIRMWARES, the implementation of the controller it runs."""
     layers = [arg for config in configs for arg in ("--config", str(config))]
     layers += [arg for assignment in sets for arg in ("--set", assignment)]
     return [
@@ -37,6 +40,7 @@ def simulator_command(
         "--link", str(workdir / "tty"),
         "--history", str(workdir / HISTORY),
         "--epoch-ns", str(epoch_ns),
+        "--firmware", firmware,
         *layers,
     ]  # fmt: skip
 

@@ -1,9 +1,12 @@
+import ctypes
+import shutil
 from dataclasses import replace
 
 import pytest
 
+from firmware_bridge import c_library
 from firmware_bridge.protocol import Drive, encode_frame
-from firmware_bridge.simulator.firmware import ControllerFirmware
+from firmware_bridge.simulator.firmwares import FIRMWARES, FirmwareFactory
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import plant_for
 from profiles import load_profile
@@ -12,13 +15,15 @@ MS = 1_000_000
 
 
 class FirmwareHarness:
-    """Drives the pure firmware with an explicit clock and a host-side sequence counter."""
+    """Drives a firmware (the Python reference or the C library) with an explicit clock and a
+    host-side sequence counter."""
 
-    def __init__(self, profile_name: str = "scooter") -> None:
+    def __init__(self, profile_name: str = "scooter", firmware: FirmwareFactory = FIRMWARES["python"]) -> None:
         self.profile = load_profile(profile_name)
         self.history = SimHistory()
         self.now = 1_000 * MS
-        self.fw = ControllerFirmware(plant_for(self.profile.plant), self.history, self.now)
+        self.firmware = firmware
+        self.fw = firmware(plant_for(self.profile.plant), self.history, self.now)
         self.seq = 0
         self.out = bytearray()
 
@@ -53,6 +58,22 @@ class FirmwareHarness:
         return self.history.of_kind("apply")
 
 
+@pytest.fixture(params=sorted(FIRMWARES))
+def firmware(request) -> FirmwareFactory:
+    """Every safety rule is checked against each implementation of the controller."""
+    return FIRMWARES[request.param]
+
+
 @pytest.fixture
-def harness() -> FirmwareHarness:
-    return FirmwareHarness()
+def harness(firmware) -> FirmwareHarness:
+    return FirmwareHarness(firmware=firmware)
+
+
+@pytest.fixture(scope="session", params=[cc for cc in ("gcc", "clang") if shutil.which(cc)] or [None])
+def c_lib(request, tmp_path_factory) -> ctypes.CDLL:
+    """The C firmware library, built with -Werror by each compiler installed (a warning fails it)."""
+    if request.param is None:
+        pytest.skip("no C compiler here (gcc or clang)")
+    library = ctypes.CDLL(str(c_library.build(request.param, tmp_path_factory.mktemp(request.param))))
+    c_library.declare(library)
+    return library

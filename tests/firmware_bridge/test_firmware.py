@@ -16,7 +16,7 @@ from firmware_bridge.protocol import (
     Telemetry,
     encode_frame,
 )
-from firmware_bridge.simulator.firmware import TELEMETRY_PERIOD_NS, ControllerFirmware
+from firmware_bridge.simulator.firmware import TELEMETRY_PERIOD_NS
 
 from .conftest import MS, FirmwareHarness
 
@@ -50,6 +50,17 @@ def test_arming_needs_half_a_second_of_valid_stream(harness):
     assert harness.fw.state is ControllerState.ARMED
     assert len(harness.applies()) == 1
     assert harness.applies()[0]["steer_cdeg"] == 300
+
+
+def test_arming_completes_at_500ms_and_not_a_microsecond_sooner(harness):
+    harness.send(Arm())
+    harness.stream(DRIVE, 450, 50)  # DRIVEs 0 to 400 ms after the first
+    harness.advance(49.999)
+    harness.send(DRIVE)
+    assert harness.fw.state is ControllerState.ARMING
+    harness.advance(0.001)
+    harness.send(DRIVE)
+    assert harness.fw.state is ControllerState.ARMED
 
 
 def _armed(harness):
@@ -133,6 +144,16 @@ def test_out_of_range_drive_is_rejected_with_an_event(harness):
     assert [e.detail for e in events] == [RejectReason.OUT_OF_RANGE] * 4
 
 
+def test_the_limits_themselves_are_in_range(harness):
+    _armed(harness)
+    for edge in (Drive(18000, 10000, 200, 0), Drive(-18000, -10000, 1, 0)):
+        harness.send(edge)
+        assert harness.applies()[-1]["steer_cdeg"] == edge.steer_cdeg
+    harness.send(Drive(-32768, -32768, 50, 0))  # the most negative i16, whose magnitude an i16 cannot hold
+    assert harness.history.of_kind("reject")[-1]["reason"] == "OUT_OF_RANGE"
+    assert harness.history.of_kind("reject")[-1]["seq"] == harness.seq - 1
+
+
 def test_a_base_that_cannot_strafe_refuses_a_sideways_speed(harness):
     _armed(harness)
     before = len(harness.applies())
@@ -141,13 +162,17 @@ def test_a_base_that_cannot_strafe_refuses_a_sideways_speed(harness):
     assert harness.history.of_kind("reject")[-1]["reason"] == "OUT_OF_RANGE"
 
 
-def test_a_holonomic_base_strafes_at_the_commanded_speed():
-    harness = FirmwareHarness("goal")
+def test_a_holonomic_base_strafes_at_the_commanded_speed(firmware):
+    harness = FirmwareHarness("goal", firmware)
     _armed(harness)
     harness.stream(Drive(0, 0, 150, 0, lateral_mm_s=-200), 2000, 100)
     assert harness.applies()[-1]["lateral_mm_s"] == -200
     telemetry = [m for m in _decoded(harness) if isinstance(m, Telemetry)][-1]
     assert (telemetry.speed_mm_s, telemetry.lateral_mm_s) == (0, -200)  # to the right, REP 103
+    harness.send(Drive(0, 0, 150, 0, lateral_mm_s=10000))
+    assert harness.applies()[-1]["lateral_mm_s"] == 10000
+    harness.send(Drive(0, 0, 150, 0, lateral_mm_s=-10001))
+    assert harness.history.of_kind("reject")[-1]["reason"] == "OUT_OF_RANGE"
 
 
 def test_repeated_or_old_sequence_numbers_are_rejected(harness):
@@ -157,6 +182,20 @@ def test_repeated_or_old_sequence_numbers_are_rejected(harness):
     harness.send(Drive(300, 0, 150, 0), seq=90)  # older
     assert [a["steer_cdeg"] for a in harness.applies()][-1] == 100
     assert harness.history.of_kind("reject")[-1]["reason"] == "STALE_SEQUENCE"
+
+
+def test_a_sequence_number_half_the_range_ahead_counts_as_old(harness):
+    harness.send(Drive(0, 0, 50, 0), seq=250)
+    harness.send(Drive(0, 0, 50, 0), seq=(250 + 128) % 256)
+    assert harness.history.of_kind("reject")[-1] == {
+        "t_ns": harness.now,
+        "kind": "reject",
+        "reason": "STALE_SEQUENCE",
+        "seq": 122,
+    }
+    harness.send(Drive(0, 0, 50, 0), seq=(250 + 127) % 256)  # across the wrap, 127 ahead: new
+    assert len(harness.history.of_kind("reject")) == 1
+    assert harness.fw.seq_gaps == 126
 
 
 def test_sequence_gaps_are_counted(harness):
@@ -199,7 +238,7 @@ def test_a_trip_while_disarmed_changes_nothing(harness):
 
 
 def test_firmware_of_another_version_sends_frames_a_host_refuses(harness):
-    foreign = ControllerFirmware(harness.fw.plant, harness.history, harness.now, version=1)
+    foreign = harness.firmware(harness.fw.plant, harness.history, harness.now, version=1)
     decoder = StreamDecoder()
     assert list(decoder.feed(foreign.tick(harness.now))) == []
     assert decoder.stats.foreign_version == 1 and decoder.stats.bad_version == 2  # the boot event and telemetry
@@ -216,6 +255,24 @@ def test_telemetry_is_sent_at_50hz_on_an_absolute_schedule(harness):
     telemetry = [m for m in _decoded(harness) if isinstance(m, Telemetry)]
     assert len(telemetry) == 1000 * MS // TELEMETRY_PERIOD_NS
     assert [t.uptime_ms for t in telemetry[:3]] == [0, 20, 40]
+
+
+def test_missed_telemetry_slots_are_skipped_not_sent_in_a_burst(harness):
+    harness.advance(1)
+    harness.advance(65, step_ms=65)  # the controller was busy: the slots at 20, 40 and 60 ms pass
+    harness.advance(40)
+    telemetry = [m for m in _decoded(harness) if isinstance(m, Telemetry)]
+    assert [t.uptime_ms for t in telemetry] == [1, 66, 80, 100]
+
+
+def test_the_age_of_the_acknowledged_frame_saturates_below_no_age(harness):
+    harness.send(Arm())
+    harness.advance(65_534, step_ms=5000)
+    assert harness.fw.telemetry(harness.now).last_seq_age_ms == NO_AGE - 1
+    harness.advance(1)
+    assert harness.fw.telemetry(harness.now).last_seq_age_ms == NO_AGE - 1
+    harness.advance(10_000, step_ms=5000)
+    assert harness.fw.telemetry(harness.now).last_seq_age_ms == NO_AGE - 1
 
 
 def test_telemetry_reports_state_seq_counters_and_measurements(harness):
@@ -251,6 +308,13 @@ def test_a_drive_that_arrives_after_its_expiry_is_refused_as_late(harness):
     assert harness.history.of_kind("reject")[-1]["reason"] == "LATE"
 
 
+def test_a_drive_that_arrives_exactly_at_its_expiry_is_late(harness):
+    harness.advance(7)  # on a whole millisecond of the firmware's clock
+    harness.send(Drive(0, 0, 50, harness.uptime_ms), stamp=False)
+    harness.send(Drive(0, 0, 50, harness.uptime_ms + 1), stamp=False)
+    assert harness.fw.late_rejected == 1
+
+
 def test_a_late_drive_is_refused_even_before_arming(harness):
     harness.advance(10)
     harness.send(Drive(0, 0, 50, harness.uptime_ms - 1), stamp=False)
@@ -277,7 +341,7 @@ def test_the_ttl_still_caps_an_expiry_far_in_the_future(harness):
 
 def test_the_expiry_compares_across_the_uptime_wrap(harness):
     # A firmware 5 ms short of its 49-day uptime wrap: expiries just past the wrap are in the future.
-    harness.fw = ControllerFirmware(harness.fw.plant, harness.history, harness.now - (2**32 - 5) * MS)
+    harness.fw = harness.firmware(harness.fw.plant, harness.history, harness.now - (2**32 - 5) * MS)
     harness.send(Arm())
     assert harness.uptime_ms % 2**32 == 2**32 - 5
     harness.send(Drive(0, 0, 150, (harness.uptime_ms + 20) % 2**32), stamp=False)

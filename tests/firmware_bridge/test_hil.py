@@ -5,13 +5,14 @@ import re
 
 import pytest
 
+from firmware_bridge.errors import SimulatorError
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.hil import run_hil
 from firmware_bridge.hil_checks import STOP_LATENCY_LIMIT_MS
 
 
-def hil(profile: str, spec: str, duration: float, seed: int = 0) -> dict:
-    report = run_hil(profile, parse_fault_spec(spec), duration, seed)
+def hil(profile: str, spec: str, duration: float, seed: int = 0, firmware: str = "python") -> dict:
+    report = run_hil(profile, parse_fault_spec(spec), duration, seed, firmware=firmware)
     failed = [name for name, ok in report["checks"].items() if not ok]
     assert report["ok"], f"failed checks {failed}: {report}"
     assert report["forged_commands"] == 0
@@ -109,3 +110,22 @@ def test_jitter_and_a_burst_never_get_a_late_command_acted_on():
     assert report["stale_applies"] == 0
     assert report["late_rejected"] > 0  # the commands the burst held past their expiry
     assert not report["drive_expected"]  # 150 ms of jitter can outlast 200 ms less one 62.5 ms period
+
+
+def test_the_c_firmware_holds_under_the_whole_fault_mix():
+    """The C library on the pty, with the simulator's plant and fault hooks: every check passes."""
+    # Lighter noise than `navrun hil`'s 10 s done-when run, so 5.5 s leave time to arm after each fault.
+    spec = "flip=0.002,drop=0.002,garbage=0.01,disconnect=0.8+0.4,reset=2,host_stall=3+0.5"
+    report = hil("scooter", spec, 5.5, firmware="c")
+    assert report["firmware"] == "c"
+    assert report["stale_applies"] == 0
+    assert report["controller_resets"] == 1 and report["reconnects"] >= 1
+    assert report["checks"]["host_stall_stopped_the_plant"]
+    assert report["commands_applied"] > 0
+
+
+def test_the_c_firmware_without_a_compiler_is_one_error_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "no-such-compiler")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))  # no library built before
+    with pytest.raises(SimulatorError, match=r"needs a C compiler, and CC=no-such-compiler is not on PATH$"):
+        run_hil("scooter", parse_fault_spec(""), 1.0, firmware="c")
