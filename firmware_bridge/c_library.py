@@ -1,8 +1,9 @@
 """The C firmware library (firmware_bridge/firmware/), compiled on first use and loaded with ctypes.
 
 It is built with the flags a firmware project would use, -Werror included, into a cache folder
-named by a hash of the sources and the compiler, so an edited source is never run stale and
-concurrent processes never load a half-written library.
+named by a hash of the sources, the compiler and the flags, so an edited source is never run stale
+and concurrent processes never load a half-written library. The host programs beside it (the
+vector check, the fuzz targets) are built the same way.
 """
 
 import ctypes
@@ -12,6 +13,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 from firmware_bridge.errors import FirmwareBuildError
@@ -43,30 +45,44 @@ def cache_dir() -> Path:
 
 
 def build(compiler: str | None = None, out_dir: Path | None = None) -> Path:
-    """Compiles the sources into a shared library and returns its path; reuses an identical build."""
+    """Compiles the library into a shared object and returns its path; reuses an identical build."""
+    return build_program("libnavfw", SOURCES, ("-O2", "-fPIC", "-shared"), compiler, out_dir, suffix=".so")
+
+
+def build_program(
+    name: str,
+    sources: Sequence[str],
+    flags: Sequence[str],
+    compiler: str | None = None,
+    out_dir: Path | None = None,
+    suffix: str = "",
+) -> Path:
+    """Compiles sources (relative to SOURCE_DIR) with the strict flags and these; returns the output.
+
+    The output's name carries a hash of every source and header, the compiler and the flags.
+    """
     compiler = compiler or find_compiler()
-    digest = hashlib.sha256(compiler.encode())
-    for name in sorted(p.name for p in SOURCE_DIR.glob("*.[ch]")):
-        digest.update(name.encode() + (SOURCE_DIR / name).read_bytes())
+    digest = hashlib.sha256("\0".join([compiler, *flags, *sources]).encode())
+    for path in sorted(SOURCE_DIR.rglob("*.[ch]")):
+        digest.update(path.relative_to(SOURCE_DIR).as_posix().encode() + path.read_bytes())
     out_dir = out_dir or cache_dir()
-    target = out_dir / f"libnavfw-{digest.hexdigest()[:16]}.so"
+    target = out_dir / f"{name}-{digest.hexdigest()[:16]}{suffix}"
     if target.exists():
         return target
     out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(dir=out_dir, suffix=".so.part", delete=False) as part:
+    with tempfile.NamedTemporaryFile(dir=out_dir, suffix=".part", delete=False) as part:
         partial = Path(part.name)
     try:
         built = subprocess.run(
-            [compiler, *STRICT_FLAGS, "-O2", "-fPIC", "-shared", "-o", str(partial)]
-            + [str(SOURCE_DIR / name) for name in SOURCES],
+            [compiler, *STRICT_FLAGS, *flags, "-o", str(partial), *(str(SOURCE_DIR / s) for s in sources)],
             capture_output=True,
             text=True,
             check=False,
         )
         if built.returncode != 0:
             first = built.stderr.strip().splitlines()[:1] or [f"exit status {built.returncode}"]
-            raise FirmwareBuildError(f"{compiler} could not build the C firmware: {first[0]}")
-        partial.replace(target)  # atomic: another process sees the whole library or none
+            raise FirmwareBuildError(f"{compiler} could not build {name}: {first[0]}")
+        partial.replace(target)  # atomic: another process sees the whole output or none
     finally:
         partial.unlink(missing_ok=True)
     return target

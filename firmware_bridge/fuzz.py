@@ -1,4 +1,5 @@
-"""`navrun fuzz --target decoder|profile [--runs N]`: coverage-guided fuzzing with atheris (libFuzzer).
+"""`navrun fuzz --target decoder|profile|c-decoder|c-controller [--runs N]`: coverage-guided fuzzing
+with libFuzzer, through atheris for the Python targets and natively for the C firmware's.
 
 decoder: the fuzzer's bytes choose a stream of valid frames, then how it is damaged on the wire
   (flipped bits, replaced, dropped and inserted bytes, spliced-in runs of other frames) and how it
@@ -9,12 +10,18 @@ decoder: the fuzzer's bytes choose a stream of valid frames, then how it is dama
 profile: the fuzzer's bytes are a profile layer (TOML) and --set assignments over a bundled profile.
   The loader must return a valid profile or raise ProfileError (one line); anything else is a crash.
 
+c-decoder, c-controller: the C library's targets in firmware_bridge/firmware/host/, built with
+  clang's libFuzzer and the address and undefined-behaviour sanitizers (their comments say what
+  each checks).
+
 Crashes are written as crash-* files into --artifacts; tests/firmware_bridge/fuzz_regressions/ keeps
-the ones found, and a test replays them. Needs the `fuzz` extra: pip install 'navrun[fuzz]'.
+the ones found, and a test replays them. The Python targets need the `fuzz` extra (pip install
+'navrun[fuzz]'); the C targets need clang.
 """
 
 import argparse
 import importlib
+import subprocess
 import sys
 import tempfile
 from collections.abc import Callable
@@ -22,6 +29,7 @@ from pathlib import Path
 from types import FunctionType, ModuleType
 from typing import Any
 
+from firmware_bridge.c_fuzz import C_TARGETS, build_fuzzer
 from firmware_bridge.protocol import (
     MAX_ENCODED_FRAME,
     Arm,
@@ -38,8 +46,8 @@ from firmware_bridge.protocol import (
 from profiles import ProfileError, load_profile
 from profiles.loader import PROFILE_DIR
 
-HELP = "fuzz the protocol decoder or the profile loader with atheris (the fuzz extra)"
-TARGETS = ("decoder", "profile")
+HELP = "fuzz the protocol decoder or the profile loader (atheris, the fuzz extra), or the C firmware (clang)"
+TARGETS = ("decoder", "profile", *C_TARGETS)
 
 
 class Input:
@@ -168,20 +176,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        import atheris
-    except ImportError:
-        raise ValueError("navrun fuzz needs atheris: pip install 'navrun[fuzz]'") from None
     if args.runs < 1:
         raise ValueError(f"--runs must be positive, got {args.runs}")
     if not args.artifacts.is_dir():
         raise ValueError(f"--artifacts {args.artifacts}: not a folder")
-    argv = [f"navrun-fuzz-{args.target}", f"-runs={args.runs}", f"-seed={args.seed}", "-print_final_stats=1"]
+    options = [f"-runs={args.runs}", f"-seed={args.seed}", "-print_final_stats=1"]
     corpus = args.corpus or args.artifacts / f"corpus-{args.target}"  # kept: the next run goes on from it
     corpus.mkdir(exist_ok=True)
+    options += [f"-artifact_prefix={args.artifacts.resolve()}/", str(corpus)]
+    if args.target in C_TARGETS:
+        binary = build_fuzzer(args.target)
+        print(f"navrun fuzz: {args.target}, {args.runs} inputs; libFuzzer reports below", file=sys.stderr, flush=True)
+        return subprocess.run([str(binary), *options], check=False).returncode  # non-zero on a crash
+    try:
+        import atheris
+    except ImportError:
+        raise ValueError("navrun fuzz needs atheris: pip install 'navrun[fuzz]'") from None
     if args.target == "profile" and not any(corpus.iterdir()):
         _seed_profiles(corpus)  # random bytes are seldom TOML: start from real profiles
-    argv += [f"-artifact_prefix={args.artifacts.resolve()}/", str(corpus)]
+    argv = [f"navrun-fuzz-{args.target}", *options]
     check = CHECKS[args.target]
     for module in COVERED[args.target]:  # Python coverage for libFuzzer to steer by, where it matters
         _instrument(atheris, importlib.import_module(module))

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from firmware_bridge.fuzz import check_decoder, check_profile, damaged_stream
 
 KEPT = Path(__file__).parent / "fuzz_regressions"
-REGRESSIONS = sorted(KEPT.iterdir())
+REGRESSIONS = sorted(p for p in KEPT.iterdir() if p.is_file())  # the C targets keep theirs in folders
 
 
 @settings(max_examples=2000, deadline=None)
