@@ -1,4 +1,4 @@
-"""`navrun fuzz --target decoder|profile|c-decoder|c-controller [--runs N]`: coverage-guided fuzzing
+"""`navrun fuzz --target decoder|profile|c-decoder|c-controller [--runs N] [--duration S]`: coverage-guided fuzzing
 with libFuzzer, through atheris for the Python targets and natively for the C firmware's.
 
 decoder: the fuzzer's bytes choose a stream of valid frames, then how it is damaged on the wire
@@ -170,6 +170,7 @@ def _instrument(atheris: Any, module: ModuleType) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--target", choices=TARGETS, required=True)
     parser.add_argument("--runs", type=int, default=1_000_000, help="inputs to run (default 1000000)")
+    parser.add_argument("--duration", type=int, metavar="S", help="stop after S seconds, if the runs are not done")
     parser.add_argument("--seed", type=int, default=1, help="libFuzzer's seed (default 1)")
     parser.add_argument("--artifacts", type=Path, default=Path("."), help="where crash-* files go (default .)")
     parser.add_argument("--corpus", type=Path, help="corpus to start from and add to (default ARTIFACTS/corpus-TARGET)")
@@ -178,9 +179,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.runs < 1:
         raise ValueError(f"--runs must be positive, got {args.runs}")
+    if args.duration is not None and args.duration < 1:
+        raise ValueError(f"--duration must be at least 1 s, got {args.duration}")
     if not args.artifacts.is_dir():
         raise ValueError(f"--artifacts {args.artifacts}: not a folder")
     options = [f"-runs={args.runs}", f"-seed={args.seed}", "-print_final_stats=1"]
+    if args.duration is not None:
+        options.append(f"-max_total_time={args.duration}")
     corpus = args.corpus or args.artifacts / f"corpus-{args.target}"  # kept: the next run goes on from it
     corpus.mkdir(exist_ok=True)
     options += [f"-artifact_prefix={args.artifacts.resolve()}/", str(corpus)]

@@ -9,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from firmware_bridge.board_checks import TelemetryLog, check_board_faults, evaluate_board
 from firmware_bridge.faults import FaultSpec, Window
 from firmware_bridge.hil_checks import HostRecord, SentCommand, evaluate
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
@@ -111,10 +112,14 @@ def run_hil(
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
     firmware: str = DEFAULT_FIRMWARE,
+    port: str | None = None,
 ) -> dict[str, Any]:
     """Run one HIL session and return its report (see hil_checks.evaluate). firmware: a name in
-    FIRMWARES, the controller implementation the simulator runs."""
+    FIRMWARES, the controller implementation the simulator runs. port: a real controller's port
+    instead of the simulator, checked from its telemetry (board_checks.evaluate_board)."""
     profile = load_profile(profile_ref)
+    if port is not None:
+        return _run_on_board(profile, port, faults, duration_s, progress)
     controller_faults = replace(faults, host_stall=())
     with tempfile.TemporaryDirectory(prefix="navrun-hil-") as tmp:
         history_path = Path(tmp) / HISTORY
@@ -130,4 +135,20 @@ def run_hil(
         history = SimHistory.load(history_path)
     report = evaluate(profile, faults, host.record, history, link.counters())
     report.update(duration_s=duration_s, seed=seed, firmware=firmware, clock_sync=link.clock_sync.summary())
+    return report
+
+
+def _run_on_board(
+    profile: Profile, port: str, faults: FaultSpec, duration_s: float, progress: Callable[[str], None] | None
+) -> dict[str, Any]:
+    check_board_faults(faults)
+    log = TelemetryLog()
+    link = MotorLink(LinkConfig.from_profile(profile, url=port), on_telemetry=log.add)
+    host = HostScript(profile, link, faults.host_stall, time.monotonic_ns(), progress)
+    with link:
+        link.wait_for_controller(STARTUP_TIMEOUT_S)
+        host.run(duration_s)
+        link.safe_stop(EstopReason.SHUTDOWN)
+    report = evaluate_board(profile, faults, host.record, log, link.counters())
+    report.update(duration_s=duration_s, port=port, clock_sync=link.clock_sync.summary())
     return report

@@ -1,15 +1,17 @@
-"""`navrun hil`: stream DRIVE to the simulated controller over a pty under faults, and check safety."""
+"""`navrun hil`: stream DRIVE to the simulated controller over a pty under faults, or to a board on
+--port, and check safety."""
 
 import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.hil import run_hil
 from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE, FIRMWARES
 
-HELP = "hardware-in-the-loop run against the simulated controller; exits 1 if a safety check fails"
+HELP = "hardware-in-the-loop run against the simulated controller or a board; exits 1 if a safety check fails"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,6 +25,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_FIRMWARE,
         help="the simulated controller's implementation: the Python reference or the C library (default %(default)s)",
     )
+    parser.add_argument(
+        "--port",
+        metavar="URL",
+        help="a real controller's port (/dev/ttyUSB0, ...) instead of the simulated one: checked from its telemetry",
+    )
     parser.add_argument("--report", type=Path, help="write the JSON report here")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -35,21 +42,17 @@ def run(args: argparse.Namespace) -> int:
     def progress(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    report = run_hil(args.profile, faults, args.duration, args.seed, None if args.quiet else progress, args.firmware)
+    if args.port is not None and args.firmware != DEFAULT_FIRMWARE:
+        raise ValueError("--firmware chooses the simulated controller's code; the board on --port runs its own")
+    report = run_hil(
+        args.profile, faults, args.duration, args.seed, None if args.quiet else progress, args.firmware, args.port
+    )
     if args.report:
         args.report.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
-    print(
-        f"hil {report['profile']} ({args.firmware} firmware): "
-        f"sent {report['commands_sent']}, applied {report['commands_applied']}, "
-        f"forged {report['forged_commands']}, stale {report['stale_applies']}, late refused {report['late_rejected']}, "
-        f"crc errors {report['crc_errors']}, "
-        f"reconnects {report['reconnects']}, failsafe trips {report['failsafe_trips']}, "
-        f"max stop latency {report['max_stop_latency_ms']:.1f} ms "
-        f"(limit {report['stop_latency_limit_ms']:.0f})"
-    )
+    print(_board_summary(report) if args.port is not None else _simulator_summary(report, args.firmware))
     if report["late_cause"]:
         print(f"hil: the controller refused commands as late: {report['late_cause']}")
-    if report["stalls_ms"]:
+    if report.get("stalls_ms"):
         # Injected faults (host_stall, a disconnect, a reset's re-arm) make these gaps as well as the machine.
         print(f"hil: longest gaps in the host's sending or the controller's ticks: {report['stalls_ms']} ms")
     failed = [name for name, ok in report["checks"].items() if not ok]
@@ -58,3 +61,26 @@ def run(args: argparse.Namespace) -> int:
         return 1
     print("hil: all checks passed")
     return 0
+
+
+def _simulator_summary(report: dict[str, Any], firmware: str) -> str:
+    return (
+        f"hil {report['profile']} ({firmware} firmware): "
+        f"sent {report['commands_sent']}, applied {report['commands_applied']}, "
+        f"forged {report['forged_commands']}, stale {report['stale_applies']}, late refused {report['late_rejected']}, "
+        f"crc errors {report['crc_errors']}, "
+        f"reconnects {report['reconnects']}, failsafe trips {report['failsafe_trips']}, "
+        f"max stop latency {report['max_stop_latency_ms']:.1f} ms "
+        f"(limit {report['stop_latency_limit_ms']:.0f})"
+    )
+
+
+def _board_summary(report: dict[str, Any]) -> str:
+    bound = report["max_stop_latency_bound_ms"]
+    stop = "no stop on silence tried" if bound is None else f"stopped on silence within {bound} ms"
+    return (
+        f"hil {report['profile']} on {report['port']}: sent {report['commands_sent']}, "
+        f"telemetry {report['telemetry_received']}, late refused {report['late_rejected']}, "
+        f"crc errors {report['crc_errors']}, reconnects {report['reconnects']}, "
+        f"{stop} (limit {report['stop_latency_limit_ms']:.0f})"
+    )

@@ -122,8 +122,12 @@ class MotorLink:
         config: LinkConfig,
         clock: Callable[[], int] = time.monotonic_ns,
         opener: Callable[..., Any] = serial.serial_for_url,
+        on_telemetry: Callable[[Telemetry, int], None] | None = None,
     ) -> None:
+        """on_telemetry: called with every TELEMETRY accepted and the time it was read, in order,
+        including those a poll() found several of; poll() itself returns only the newest."""
         self.config = config
+        self._on_telemetry = on_telemetry
         self.stats = LinkStats()
         self._clock = clock
         self._opener = opener
@@ -364,6 +368,8 @@ class MotorLink:
         self._telemetry_ns = now_ns
         self._acked_seq = message.last_seq
         self._sample_clock(message, now_ns)
+        if self._on_telemetry is not None:
+            self._on_telemetry(message, now_ns)
         if message.state == ControllerState.ARMED:
             # Handshake done. If the controller trips later, re-arming is the caller's decision.
             self._handshake = False

@@ -1,4 +1,4 @@
-"""`navrun faults [--profile P] [--only NAME] [--fast] [--report FILE]`: the fault matrix.
+"""`navrun faults [--profile P] [--only NAME] [--fast] [--firmware python|c] [--report FILE]`: the fault matrix.
 
 Each scenario injects one fault into the real setup (the loop, the simulated controller on a pty,
 a synthetic or network camera) and checks what navrun did. The table says, for each: the fault,
@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE, FIRMWARES
 from profiles import load_profile
 from runtime.faults.harness import Context, Outcome, Scenario, temporary_workdir
 from runtime.faults.scenarios import scenarios
@@ -25,6 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", action="append", default=[], metavar="NAME", help="run this scenario (repeatable)")
     parser.add_argument("--fast", action="store_true", help="only the fast subset, as CI runs it")
     parser.add_argument("--sigstop-trials", type=int, default=10, help="SIGSTOP trials in host-sigstop (default 10)")
+    parser.add_argument(
+        "--firmware",
+        choices=sorted(FIRMWARES),
+        default=DEFAULT_FIRMWARE,
+        help="the simulated controller's implementation: the Python reference or the C library (default %(default)s)",
+    )
     parser.add_argument("--report", type=Path, help="JSON: every scenario with its measurements")
     parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
 
@@ -42,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     results = []
     with temporary_workdir() as tmp:
-        context = Context(args.profile, Path(tmp))
+        context = Context(args.profile, Path(tmp), args.firmware)
         for index, scenario in enumerate(chosen, 1):
             print(f"faults: [{index}/{len(chosen)}] {scenario.name}: {scenario.fault}", file=sys.stderr, flush=True)
             results.append(_run_one(scenario, context))
@@ -54,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
         summary += f", {len(results) - ran} not applicable to {args.profile}"
     print(summary + (f"; failed: {', '.join(failed)}" if failed else ""))
     if args.report is not None:
-        write_report({"profile": args.profile, "scenarios": results, "failed": failed}, args.report)
+        report = {"profile": args.profile, "firmware": args.firmware, "scenarios": results, "failed": failed}
+        write_report(report, args.report)
     return 1 if failed else 0
 
 

@@ -19,6 +19,7 @@ from typing import Any
 
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.hil_checks import CommandAudit, SentCommand, audit_commands
+from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import HISTORY, SimulatorProcess, simulator_command
 from runtime.drive import DriveOptions, drive
@@ -56,10 +57,10 @@ class Scenario:
 class Controller:
     """The simulated controller as a child process, with the faults of a SPEC; history() after stop()."""
 
-    def __init__(self, workdir: Path, profile: str, faults: str) -> None:
+    def __init__(self, workdir: Path, profile: str, faults: str, firmware: str = DEFAULT_FIRMWARE) -> None:
         self.workdir = workdir
         self.epoch_ns = time.monotonic_ns()  # fault times count from here
-        command = simulator_command(profile, workdir, parse_fault_spec(faults), 0, self.epoch_ns)
+        command = simulator_command(profile, workdir, parse_fault_spec(faults), 0, self.epoch_ns, firmware=firmware)
         self.process = SimulatorProcess(command, workdir)
         self.pty = ""
 
@@ -148,9 +149,11 @@ class LogCapture(logging.Handler):
 
 
 class Context:
-    def __init__(self, profile: str, workdir: Path) -> None:
+    def __init__(self, profile: str, workdir: Path, firmware: str = DEFAULT_FIRMWARE) -> None:
+        """firmware: the implementation the simulated controller runs, a name in FIRMWARES."""
         self.profile = profile
         self.workdir = workdir
+        self.firmware = firmware
         self._runs = 0
 
     def folder(self) -> Path:
@@ -161,7 +164,7 @@ class Context:
 
     @contextlib.contextmanager
     def controller(self, faults: str = "") -> Iterator[Controller]:
-        controller = Controller(self.folder(), self.profile, faults)
+        controller = Controller(self.folder(), self.profile, faults, self.firmware)
         try:
             yield controller.start()
         finally:

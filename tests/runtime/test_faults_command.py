@@ -34,3 +34,20 @@ def test_an_unknown_scenario_is_one_line_and_exit_2():
     assert result.stderr.strip().splitlines() == [
         "navrun faults: unknown scenario link-nope; navrun faults --list names them"
     ]
+
+
+def test_the_link_scenarios_pass_against_the_c_firmware_and_the_report_names_it(tmp_path):
+    report = tmp_path / "faults.json"
+    command = [NAVRUN, "faults", "--firmware", "c", "--only", "link-corruption", "--only", "link-version"]
+    result = subprocess.run(
+        [*command, "--report", str(report)], capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL
+    )
+    written = json.loads(report.read_text())
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert written["firmware"] == "c"
+    assert [(s["name"], s["passed"]) for s in written["scenarios"]] == [
+        ("link-corruption", True),
+        ("link-version", True),
+    ]
+    corruption = written["scenarios"][0]["measurements"]
+    assert corruption["forged_commands"] == 0 and corruption["errors_detected"] > 0
