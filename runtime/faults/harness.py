@@ -97,6 +97,7 @@ class DriveWatch:
         self.sent: list[SentCommand] = []
         self.clock = clock  # the injected faults' clock: started at that moment
         self.armed = threading.Event()
+        self.states_after: list[tuple[int, State]] = []  # after each tick from that moment: when, and the state
         self._armed_since: int | None = None
 
     def after_tick(self, loop: ControlLoop) -> None:
@@ -104,6 +105,7 @@ class DriveWatch:
         if sent is not None:
             self.sent.append(sent)
         if self.armed.is_set():
+            self.states_after.append((time.monotonic_ns(), loop.supervisor.state))
             return
         now = time.monotonic_ns()
         if loop.supervisor.state is not State.ARMED:
@@ -128,6 +130,17 @@ class DriveRun:
     log: list[str]
     history: SimHistory
     audit: CommandAudit
+    states_after: list[tuple[int, State]]  # after each tick from armed_ns on: when, and the supervisor's state
+
+    def stop_tick(self) -> tuple[int, float] | None:
+        """The first tick from armed_ns on after which the supervisor had left ARMED (it commands the
+        ESTOP): how many ticks it took, counting that one, and ms from armed_ns to its end."""
+        if self.armed_ns is None:
+            return None
+        for n, (t_ns, state) in enumerate(self.states_after, 1):
+            if state is not State.ARMED:
+                return n, round((t_ns - self.armed_ns) / MS, 1)
+        return None
 
     def stops(self) -> list[dict[str, Any]]:
         return self.history.of_kind("stop")
@@ -215,7 +228,9 @@ class Context:
         report = json.loads(report_path.read_text()) if report_path.exists() else {}
         history = controller.history()
         audit = audit_commands(watch.sent, history)
-        return DriveRun(error, watch.clock.start_ns, report, capture.lines, history, audit), controller
+        return DriveRun(
+            error, watch.clock.start_ns, report, capture.lines, history, audit, watch.states_after
+        ), controller
 
     def navrun(self, args: Sequence[str], timeout_s: float = 60.0) -> subprocess.CompletedProcess[str]:
         """navrun as a user runs it, to completion."""

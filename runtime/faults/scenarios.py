@@ -191,15 +191,18 @@ def model_contract(ctx: Context) -> Outcome:
     return _start_error(ctx, ["--model", str(model)], f"profile {name}")
 
 
-def _loop_fault(ctx: Context, injection: Injection, bound_ms: float) -> tuple[DriveRun, dict[str, Any], bool]:
+def _loop_fault(ctx: Context, injection: Injection, bound_ms: float | None) -> tuple[DriveRun, dict[str, Any], bool]:
     """An injected camera or model fault, from the moment the drive settled: the run, its
     measurements (the stop's latency from the fault's start to the controller zeroing its outputs on
-    the ESTOP) and whether the stop came within bound_ms and the drive re-armed after it."""
+    the ESTOP) and whether it stopped, within bound_ms where one is given, and re-armed after."""
     run, _ = ctx.drive(duration_s=FAULT_AT_S + 3, inject=injection)
     start = run.armed_ns
     stop = None if start is None else _first_stop_after(run, start, ("ESTOP",))
-    m = {**_safety(run), "stop_after_fault_ms": stop, "stop_bound_ms": round(bound_ms, 1)}
-    return run, m, _safe(run) and stop is not None and stop <= bound_ms and m["arms"] >= 2
+    m = {**_safety(run), "stop_after_fault_ms": stop}
+    if bound_ms is not None:
+        m["stop_bound_ms"] = round(bound_ms, 1)
+    in_time = stop is not None and (bound_ms is None or stop <= bound_ms)
+    return run, m, _safe(run) and in_time and m["arms"] >= 2
 
 
 def _stale_bound_ms(ctx: Context) -> float:
@@ -209,30 +212,47 @@ def _stale_bound_ms(ctx: Context) -> float:
     return profile.deadline.max_frame_age_ms + (profile.deadline.miss_limit + 1) * 1000 / profile.rate_hz
 
 
+def _stop_times(m: dict[str, Any]) -> str:
+    return (
+        f"commanded {m['stop_commanded_ms']} ms and the controller stopped {m['stop_after_fault_ms']} ms "
+        "after the fault began"
+    )
+
+
 def model_nonfinite(ctx: Context) -> Outcome:
-    period_ms = 1000 / load_profile(ctx.profile).rate_hz
-    window = (Window(0.0, 0.2),)
-    run, m, passed = _loop_fault(ctx, Injection(nonfinite=window), 2 * period_ms)  # this tick's ESTOP, and one more
+    # The tick whose output is not finite commands the stop itself: counted in ticks, as a slow
+    # tick on a loaded machine is not the supervisor's doing.
+    run, m, passed = _loop_fault(ctx, Injection(nonfinite=(Window(0.0, 0.2),)), None)
     transitions = [why for state, why in run.report["supervisor"]["transitions"]]
-    m["nonfinite_outputs"] = run.report["nonfinite_outputs"]
-    passed = passed and m["nonfinite_outputs"] > 0 and "model output not finite" in transitions
-    stop = m["stop_after_fault_ms"]
-    return Outcome(passed, f"{m['nonfinite_outputs']} non-finite outputs counted, stopped {stop} ms after, re-armed", m)
+    ticks, commanded_ms = run.stop_tick() or (None, None)
+    m.update(nonfinite_outputs=run.report["nonfinite_outputs"], ticks_to_stop=ticks, stop_commanded_ms=commanded_ms)
+    passed = passed and m["nonfinite_outputs"] > 0 and ticks == 1 and "model output not finite" in transitions
+    observed = f"{m['nonfinite_outputs']} non-finite outputs counted; the tick that saw one stopped"
+    return Outcome(passed, f"{observed} (tick {ticks}), {_stop_times(m)}, re-armed", m)
 
 
 def model_overrun(ctx: Context) -> Outcome:
     profile = load_profile(ctx.profile)
-    period_ms = 1000 / profile.rate_hz
-    injection = Injection(overrun=(Window(0.0, 0.3),), overrun_ms=1.2 * period_ms)
-    # miss_limit overrunning ticks of 2.2 periods each, then the tick that commands the stop
-    bound_ms = (profile.deadline.miss_limit + 1) * 2.2 * period_ms
-    run, m, passed = _loop_fault(ctx, injection, bound_ms)
+    injection = Injection(overrun=(Window(0.0, 0.3),), overrun_ms=1.2 * 1000 / profile.rate_hz)
+    # Counted in ticks, not ms: how long an overrunning tick takes is the slow model's and the
+    # machine's doing, and on a loaded machine it is longer. miss_limit ticks miss, and the next
+    # one commands the stop (a tick that overran by whole periods counts those misses too).
+    tick_limit = profile.deadline.miss_limit + 1
+    run, m, passed = _loop_fault(ctx, injection, None)
     transitions = [why for state, why in run.report["supervisor"]["transitions"]]
     misses, overruns = run.report["deadline_misses"], run.report["stage_overruns"]["infer"]
-    m.update(deadline_misses=misses, infer_overruns=overruns)
-    passed = passed and overruns > 0 and any("consecutive deadline misses" in why for why in transitions)
-    stop = m["stop_after_fault_ms"]
-    return Outcome(passed, f"{misses} misses, {overruns} infer overruns; stopped {stop} ms after the first", m)
+    ticks, commanded_ms = run.stop_tick() or (None, None)
+    m.update(deadline_misses=misses, infer_overruns=overruns, ticks_to_stop=ticks, tick_limit=tick_limit)
+    m["stop_commanded_ms"] = commanded_ms
+    passed = (
+        passed
+        and overruns > 0
+        and ticks is not None
+        and ticks <= tick_limit
+        and any("consecutive deadline misses" in why for why in transitions)
+    )
+    observed = f"{misses} misses, {overruns} infer overruns; overrunning tick {ticks} stopped (limit {tick_limit})"
+    return Outcome(passed, f"{observed}, {_stop_times(m)}", m)
 
 
 # -- camera ------------------------------------------------------------------------------------------
@@ -421,7 +441,7 @@ def scenarios(sigstop_trials: int = 10) -> list[Scenario]:
         S("model-nonfinite", "model", "every output NaN or +Inf for 0.2 s",
           "safe stop at once, counted, re-arm", model_nonfinite, fast=True),
         S("model-overrun", "model", "inference 1.2 periods longer for 0.3 s",
-          "budget overruns and misses counted, safe stop after miss_limit in a row", model_overrun),
+          "budget overruns and misses counted, safe stop on the tick after miss_limit misses in a row", model_overrun),
         S("link-corruption", "link", "bit flips and drops (0.2% per byte), garbage bursts (2% per frame)",
           "0 forged commands, the errors counted", link_corruption, fast=True),
         S("link-replay", "link", "5% of frames duplicated, 5% replayed from earlier",

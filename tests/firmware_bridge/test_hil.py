@@ -114,12 +114,15 @@ def test_jitter_and_a_burst_never_get_a_late_command_acted_on():
 
 def test_the_c_firmware_holds_under_the_whole_fault_mix():
     """The C library on the pty, with the simulator's plant and fault hooks: every check passes."""
-    # Lighter noise than `navrun hil`'s 10 s done-when run, so 5.5 s leave time to arm after each fault.
-    spec = "flip=0.002,drop=0.002,garbage=0.01,disconnect=0.8+0.4,reset=2,host_stall=3+0.5"
-    report = hil("scooter", spec, 5.5, firmware="c")
+    # Lighter noise than `navrun hil`'s 10 s done-when run. The seeded noise breaks three DRIVEs in a
+    # row during the re-arm after the reset, so it arms again at about 2.45 s and drives from about
+    # 3.0 s; the host stall starts half a second after that, so that it finds the plant driving.
+    spec = "flip=0.002,drop=0.002,garbage=0.01,disconnect=0.8+0.4,reset=2,host_stall=3.5+0.5"
+    report = hil("scooter", spec, 6.0, firmware="c")
     assert report["firmware"] == "c"
     assert report["stale_applies"] == 0
     assert report["controller_resets"] == 1 and report["reconnects"] >= 1
+    assert any(t["t_s"] > 3.4 and t["reason"] == "TTL_EXPIRED" for t in report["stop_trials"])  # the host stall
     assert report["checks"]["host_stall_stopped_the_plant"]
     assert report["commands_applied"] > 0
 

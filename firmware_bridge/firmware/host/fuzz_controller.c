@@ -1,7 +1,8 @@
 /* libFuzzer target: the controller's state machine under any script of host frames, line noise,
  * time steps (from microseconds to the 49-day uptime wrap) and protection trips.
  *
- * The fuzzer's bytes are read as the script; one step can be a steady stream, the way to ARMED. After every step these must hold, or it aborts:
+ * The fuzzer's bytes are read as the script; one step can be a steady stream, the way to ARMED.
+ * After every step these must hold, or it aborts:
  * - outputs are zero unless the controller is ARMED;
  * - a DRIVE is acted on only in ARMED, and only when it is within the protocol's ranges;
  * - right after a tick, an ARMED controller's command has not expired, and lives at most the
