@@ -12,7 +12,10 @@ In lockstep navrun, about to sleep until its next release, asks the world to adv
 instead. The world steps its controller and plant through the interval, renders the frames that
 fall in it, and holds the clock at the requested time. A world that dies leaves navrun a running
 clock. Aligned 8-byte stores are single instructions on x86-64 and AArch64; the generation counter
-guards the clock's three fields against a reader between two of them.
+guards the clock's three fields against a reader between two of them. The world writes them on
+every millisecond it lives through, so it can die between two of them, leaving the generation odd
+for good: navrun's side, told how to check that the world lives, then takes the clock over rather
+than waiting for a write that will never end.
 
 Neither side polls for the other: a request and its answer each also write a byte to a named pipe
 beside the file, and the waiting side blocks in select() on it. Polling processes on a loaded
@@ -37,6 +40,7 @@ HEADER_BYTES = 4096
 DTYPES = {1: np.dtype(np.uint8), 2: np.dtype(np.uint16), 3: np.dtype(np.float32), 4: EVENT_DTYPE}
 ADVANCE_TIMEOUT_S = 2.0  # a world that does not answer in this long has died or hung
 WORLD_CHECK_S = 0.05  # while waiting for the world, how often to check that it is still alive
+TORN_CHECK_NS = 1_000_000  # a clock write unfinished this long: check that its writer still lives
 
 
 class Field:
@@ -77,7 +81,13 @@ class FrameShape:
 
 
 class FrameChannel:
-    def __init__(self, path: Path, create_with: FrameShape | None = None) -> None:
+    def __init__(
+        self, path: Path, create_with: FrameShape | None = None, writer_alive: Callable[[], bool] | None = None
+    ) -> None:
+        """create_with: the world's side, which makes the file. writer_alive: navrun's side, whether
+        the world, which writes the clock, still runs."""
+        self._writer_alive = writer_alive
+        self._last_read_ns = 0
         if create_with is not None:
             size = HEADER_BYTES + 2 * create_with.nbytes
             with path.open("wb") as f:
@@ -182,16 +192,34 @@ class FrameChannel:
     # -- the clock ---------------------------------------------------------------------------------
     def now_ns(self) -> int:
         h = self._header
+        torn_since: int | None = None
         while True:
             generation = int(h[Field.CLOCK_GEN])
             held, base, real = int(h[Field.CLOCK_HELD]), int(h[Field.CLOCK_BASE]), int(h[Field.CLOCK_REAL])
             if generation % 2 == 0 and int(h[Field.CLOCK_GEN]) == generation:
                 break
-        return base if held else base + time.monotonic_ns() - real
+            torn_since = torn_since or time.monotonic_ns()
+            if time.monotonic_ns() - torn_since >= TORN_CHECK_NS and self._writer_dead():
+                return self._take_over_torn_clock()
+        self._last_read_ns = base if held else base + time.monotonic_ns() - real
+        return self._last_read_ns
+
+    def _writer_dead(self) -> bool:
+        return self._writer_alive is not None and not self._writer_alive()
+
+    def _take_over_torn_clock(self) -> int:
+        """The world died in the middle of a clock write: run the clock on from the later of the last
+        time read here and the base it was writing (its fields only move forward), never earlier."""
+        resumed = max(self._last_read_ns, int(self._header[Field.CLOCK_BASE]))
+        self._set_clock(False, resumed)
+        self._last_read_ns = resumed
+        return resumed
 
     def _set_clock(self, held: bool, base_ns: int) -> None:
         h = self._header
-        h[Field.CLOCK_GEN] += 1
+        # Odd while writing; `| 1` also holds for a generation a dead writer left odd, which a
+        # second increment would leave odd for ever.
+        h[Field.CLOCK_GEN] = int(h[Field.CLOCK_GEN]) | 1
         h[Field.CLOCK_HELD], h[Field.CLOCK_BASE], h[Field.CLOCK_REAL] = held, base_ns, time.monotonic_ns()
         h[Field.CLOCK_GEN] += 1
 

@@ -76,7 +76,7 @@ class SimWorld:
     def start(self) -> None:
         """Start the world; raises SimulatorError with its last error line if it does not come up."""
         self.port = self.process.start()
-        self.channel = FrameChannel(self.workdir / "frames")
+        self.channel = FrameChannel(self.workdir / "frames", writer_alive=lambda: self.process.alive)
 
     @property
     def goal_image(self) -> Path | None:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from firmware_bridge.event_format import EVENT_DTYPE
-from firmware_bridge.frame_channel import FrameChannel, event_shape, shape_of
+from firmware_bridge.frame_channel import Field, FrameChannel, event_shape, shape_of
 
 FRAME = np.arange(48 * 64, dtype=np.uint16).reshape(48, 64)
 
@@ -117,6 +117,30 @@ def test_advance_gives_up_on_a_dead_world_and_the_clock_runs_on(ends):
     before = navrun.now_ns()
     time.sleep(0.005)
     assert navrun.now_ns() > before
+
+
+def test_a_world_killed_in_the_middle_of_a_clock_write_is_taken_over_not_waited_for(tmp_path):
+    world = FrameChannel(tmp_path / "frames", create_with=shape_of(FRAME))
+    checks = []
+
+    def world_alive() -> bool:
+        checks.append(time.monotonic_ns())
+        return len(checks) < 3  # alive, as a writer preempted mid-write is; then dead
+
+    navrun = FrameChannel(tmp_path / "frames", writer_alive=world_alive)
+    held = navrun.now_ns() + 2_000_000_000
+    world.hold_at(held)
+    assert navrun.now_ns() == held
+    # The world's last write got as far as the new base, and no further: the generation stays odd.
+    world._header[Field.CLOCK_GEN] += 1
+    world._header[Field.CLOCK_BASE] = held + 7_000_000
+    assert navrun.now_ns() == held + 7_000_000  # the base it was writing: later than anything read
+    assert len(checks) == 3  # it waited while the world lived
+    time.sleep(0.002)
+    assert navrun.now_ns() > held + 7_000_000  # running on, with the generation even again
+    assert world._header[Field.CLOCK_GEN] % 2 == 0
+    navrun.close()
+    world.close()
 
 
 def test_a_file_that_is_not_a_channel_is_refused(tmp_path):

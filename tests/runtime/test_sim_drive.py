@@ -131,7 +131,12 @@ def test_a_world_that_dies_is_a_camera_and_link_fault_not_a_hang(tmp_path, locks
     time.sleep(3.0)
     os.kill(world, signal.SIGKILL)
     # The camera notices the dead world at its next read; the lockstep wait gives up at once too.
-    _, stderr = proc.communicate(timeout=30)
+    try:
+        _, stderr = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()  # a hung navrun runs SCHED_FIFO: left alive, it would starve every later test
+        proc.communicate()
+        raise
     assert proc.returncode == 1, stderr
     assert "the camera failed: the simulated world's process exited" in stderr
     report = json.loads(report_path.read_text())
