@@ -66,8 +66,10 @@ class ControlLoop:
     ) -> None:
         """model_budget_ms: each of the runner's stage_names' share of budget.infer_ms.
         tick_clock: what time passes within a tick is measured on, from the clock's reading at the
-        tick's wake-up, if not the clock itself; a lockstep world's clock stands still while navrun
-        computes, and its latencies, frame ages and deadlines must still be the real ones."""
+        tick's wake-up, if not the clock itself. A lockstep world's clock stands still while navrun
+        computes: its latencies and deadline misses are measured and reported in real time, but what
+        the tick decides (a frame's age, a miss the supervisor acts on) is judged on the world's
+        clock, so that a run repeats whatever the machine's load."""
         self.camera = camera
         self.decider = Decider(preprocess, runner, class_filter, actuator)
         self.link = link
@@ -125,6 +127,11 @@ class ControlLoop:
             return self.clock()
         return self._woke_ns + self._tick_clock() - self._woke_tick_ns
 
+    def _judged(self, measured_ns: int) -> int:
+        """The time a decision is made at: when it was measured, or on a held world clock the
+        world's time, which computing does not move."""
+        return measured_ns if self._tick_clock is None else self._woke_ns
+
     def tick(self) -> None:
         c = self.counters
         release, skipped = self.ratekeeper.wait()
@@ -144,7 +151,7 @@ class ControlLoop:
         finite = True
         after_filter = t1
         self.last_inference = self.last_frame = None
-        if frame is not None and t1 - frame.t_capture_ns <= self._max_age_ns:
+        if frame is not None and self._judged(t1) - frame.t_capture_ns <= self._max_age_ns:
             inference = self.decider.infer(frame.pixels, self._now)
             t2, t3 = inference.preprocessed_ns, inference.inferred_ns
             self.last_confidence = inference.decision.confidence
@@ -161,19 +168,21 @@ class ControlLoop:
                 self._stage_took(line, took)
             self._stage("filter", t3, after_filter)
             c.frames_inferred += 1
-        elif self._frame is not None and (frame is not None or t1 - self._frame.t_capture_ns > self._max_age_ns):
+        elif self._frame is not None and (
+            frame is not None or self._judged(t1) - self._frame.t_capture_ns > self._max_age_ns
+        ):
             c.stale_frames_rejected += 1
         # The command in hand is usable only while the frame it came from is young enough, judged
         # now, just before it is sent, not when the frame was read.
         fresh = (
             self.decider.filtered is not None
             and self._command_frame is not None
-            and after_filter - self._command_frame.t_capture_ns <= self._max_age_ns
+            and self._judged(after_filter) - self._command_frame.t_capture_ns <= self._max_age_ns
         )
         link = self.link
         telemetry = link.telemetry
         status = TickStatus(
-            now_ns=after_filter,
+            now_ns=self._judged(after_filter),
             link_healthy=link.healthy,
             controller_armed=link.controller_state is ControllerState.ARMED,
             controller_reason=None if telemetry is None else StopReason(telemetry.reason),
@@ -199,9 +208,10 @@ class ControlLoop:
         self._record("telemetry", end - sent)
         c.skipped_releases += len(skipped)
         # The deadline is the command's. A poll that runs long makes the next tick late, and that
-        # tick's from_release counts it.
-        self._missed = sent > release + self._total_ns
-        c.deadline_misses += self._missed + len(skipped)
+        # tick's from_release counts it. Counted as measured; acted on as judged.
+        late = sent > release + self._total_ns
+        self._missed = self._judged(sent) > release + self._total_ns
+        c.deadline_misses += late + len(skipped)
         c.ticks += 1
 
     def _accept(self, frame: Frame | None) -> Frame | None:

@@ -392,7 +392,7 @@ def held_world_rig():
     return fake_loop(world, camera, runner, link, tick_clock=tick), world, tick, camera, runner, link
 
 
-def test_on_a_held_world_clock_latencies_ages_and_deadlines_come_from_the_tick_clock():
+def test_on_a_held_world_clock_latencies_and_misses_are_measured_on_the_tick_clock():
     loop, world, _, _, runner, _ = held_world_rig()
     start = world.now
     arm(loop)
@@ -406,10 +406,14 @@ def test_on_a_held_world_clock_latencies_ages_and_deadlines_come_from_the_tick_c
     assert loop.counters.deadline_misses == 1  # the world stood still; the command still left late
 
 
-def test_on_a_held_world_clock_frame_age_counts_the_time_spent_computing():
+def test_on_a_held_world_clock_the_tick_decides_on_the_worlds_time_so_load_changes_nothing():
+    """A run in lockstep must repeat on a loaded machine: neither a slow tick's misses nor its
+    frame's age in real time may change what it does. Both are still reported."""
     loop, _, _, camera, runner, link = held_world_rig()
     camera.age_ms, runner.infer_ms = 29.0, 0.5
     arm(loop)
-    runner.infer_ms = 2.0  # young enough when read (max 30 ms), 31 ms old when a command could leave
-    run(loop, 1)
-    assert runner.calls > 0 and loop.last_action is Action.HOLD and link.sent[-1].speed_mps == 0.0
+    runner.infer_ms = 12.0  # 29 ms old when read (max 30 ms), 41 ms old in real time when sent
+    run(loop, 2 * PROFILE.deadline.miss_limit)
+    assert loop.counters.deadline_misses == 2 * PROFILE.deadline.miss_limit  # measured, and reported
+    assert loop.supervisor.state is State.ARMED and loop.last_action is Action.DRIVE
+    assert link.sent[-1].speed_mps > 0.0
