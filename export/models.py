@@ -80,6 +80,10 @@ class ScooterConfig:
     dropout: float = 0.5  # ~110 k frames per task in the paper: regularise the FC layer
     input_height: int = 48
     input_width: int = 64
+    # scooter_command: the previous command, one-hot, joins the depth features, as in the seed
+    # systems with image and previous command. Where the wall ahead fills the view in an S-bend, the
+    # frame alone no longer says which way the corridor turns (profiles/scooter.md).
+    command_input: bool = False
 
 
 class ScooterNet(nn.Module):
@@ -96,19 +100,28 @@ class ScooterNet(nn.Module):
                 nn.ReLU(),
             ]
             channels_in = channels_out
-        self.features = nn.Sequential(*layers)
+        self.features = nn.Sequential(*layers, nn.Flatten())
         shrink = 2 ** len(config.channels)
         flat = channels_in * (config.input_height // shrink) * (config.input_width // shrink)
+        extra = config.classes if config.command_input else 0
         self.classifier = nn.Sequential(
-            nn.Flatten(),
-            nn.Linear(flat, config.hidden),
+            nn.Linear(flat + extra, config.hidden),
             nn.ReLU(),
             nn.Dropout(config.dropout),
             nn.Linear(config.hidden, config.classes),
         )
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.classifier(self.features(x))
+    def forward(self, x: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
+        return self.classifier(_with_command(self.features(x), previous, self.config.command_input))
+
+
+def _with_command(features: torch.Tensor, previous: torch.Tensor | None, command_input: bool) -> torch.Tensor:
+    """The image features, and the one-hot previous command after them for a network that takes it."""
+    if not command_input:
+        return features
+    if previous is None:
+        raise ValueError("an Image+Command network needs the previous command")
+    return torch.cat([features, previous], dim=1)
 
 
 @dataclass(frozen=True)
@@ -143,15 +156,10 @@ class MazeNet(nn.Module):
         )
 
     def forward(self, x: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
-        features = self.features(x)
-        if self.config.command_input:
-            if previous is None:
-                raise ValueError("an Image+Command maze network needs the previous command")
-            features = torch.cat([features, previous], dim=1)
-        return self.classifier(features)
+        return self.classifier(_with_command(self.features(x), previous, self.config.command_input))
 
 
-ARCHITECTURES = (*SPHERICAL_VARIANTS, "scooter", "maze", "maze_command")
+ARCHITECTURES = (*SPHERICAL_VARIANTS, "scooter", "scooter_command", "maze", "maze_command")
 Config = SphericalConfig | ScooterConfig | MazeConfig
 
 
@@ -162,11 +170,11 @@ def config_for(arch: str, classes: int | None = None) -> Config:
         if classes not in (3, 5, 7):
             raise ValueError(f"--classes for {arch} must be 3, 5 or 7 (2K+1 for K = 1, 2, 3), got {classes}")
         return SphericalConfig(variant=arch, k=(classes - 1) // 2)  # type: ignore[arg-type]
-    if arch == "scooter":
+    if arch in ("scooter", "scooter_command"):
         classes = 11 if classes is None else classes
         if classes < 2:
             raise ValueError(f"--classes must be at least 2, got {classes}")
-        return ScooterConfig(classes=classes)
+        return ScooterConfig(classes=classes, command_input=arch == "scooter_command")
     if arch in ("maze", "maze_command"):
         classes = 3 if classes is None else classes
         if classes < 2:
@@ -188,4 +196,4 @@ def input_shape(config: Config) -> tuple[int, int, int]:
 
 
 def takes_previous_command(config: Config) -> bool:
-    return isinstance(config, MazeConfig) and config.command_input
+    return isinstance(config, MazeConfig | ScooterConfig) and config.command_input

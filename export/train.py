@@ -31,7 +31,15 @@ from runtime.contract import DepthPreprocess, ImagePreprocess, preprocess_from_d
 from runtime.preprocess import preprocessor_for
 
 # Learning rates the paper gives (Model 1, Model 2); the others reuse Model 1's.
-DEFAULT_LR = {"giusti": 1e-4, "model1": 1e-4, "model2": 1e-5, "scooter": 1e-4, "maze": 1e-3, "maze_command": 1e-3}
+DEFAULT_LR = {
+    "giusti": 1e-4,
+    "model1": 1e-4,
+    "model2": 1e-5,
+    "scooter": 1e-4,
+    "scooter_command": 1e-4,
+    "maze": 1e-3,
+    "maze_command": 1e-3,
+}
 
 
 @dataclass
