@@ -100,11 +100,14 @@ class ScooterNet(nn.Module):
                 nn.ReLU(),
             ]
             channels_in = channels_out
-        self.features = nn.Sequential(*layers, nn.Flatten())
+        self.features = nn.Sequential(*layers)
         shrink = 2 ** len(config.channels)
         flat = channels_in * (config.input_height // shrink) * (config.input_width // shrink)
         extra = config.classes if config.command_input else 0
+        # The Flatten stays first in the classifier, where `scooter` has always had it, so the
+        # layers keep their state_dict names and older checkpoints still load.
         self.classifier = nn.Sequential(
+            nn.Flatten(),
             nn.Linear(flat + extra, config.hidden),
             nn.ReLU(),
             nn.Dropout(config.dropout),
@@ -112,7 +115,8 @@ class ScooterNet(nn.Module):
         )
 
     def forward(self, x: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
-        return self.classifier(_with_command(self.features(x), previous, self.config.command_input))
+        features = self.features(x).flatten(1)
+        return self.classifier(_with_command(features, previous, self.config.command_input))
 
 
 def _with_command(features: torch.Tensor, previous: torch.Tensor | None, command_input: bool) -> torch.Tensor:
@@ -144,11 +148,14 @@ class MazeNet(nn.Module):
         for channels_out in config.channels:
             layers += [nn.Conv2d(channels_in, channels_out, 3, padding=1), nn.MaxPool2d(2), nn.ReLU()]
             channels_in = channels_out
-        self.features = nn.Sequential(*layers, nn.Flatten())
+        self.features = nn.Sequential(*layers)
         shrink = 2 ** len(config.channels)
         flat = channels_in * (config.input_height // shrink) * (config.input_width // shrink)
         extra = config.classes if config.command_input else 0
+        # The Flatten stays first in the classifier, where `scooter` has always had it, so the
+        # layers keep their state_dict names and older checkpoints still load.
         self.classifier = nn.Sequential(
+            nn.Flatten(),
             nn.Linear(flat + extra, config.hidden),
             nn.ReLU(),
             nn.Dropout(config.dropout),
@@ -156,7 +163,8 @@ class MazeNet(nn.Module):
         )
 
     def forward(self, x: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
-        return self.classifier(_with_command(self.features(x), previous, self.config.command_input))
+        features = self.features(x).flatten(1)
+        return self.classifier(_with_command(features, previous, self.config.command_input))
 
 
 ARCHITECTURES = (*SPHERICAL_VARIANTS, "scooter", "scooter_command", "maze", "maze_command")
