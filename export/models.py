@@ -14,7 +14,7 @@ All output logits; the authors' LogSoftMax lives in the loss (cross-entropy) ins
 """
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Protocol
 
 import torch
 from torch import nn
@@ -86,29 +86,36 @@ class ScooterConfig:
     command_input: bool = False
 
 
-class ScooterNet(nn.Module):
-    def __init__(self, config: ScooterConfig) -> None:
+class _PooledConvConfig(Protocol):
+    classes: int
+    channels: tuple[int, int, int]
+    hidden: int
+    dropout: float
+    input_height: int
+    input_width: int
+    command_input: bool
+
+
+class _PooledConvNet(nn.Module):
+    """Convolution, 2x2 max-pool and ReLU blocks, then two fully connected layers. For an
+    Image+Command network the one-hot previous command joins the flat image features."""
+
+    def __init__(self, config: _PooledConvConfig, channels_in: int, first_kernel: int) -> None:
         super().__init__()
-        self.config = config
+        self.command_input = config.command_input
         layers: list[nn.Module] = []
-        channels_in = 1
         for index, channels_out in enumerate(config.channels):
-            kernel = config.first_kernel if index == 0 else 3
-            layers += [
-                nn.Conv2d(channels_in, channels_out, kernel, padding=kernel // 2),
-                nn.MaxPool2d(2),
-                nn.ReLU(),
-            ]
+            kernel = first_kernel if index == 0 else 3
+            layers += [nn.Conv2d(channels_in, channels_out, kernel, padding=kernel // 2), nn.MaxPool2d(2), nn.ReLU()]
             channels_in = channels_out
         self.features = nn.Sequential(*layers)
         shrink = 2 ** len(config.channels)
         flat = channels_in * (config.input_height // shrink) * (config.input_width // shrink)
-        extra = config.classes if config.command_input else 0
         # The Flatten stays first in the classifier, where `scooter` has always had it, so the
         # layers keep their state_dict names and older checkpoints still load.
         self.classifier = nn.Sequential(
             nn.Flatten(),
-            nn.Linear(flat + extra, config.hidden),
+            nn.Linear(flat + (config.classes if config.command_input else 0), config.hidden),
             nn.ReLU(),
             nn.Dropout(config.dropout),
             nn.Linear(config.hidden, config.classes),
@@ -116,16 +123,17 @@ class ScooterNet(nn.Module):
 
     def forward(self, x: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
         features = self.features(x).flatten(1)
-        return self.classifier(_with_command(features, previous, self.config.command_input))
+        if not self.command_input:
+            return self.classifier(features)
+        if previous is None:
+            raise ValueError("an Image+Command network needs the previous command")
+        return self.classifier(torch.cat([features, previous], dim=1))
 
 
-def _with_command(features: torch.Tensor, previous: torch.Tensor | None, command_input: bool) -> torch.Tensor:
-    """The image features, and the one-hot previous command after them for a network that takes it."""
-    if not command_input:
-        return features
-    if previous is None:
-        raise ValueError("an Image+Command network needs the previous command")
-    return torch.cat([features, previous], dim=1)
+class ScooterNet(_PooledConvNet):
+    def __init__(self, config: ScooterConfig) -> None:
+        super().__init__(config, channels_in=1, first_kernel=config.first_kernel)
+        self.config = config
 
 
 @dataclass(frozen=True)
@@ -139,32 +147,10 @@ class MazeConfig:
     input_width: int = 64  # arrows at the end of a corridor are a few pixels across at 64
 
 
-class MazeNet(nn.Module):
+class MazeNet(_PooledConvNet):
     def __init__(self, config: MazeConfig) -> None:
-        super().__init__()
+        super().__init__(config, channels_in=3, first_kernel=3)
         self.config = config
-        layers: list[nn.Module] = []
-        channels_in = 3
-        for channels_out in config.channels:
-            layers += [nn.Conv2d(channels_in, channels_out, 3, padding=1), nn.MaxPool2d(2), nn.ReLU()]
-            channels_in = channels_out
-        self.features = nn.Sequential(*layers)
-        shrink = 2 ** len(config.channels)
-        flat = channels_in * (config.input_height // shrink) * (config.input_width // shrink)
-        extra = config.classes if config.command_input else 0
-        # The Flatten stays first in the classifier, where `scooter` has always had it, so the
-        # layers keep their state_dict names and older checkpoints still load.
-        self.classifier = nn.Sequential(
-            nn.Flatten(),
-            nn.Linear(flat + extra, config.hidden),
-            nn.ReLU(),
-            nn.Dropout(config.dropout),
-            nn.Linear(config.hidden, config.classes),
-        )
-
-    def forward(self, x: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
-        features = self.features(x).flatten(1)
-        return self.classifier(_with_command(features, previous, self.config.command_input))
 
 
 ARCHITECTURES = (*SPHERICAL_VARIANTS, "scooter", "scooter_command", "maze", "maze_command")
