@@ -139,28 +139,32 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
 
 
 def format_table(summary: dict[str, Any]) -> str:
-    """The table as Markdown, so a model card can carry it as printed."""
+    """The table as Markdown, so a model card can carry it as printed. The junctions column is
+    left out where no course came to a junction, as in a corridor, which has none."""
     choice = summary["path_selection"]
+    junctions = bool(choice["reached"])
     selection = ""
-    if choice["reached"]:
+    if junctions:
         selection = f", path selection {choice['accuracy']:.3f} ({choice['passed']} of {choice['reached']} junctions)"
+    columns = ["seed", "result", "completion", *(["junctions passed"] if junctions else []), "distance m",
+               "heading error deg", "collisions", "deadline misses"]  # fmt: skip
     lines = [
         f"{summary['profile']}, style {summary['style']}: mean completion {summary['mean_completion']:.3f}, "
         f"{summary['finished']}/{len(summary['courses'])} finished, {summary['collisions']} collisions{selection}",
         "",
-        "| seed | result | completion | junctions passed | distance m | heading error deg | collisions "
-        "| deadline misses |",
-        "|---:|---|---:|---:|---:|---:|---:|---:|",
+        "| " + " | ".join(columns) + " |",
+        "|---:|---|" + "---:|" * (len(columns) - 2),
     ]
     for c in summary["courses"]:
         if c["result"] == "no_report":
-            lines.append(f"| {c['seed']} | no report (exit {c['exit']}, see {c['log']}) | 0 | | | | | |")
-            continue
-        lines.append(
-            f"| {c['seed']} | {c['result']} | {c['completion']:.3f} | "
-            f"{c['junctions_passed']}/{c['junctions_reached']} | {c['distance_m']:.1f} | "
-            f"{c['mean_abs_heading_error_deg']:.1f} | {c['collisions']} | {c['deadline_misses']} |"
-        )
+            cells = [str(c["seed"]), f"no report (exit {c['exit']}, see {c['log']})", "0", *[""] * (len(columns) - 3)]
+        else:
+            cells = [str(c["seed"]), c["result"], f"{c['completion']:.3f}"]
+            if junctions:
+                cells.append(f"{c['junctions_passed']}/{c['junctions_reached']}")
+            cells += [f"{c['distance_m']:.1f}", f"{c['mean_abs_heading_error_deg']:.1f}", str(c["collisions"]),
+                      str(c["deadline_misses"])]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import cv2
 
+from firmware_bridge.world.evaluate import format_table
 from firmware_bridge.world.seeds import parse_seeds
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
@@ -43,3 +44,32 @@ def test_bad_seeds_are_one_line():
 def test_seed_ranges():
     assert parse_seeds("0..3,7") == [0, 1, 2, 3, 7]
     assert parse_seeds("12") == [12]
+
+
+def _course(seed: int, reached: int, passed: int) -> dict:
+    return {"seed": seed, "result": "finished", "completion": 1.0, "collisions": 0, "junctions_reached": reached,
+            "junctions_passed": passed, "distance_m": 10.0, "mean_abs_heading_error_deg": 5.0,
+            "deadline_misses": 0}  # fmt: skip
+
+
+def _table(courses: list[dict]) -> list[str]:
+    reached = sum(c["junctions_reached"] for c in courses)
+    passed = sum(c["junctions_passed"] for c in courses)
+    choice = {"reached": reached, "passed": passed, "accuracy": passed / reached if reached else None}
+    summary = {"profile": "p", "style": "default", "mean_completion": 1.0, "finished": len(courses), "collisions": 0,
+               "path_selection": choice, "courses": courses}  # fmt: skip
+    return format_table(summary).splitlines()
+
+
+def test_the_junctions_column_shows_only_where_a_course_came_to_one():
+    corridor = _table([_course(0, 0, 0), _course(1, 0, 0)])
+    assert "junctions" not in "\n".join(corridor)
+    assert (
+        corridor[2] == "| seed | result | completion | distance m | heading error deg | collisions | deadline misses |"
+    )
+    assert corridor[4] == "| 0 | finished | 1.000 | 10.0 | 5.0 | 0 | 0 |"
+    maze = _table([_course(0, 2, 2), _course(1, 0, 0)])
+    assert maze[0].endswith("path selection 1.000 (2 of 2 junctions)")
+    assert "junctions passed" in maze[2] and maze[2].count("|") == maze[3].count("|") == maze[4].count("|")
+    assert maze[4] == "| 0 | finished | 1.000 | 2/2 | 10.0 | 5.0 | 0 | 0 |"
+    assert maze[5] == "| 1 | finished | 1.000 | 0/0 | 10.0 | 5.0 | 0 | 0 |"
