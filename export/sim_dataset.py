@@ -180,7 +180,7 @@ def record_course(
     sensor = scene.event_sensor
     camera = RecordedEvents(scene, sensor, profile.camera.event_window_ms) if sensor else RenderedFrames(scene)
     body = Body(plant_for(profile.plant), *scene.start)
-    expert = Expert(profile, scene.track)
+    expert = Expert(profile, scene)
     referee = referee_for(profile, scene)
     w = profile.world
     classes = len(profile.steering.classes_deg)

@@ -1,7 +1,9 @@
 """The expert that labels training frames: the steering class a robot at a pose should command.
 
 Both experts aim at a point LOOKAHEAD_M ahead along the centreline (pure pursuit), so the label
-depends on where the robot stands relative to the course, which its camera sees:
+depends on where the robot stands relative to the course, which its camera sees. In a corridor
+the aim is the farthest centreline point within that distance that the robot can see past the
+walls (`Expert.aim_s_m`):
 - spherical: the class nearest the heading offset to that point, the quantity 000_f9af2950c2ee09f5.txt
   labels, which is why rotating the image by k classes shifts the label by k;
 - scooter: the handlebar angle whose yaw rate, through the plant's measured shape, follows the
@@ -15,37 +17,70 @@ import math
 
 import numpy as np
 
-from firmware_bridge.world.course import Track, wrap_rad
+from firmware_bridge.world.course import wrap_rad
 from firmware_bridge.world.rays import cast
 from firmware_bridge.world.room import pose_error
+from firmware_bridge.world.scene import Scene
 from profiles import Profile
 from profiles.schema import StepperHandlebarPlant
 
-LOOKAHEAD_M = {"trail": 1.5, "corridor": 2.5, "maze": 1.0}
+LOOKAHEAD_M = {"trail": 1.5, "corridor": 3.5, "maze": 1.0}
+# How near a wall the line of sight to a corridor's aim point may pass, and the nearest aim. With a
+# fixed 2.5 m aim the expert began a turn out of an S-bend only once the wall ahead filled the
+# view, so the frames of those ticks could not say which way to go; a model trained on a fixed
+# 3.5 m aim cut the inside corner where two corners come close together (profiles/scooter.md).
+SIGHT_CLEARANCE_M = {"corridor": 0.4}
+NEAREST_AIM_M = 2.5
+AIM_STEP_M = 0.25
 
 
 class Expert:
-    def __init__(self, profile: Profile, track: Track) -> None:
+    def __init__(self, profile: Profile, scene: Scene) -> None:
         self.profile = profile
-        self.track = track
+        self.track = scene.track
+        self.half_width_m = scene.half_width_m
         self.classes_deg = np.array(profile.steering.classes_deg)
         self.lookahead_m = LOOKAHEAD_M[profile.world.kind]
+        self.sight_clearance_m = SIGHT_CLEARANCE_M.get(profile.world.kind)
 
     def class_at(self, x: float, y: float, yaw: float) -> int:
         place = self.track.locate(x, y)
-        tx, ty = self.track.point_at(place.s_m + self.lookahead_m)
+        tx, ty = self.track.point_at(self.aim_s_m(x, y, place.s_m, abs(place.lateral_m)))
         bearing = wrap_rad(math.atan2(ty - y, tx - x) - yaw)
         plant = self.profile.plant
         if isinstance(plant, StepperHandlebarPlant):
-            target_deg = self._handlebar_deg(plant, bearing)
+            target_deg = self._handlebar_deg(plant, bearing, max(NEAREST_AIM_M, math.hypot(tx - x, ty - y)))
         else:
             target_deg = math.degrees(bearing)
         return int(np.abs(self.classes_deg - target_deg).argmin())
 
-    def _handlebar_deg(self, plant: StepperHandlebarPlant, bearing: float) -> float:
-        """Invert the plant's yaw-rate shape for the pure-pursuit turn rate 2 v sin(bearing) / L."""
+    def aim_s_m(self, x: float, y: float, s_m: float, off_centre_m: float) -> float:
+        """Where along the course to aim from (x, y), nearest the centreline at s_m: LOOKAHEAD_M
+        ahead, or, in a corridor, the farthest point up to that whose line of sight from the robot
+        keeps SIGHT_CLEARANCE_M from the walls (or comes no nearer them than the robot already is)."""
+        if self.sight_clearance_m is None:
+            return s_m + self.lookahead_m
+        track = self.track
+        allowed = max(self.half_width_m - self.sight_clearance_m, off_centre_m)
+        near = track.points[
+            np.searchsorted(track.s, s_m - self.half_width_m) : np.searchsorted(
+                track.s, s_m + self.lookahead_m + self.half_width_m
+            )
+        ]
+        for ahead in np.arange(self.lookahead_m, NEAREST_AIM_M, -AIM_STEP_M):
+            target = track.point_at(s_m + ahead)
+            steps = np.linspace(0.0, 1.0, max(2, int(ahead / 0.1)))[:, None]
+            sight = (x, y) + steps * (target - (x, y))
+            off_centre = np.sqrt(((sight[:, None, :] - near[None, :, :]) ** 2).sum(axis=2).min(axis=1))
+            if off_centre.max() <= allowed:
+                return s_m + float(ahead)
+        return s_m + NEAREST_AIM_M
+
+    def _handlebar_deg(self, plant: StepperHandlebarPlant, bearing: float, distance_m: float) -> float:
+        """Invert the plant's yaw-rate shape for the pure-pursuit turn rate 2 v sin(bearing) / L, L
+        the distance to the aim point."""
         speed = self.profile.actuation.speed_mps
-        rate_dps = math.degrees(2 * speed * math.sin(bearing) / self.lookahead_m)
+        rate_dps = math.degrees(2 * speed * math.sin(bearing) / distance_m)
         per_deg = plant.yaw_gain_dps_per_deg * speed / plant.nominal_speed_mps
         needed = abs(rate_dps) / per_deg  # degrees past the dead band, at the linear slope
         linear_span = plant.linear_limit_deg - plant.deadband_deg
