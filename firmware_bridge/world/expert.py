@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from firmware_bridge.world.course import wrap_rad
+from firmware_bridge.world.course import SAMPLE_M, wrap_rad
 from firmware_bridge.world.rays import cast
 from firmware_bridge.world.room import pose_error
 from firmware_bridge.world.scene import Scene
@@ -69,7 +69,7 @@ class Expert:
         ]
         for ahead in np.arange(self.lookahead_m, NEAREST_AIM_M, -AIM_STEP_M):
             target = track.point_at(s_m + ahead)
-            steps = np.linspace(0.0, 1.0, max(2, int(ahead / 0.1)))[:, None]
+            steps = np.linspace(0.0, 1.0, max(2, int(ahead / SAMPLE_M)))[:, None]  # as finely as the centreline
             sight = (x, y) + steps * (target - (x, y))
             off_centre = np.sqrt(((sight[:, None, :] - near[None, :, :]) ** 2).sum(axis=2).min(axis=1))
             if off_centre.max() <= allowed:
