@@ -46,7 +46,7 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
     world = parser.add_argument_group("simulated world (the default of the bundled profiles; docs/sim.md)")
     world.add_argument("--sim", action="store_true", help="drive the simulated world: --camera sim:// --port sim://")
     world.add_argument("--sim-seed", type=int, default=0, help="course seed (default 0)")
-    world.add_argument("--sim-style", default="default", help="default, alt, or a style file (.toml)")
+    world.add_argument("--sim-style", default="default", help="default, varied, alt, or a style file (.toml)")
     world.add_argument("--sim-length", type=float, help="course length in metres (default: the world's own)")
     world.add_argument(
         "--lockstep",

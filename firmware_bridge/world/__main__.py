@@ -29,7 +29,7 @@ def main() -> int:
     parser.add_argument("--profile", required=True)
     parser.add_argument("--dir", type=Path, required=True, help="folder for tty, frames, summary.json, history.jsonl")
     parser.add_argument("--seed", type=int, default=0, help="course seed")
-    parser.add_argument("--style", default="default", help="default, alt, or the path of a style file")
+    parser.add_argument("--style", default="default", help="default, varied, alt, or the path of a style file")
     parser.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
     parser.add_argument(
         "--fault", default="", metavar="SPEC", help="faults on the controller's line (docs/protocol.md)"

@@ -1,11 +1,15 @@
-"""Visual styles of the worlds: `default`, which training randomises within, and `alt`, never trained on.
+"""Visual styles of the worlds: `default`, which training randomises within, `varied`, which
+randomises far wider, and `alt`, never trained on.
 
 001_7790bb135aec030c.txt found that a model trained on one look fails on another, so a model's
 closed-loop score in `alt` is its test of generalisation. Within `default`, each course seed draws
 its own lighting and shifts every colour a little (domain randomisation); `alt` is one fixed look.
+`varied` is `default` with half its courses given a random look: every surface of the fisheye world
+any hue, so that what marks a trail is only that it differs from the ground beside it.
 The depth camera sees no colour: its styles differ in the room and the sensor instead.
 """
 
+import colorsys
 import random
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -22,6 +26,16 @@ from profiles import toml
 
 BGR = tuple[int, int, int]
 
+# A random look: saturation and value ranges (0 to 1) of each surface; any hue for all of them.
+GROUND_SV = ((0.15, 0.85), (0.25, 0.8))
+TRAIL_SV = ((0.0, 0.8), (0.15, 0.85))
+SKY_SV = ((0.0, 0.8), (0.5, 1.0))
+OBJECT_SV = ((0.0, 0.9), (0.15, 0.9))
+TEXTURE_CONTRAST = (10.0, 50.0)  # default's is 25, alt's 40
+# A trail is a trail because it can be seen: its colour is drawn again until it differs from the
+# grass by at least this CIE76 colour difference (default's differ by about 50, alt's by 32 and 54).
+MIN_TRAIL_CONTRAST = 20.0
+
 
 @dataclass(frozen=True)
 class Style:
@@ -32,6 +46,7 @@ class Style:
     depth: DepthCameraModel
     ceiling_m: tuple[float, float]  # the corridor's ceiling height is drawn from this range
     maze: MazeLook = field(default_factory=MazeLook)
+    random_look: float = 0.0  # the share of course seeds whose fisheye look is drawn at random
 
     def _rng(self, seed: int) -> random.Random:
         return random.Random(f"{self.name}:{seed}")
@@ -47,6 +62,8 @@ class Style:
 
     def fisheye_look(self, seed: int) -> Look:
         rng = self._rng(seed)
+        if rng.random() < self.random_look:
+            return _random_look(rng, self.look, rng.uniform(*self.illumination))
         jitter = self._jitter(rng)
         look = self.look
         return replace(
@@ -77,15 +94,51 @@ class Style:
         return replace(self.depth, ceiling_m=self._rng(seed).uniform(*self.ceiling_m))
 
 
+def _random_look(rng: random.Random, look: Look, illumination: float) -> Look:
+    """Every colour of the fisheye world drawn at random, and its texture's contrast."""
+
+    def colour(sv: tuple[tuple[float, float], tuple[float, float]]) -> BGR:
+        r, g, b = colorsys.hsv_to_rgb(rng.random(), rng.uniform(*sv[0]), rng.uniform(*sv[1]))
+        return (round(b * 255), round(g * 255), round(r * 255))
+
+    def trail_colour(grass: BGR) -> BGR:
+        trail = colour(TRAIL_SV)
+        while colour_difference(trail, grass) < MIN_TRAIL_CONTRAST:
+            trail = colour(TRAIL_SV)
+        return trail
+
+    grass = colour(GROUND_SV)
+    return replace(
+        look,
+        grass=grass,
+        paved=trail_colour(grass),
+        unpaved=trail_colour(grass),
+        sky_zenith=colour(SKY_SV),
+        sky_horizon=colour(SKY_SV),
+        objects=tuple(colour(OBJECT_SV) for _ in look.objects),
+        texture_contrast=rng.uniform(*TEXTURE_CONTRAST),
+        illumination=illumination,
+    )
+
+
+def colour_difference(a: BGR, b: BGR) -> float:
+    """CIE76: the distance between two colours in CIE L*a*b*."""
+    lab = cv2.cvtColor(np.array([[a, b]], np.uint8), cv2.COLOR_BGR2LAB).astype(np.float64)[0]
+    lab[:, 0] *= 100 / 255  # OpenCV scales L* to 0..255
+    return float(np.linalg.norm(lab[0] - lab[1]))
+
+
+DEFAULT = Style(
+    name="default",
+    look=Look(),
+    illumination=(0.6, 1.2),
+    colour_jitter=20,
+    depth=DepthCameraModel(),
+    ceiling_m=(2.4, 3.0),
+)
 STYLES = {
-    "default": Style(
-        name="default",
-        look=Look(),
-        illumination=(0.6, 1.2),
-        colour_jitter=20,
-        depth=DepthCameraModel(),
-        ceiling_m=(2.4, 3.0),
-    ),
+    "default": DEFAULT,
+    "varied": replace(DEFAULT, name="varied", random_look=0.5),
     # Autumn under overcast: dry grass, dark asphalt and reddish dirt, grey sky, brown trees; a
     # finer, stronger texture. In depth: a tall hall and a noisier sensor with more dropouts.
     "alt": Style(
@@ -130,9 +183,7 @@ def load_style(name_or_path: str) -> Style:
         return STYLES[name_or_path]
     path = Path(name_or_path)
     if path.suffix != ".toml":
-        raise ValueError(
-            f"unknown style {name_or_path!r}; use {' or '.join(STYLES)}, or the path of a .toml style file"
-        )
+        raise ValueError(f"unknown style {name_or_path!r}; use {', '.join(STYLES)}, or the path of a .toml style file")
     if not path.is_file():
         raise ValueError(f"style file {path} does not exist")
     try:
@@ -151,7 +202,7 @@ def _style_from(data: dict[str, Any], path: Path) -> Style:
         for key in value:
             if key not in SECTIONS[section]:
                 raise ValueError(f"{path}: unknown key {section}.{key}; valid: {', '.join(SECTIONS[section])}")
-    base = STYLES["default"]
+    base = DEFAULT
     colours = {key: _colour(value, f"{path}: colours.{key}") for key, value in data.get("colours", {}).items()}
     objects = tuple(
         colours.get(kind, old) for kind, old in zip(("pole", "tree", "building"), base.look.objects, strict=True)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from firmware_bridge.world.fisheye_camera import FisheyeRenderer
-from firmware_bridge.world.style import load_style
+from firmware_bridge.world.style import MIN_TRAIL_CONTRAST, colour_difference, load_style
 from firmware_bridge.world.trail import generate
 
 TRAIL = generate(5, 30.0)
@@ -26,6 +26,25 @@ def test_default_randomises_the_look_per_seed_and_alt_does_not():
     assert default.fisheye_look(1).illumination != default.fisheye_look(2).illumination
     alt = load_style("alt")
     assert alt.fisheye_look(1) == alt.fisheye_look(2)
+
+
+def test_varied_gives_half_its_courses_a_random_look_whose_trail_still_shows():
+    default, varied = load_style("default"), load_style("varied")
+    looks = [varied.fisheye_look(seed) for seed in range(200)]
+    randomised = [look for look in looks if look.texture_contrast != default.look.texture_contrast]
+    assert 70 < len(randomised) < 130
+    hues = {int(cv2.cvtColor(np.uint8([[look.grass]]), cv2.COLOR_BGR2HSV_FULL)[0, 0, 0]) // 32 for look in randomised}
+    assert len(hues) == 8  # grass of every hue, not only round default's green
+    for look in randomised:
+        assert colour_difference(look.grass, look.paved) >= MIN_TRAIL_CONTRAST
+        assert colour_difference(look.grass, look.unpaved) >= MIN_TRAIL_CONTRAST
+    for look in looks:
+        assert default.illumination[0] <= look.illumination <= default.illumination[1]
+
+
+def test_colour_difference_is_cie76():
+    assert colour_difference((10, 20, 30), (10, 20, 30)) == 0.0
+    assert colour_difference((0, 0, 0), (255, 255, 255)) == pytest.approx(100.0, abs=0.5)
 
 
 def test_a_style_file_with_textures_changes_the_image(tmp_path):
@@ -73,7 +92,7 @@ def test_a_bad_style_file_is_one_line_naming_the_problem(tmp_path, text, message
 
 
 def test_an_unknown_style_name_lists_the_choices():
-    with pytest.raises(ValueError, match="default or alt"):
+    with pytest.raises(ValueError, match="default, varied, alt"):
         load_style("sunny")
     with pytest.raises(ValueError, match="does not exist"):
         load_style("nowhere.toml")
