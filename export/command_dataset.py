@@ -24,7 +24,7 @@ from export.data import (
 from export.models import ARCHITECTURES, config_for
 from export.sim_dataset import make_sim_dataset
 from firmware_bridge.world.seeds import parse_seeds
-from firmware_bridge.world.style import load_style
+from firmware_bridge.world.style import STYLE_CHOICES, load_style
 from profiles import load_profile
 from runtime.contract import ImagePreprocess
 from runtime.preprocess import preprocessor_for
@@ -55,9 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--seeds", required=True, help="training course seeds, e.g. 100..139 (keep them apart from eval seeds)"
     )
     sim.add_argument("--out", type=Path, required=True, help="folder for frames/, labels.csv and dataset.json")
-    sim.add_argument(
-        "--style", default="default", help="default (randomised per seed), varied (wider), alt, or a style file"
-    )
+    sim.add_argument("--style", default="default", help=STYLE_CHOICES + " (docs/sim.md)")
     sim.add_argument("--every", type=int, help="keep every Nth frame (default: 10 frames per second)")
     sim.add_argument("--max-offset", type=int, help="largest perturbation in classes (default 2 spherical, 4 scooter)")
     sim.add_argument("--per-frame", type=int, default=1, help="spherical: rotated copies per frame (default 1)")

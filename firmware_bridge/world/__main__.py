@@ -20,7 +20,7 @@ from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import GOAL_IMAGE, HISTORY
 from firmware_bridge.world.process import World
 from firmware_bridge.world.scene import scene_for
-from firmware_bridge.world.style import load_style
+from firmware_bridge.world.style import STYLE_CHOICES, load_style
 from profiles import load_profile
 
 
@@ -29,7 +29,7 @@ def main() -> int:
     parser.add_argument("--profile", required=True)
     parser.add_argument("--dir", type=Path, required=True, help="folder for tty, frames, summary.json, history.jsonl")
     parser.add_argument("--seed", type=int, default=0, help="course seed")
-    parser.add_argument("--style", default="default", help="default, varied, alt, or the path of a style file")
+    parser.add_argument("--style", default="default", help=STYLE_CHOICES)
     parser.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
     parser.add_argument(
         "--fault", default="", metavar="SPEC", help="faults on the controller's line (docs/protocol.md)"

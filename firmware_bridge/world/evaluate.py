@@ -19,7 +19,7 @@ import numpy as np
 from firmware_bridge.world.course_map import draw_course_map
 from firmware_bridge.world.scene import scene_for
 from firmware_bridge.world.seeds import parse_seeds
-from firmware_bridge.world.style import Style, load_style
+from firmware_bridge.world.style import STYLE_CHOICES, Style, load_style
 from profiles import Profile, load_profile
 
 HELP = "drive simulated courses with the real loop; prints a table and the mean completion"
@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a bundled profile (spherical, scooter, maze, event, goal) or a profile .toml with a [world]",
     )
     parser.add_argument("--seeds", default="0..19", help="course seeds, e.g. 0..19 (default), never trained on")
-    parser.add_argument("--style", default="default", help="default, varied, alt, or a style file")
+    parser.add_argument("--style", default="default", help=STYLE_CHOICES)
     parser.add_argument("--jobs", type=int, default=1, help="courses driven at once (default 1)")
     parser.add_argument("--model", help="ONNX model, instead of the profile's")
     parser.add_argument("--sim-length", type=float, help="course length in metres (default: the world's own)")

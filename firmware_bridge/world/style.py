@@ -177,13 +177,16 @@ SECTIONS = {"textures": TEXTURE_KEYS, "colours": COLOUR_KEYS + MAZE_COLOUR_KEYS,
             "depth": ("noise_per_m", "dropout", "ceiling_m")}  # fmt: skip
 
 
+STYLE_CHOICES = f"{', '.join(STYLES)}, or the path of a .toml style file"  # for help texts and errors
+
+
 def load_style(name_or_path: str) -> Style:
     """A built-in style by name, or a style file (docs/sim.md); raises ValueError in one line."""
     if name_or_path in STYLES:
         return STYLES[name_or_path]
     path = Path(name_or_path)
     if path.suffix != ".toml":
-        raise ValueError(f"unknown style {name_or_path!r}; use {', '.join(STYLES)}, or the path of a .toml style file")
+        raise ValueError(f"unknown style {name_or_path!r}; use {STYLE_CHOICES}")
     if not path.is_file():
         raise ValueError(f"style file {path} does not exist")
     try:
