@@ -3,11 +3,13 @@
 import argparse
 import json
 from pathlib import Path
+from typing import get_args
 
 from export.augment import Augmentation
 from export.data import read_dataset
 from export.models import ARCHITECTURES
 from export.train import DEFAULT_LR, TrainOptions, train
+from profiles.schema import Standardise
 
 HELP = "train a network on a dataset folder (frames + labels.csv); writes a checkpoint and the ONNX model"
 
@@ -44,6 +46,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="SHARE",
         help="feed no previous command for this share of the frames (networks that take one)",
     )
+    parser.add_argument(
+        "--standardise",
+        choices=get_args(Standardise),
+        default="dataset",
+        help="normalise a colour input by the training set's mean and std (dataset, the default), or "
+        "each frame by its own first (frame)",
+    )
     parser.add_argument("--resume", type=Path, help="continue from this checkpoint.pt")
 
 
@@ -61,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
         val_fraction=args.val_fraction,
         seed=args.seed,
         augmentation=Augmentation(args.mirror, args.colour_jitter, args.hide_command),
+        standardise=args.standardise,
     )
     samples = [sample for folder in args.data for sample in read_dataset(folder)]
     infos = [

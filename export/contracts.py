@@ -9,6 +9,7 @@ from export.event_models import EventDepthConfig, PathConfig
 from export.goal_models import GoalConfig
 from export.models import Config, MazeConfig, SphericalConfig, input_shape, takes_previous_command
 from profiles import Profile
+from profiles.schema import Standardise
 from runtime.contract import (
     DepthPreprocess,
     ExtraInputSpec,
@@ -53,6 +54,7 @@ def default_preprocess(
     config: Config,
     mean: tuple[float, ...] = (0.0, 0.0, 0.0),
     std: tuple[float, ...] = (1.0, 1.0, 1.0),
+    standardise: Standardise = "dataset",
 ) -> ImagePreprocess | DepthPreprocess:
     if isinstance(config, SphericalConfig):
         size = config.input_size
@@ -65,9 +67,14 @@ def default_preprocess(
             mask_radius_px=sky_mask_radius(size),
             mean=mean,
             std=std,
+            standardise=standardise,
         )
     if isinstance(config, MazeConfig):
-        return ImagePreprocess("image", config.input_width, config.input_height, "area", "bgr", 0, mean, std)
+        return ImagePreprocess(
+            "image", config.input_width, config.input_height, "area", "bgr", 0, mean, std, standardise=standardise
+        )
+    if standardise != "dataset":
+        raise ValueError(f"a depth input has no colour to standardise per frame; {standardise!r} is for images")
     return DepthPreprocess("depth", config.input_width, config.input_height, "nearest", DEPTH_CLIP_M)
 
 

@@ -279,7 +279,7 @@ def balance_small_angles(
 
 def channel_stats(images: Iterable[np.ndarray], spec: ImagePreprocess) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Per-channel mean and std, after resize, colour conversion and /255, outside the sky mask."""
-    identity = ImagePreprocessor(replace(spec, mean=(0.0, 0.0, 0.0), std=(1.0, 1.0, 1.0), mask_radius_px=0))
+    identity = ImagePreprocessor(replace(spec, mean=(0.0, 0.0, 0.0), std=(1.0, 1.0, 1.0)))
     outside = ~disc_mask(spec.width, spec.height, spec.mask_radius_px)
     total = np.zeros(3)
     squares = np.zeros(3)

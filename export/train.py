@@ -27,6 +27,7 @@ from export.data import (
 )
 from export.models import SphericalConfig, build_model, config_for, input_shape, takes_previous_command
 from export.onnx_export import ParityResult, export_checked
+from profiles.schema import Standardise
 from runtime.contract import DepthPreprocess, ImagePreprocess, preprocess_from_dict
 from runtime.preprocess import preprocessor_for
 
@@ -53,6 +54,7 @@ class TrainOptions:
     val_fraction: float = 0.25
     seed: int = 0
     augmentation: Augmentation = NO_AUGMENTATION  # export/augment.py
+    standardise: Standardise = "dataset"  # a colour input's normalisation (profiles/schema.py)
 
     @classmethod
     def from_saved(cls, saved: dict[str, Any]) -> "TrainOptions":
@@ -142,7 +144,7 @@ def train(
     generator = _seed_everything(options.seed)
     train_set, val_set = split_by_sequence(samples, options.val_fraction, options.seed)
 
-    preprocess = default_preprocess(config)
+    preprocess = default_preprocess(config, standardise=options.standardise)
     if isinstance(preprocess, ImagePreprocess):
         mean, std = channel_stats((load_image(s.frame) for s in train_set), preprocess)
         preprocess = replace(preprocess, mean=mean, std=std)

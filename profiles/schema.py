@@ -6,11 +6,13 @@ Steering follows ROS REP 103: positive is counter-clockwise (a left turn), in de
 from dataclasses import dataclass
 from typing import Literal
 
+Standardise = Literal["dataset", "frame"]  # ImagePreprocess.standardise
+
 
 @dataclass(frozen=True)
 class ImagePreprocess:
-    """Camera BGR uint8 -> [centre crop] -> resize -> colour conversion -> /255 -> (x - mean) / std
-    -> zero the mask disc."""
+    """Camera BGR uint8 -> [centre crop] -> resize -> colour conversion -> /255 -> [standardise by
+    the frame's own statistics] -> (x - mean) / std -> zero the mask disc."""
 
     kind: Literal["image"]
     width: int
@@ -26,6 +28,11 @@ class ImagePreprocess:
     # centre: cut the middle of the frame to width:height first, so the resize keeps the aspect
     # (004_928b8826d9ee4240.txt's centre crop at inference); none: resize the whole frame
     crop: Literal["none", "centre"] = "none"
+    # frame: each channel is first standardised by its own frame's mean and std outside the mask,
+    # so a site's overall colour cast, brightness and contrast do not reach the network
+    # (000_f9af2950c2ee09f5.txt: "normalized in the YUV color space to achieve zero mean and unit
+    # variance"); dataset: only the training set's mean and std
+    standardise: Standardise = "dataset"
 
     @property
     def channels(self) -> int:

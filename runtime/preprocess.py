@@ -14,6 +14,7 @@ INTERPOLATION = {
     "area": cv2.INTER_AREA,
     "cubic": cv2.INTER_CUBIC,
 }
+MIN_FRAME_STD = 1.0  # grey levels: the least spread a frame's channel is divided by
 _COLOR_CONVERSION = {"yuv": cv2.COLOR_BGR2YUV, "rgb": cv2.COLOR_BGR2RGB, "gray": cv2.COLOR_BGR2GRAY, "bgr": None}
 
 
@@ -48,6 +49,10 @@ class ImagePreprocessor:
         self._scale = (1.0 / (255.0 * std)).reshape(channels, 1, 1) * keep
         self._offset = (-np.asarray(spec.mean, np.float32) / std).reshape(channels, 1, 1) * keep
         self._out = np.empty((1, channels, spec.height, spec.width), np.float32)
+        self._keep = keep
+        self._keep_u8 = keep.astype(np.uint8)
+        self._mean = np.asarray(spec.mean, np.float64)
+        self._std = std.astype(np.float64)
 
     def __call__(self, pixels: np.ndarray) -> np.ndarray:
         if pixels.ndim != 3 or pixels.shape[2] != 3 or pixels.dtype != np.uint8:
@@ -60,9 +65,23 @@ class ImagePreprocessor:
             cv2.cvtColor(self._resized, self._conversion, dst=self._converted)
             source = self._converted
         out = self._out[0]
-        np.multiply(source.transpose(2, 0, 1) if source.ndim == 3 else source[None], self._scale, out=out)
+        planes = source.transpose(2, 0, 1) if source.ndim == 3 else source[None]
+        if self.spec.standardise == "frame":
+            self._standardise(source, planes, out)
+            return self._out
+        np.multiply(planes, self._scale, out=out)
         out += self._offset
         return self._out
+
+    def _standardise(self, source: np.ndarray, planes: np.ndarray, out: np.ndarray) -> None:
+        """((x - frame mean) / frame std - mean) / std, each channel over the pixels outside the mask."""
+        frame_mean, frame_std = cv2.meanStdDev(source, mask=self._keep_u8)
+        frame_std = np.maximum(frame_std[:, 0], MIN_FRAME_STD)  # a flat frame stays flat, not noise
+        gain = 1.0 / (frame_std * self._std)
+        bias = (-frame_mean[:, 0] / frame_std - self._mean) / self._std
+        np.multiply(planes, gain.astype(np.float32).reshape(-1, 1, 1), out=out)
+        out += bias.astype(np.float32).reshape(-1, 1, 1)
+        out *= self._keep
 
     def _centre(self, height: int, width: int) -> tuple[slice, slice]:
         """The middle of a height x width frame with the output's aspect, the widest there is."""

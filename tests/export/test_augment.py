@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -78,6 +80,11 @@ def test_colour_jitter_of_a_share_leaves_the_other_frames_as_they_were():
 def test_a_share_outside_0_to_1_is_refused(field, share):
     with pytest.raises(ValueError, match="from 0 to 1"):
         Augmentation(**{field: share})
+
+
+def test_colour_jitter_on_frames_standardised_one_by_one_is_refused():
+    with pytest.raises(ValueError, match="undone by standardising each frame"):
+        BatchAugmenter(Augmentation(colour_jitter=0.5), replace(SPEC, standardise="frame"), 7)
 
 
 def test_a_hidden_command_is_all_zeros_and_the_rest_are_kept():

@@ -104,3 +104,23 @@ def test_hiding_a_command_from_a_network_without_one_is_refused(fisheye_dataset,
     options = TrainOptions(arch="model1", epochs=1, augmentation=Augmentation(hide_command=0.5))
     with pytest.raises(ValueError, match="no previous command"):
         train(read_dataset(fisheye_dataset), options, tmp_path)
+
+
+def test_a_model_trained_on_frames_standardised_one_by_one_says_so_and_drives(fisheye_dataset, tmp_path):
+    options = TrainOptions(arch="model1", epochs=1, lr=0.01, standardise="frame")
+    result = train(read_dataset(fisheye_dataset), options, tmp_path)
+    model = onnx.load(result.onnx_path)
+    contract = contract_of(model, "model.onnx")
+    assert contract.preprocess.standardise == "frame"
+    # after each frame's own standardising, the training set's statistics are near 0 and 1
+    np.testing.assert_allclose(contract.preprocess.mean, 0.0, atol=0.05)
+    np.testing.assert_allclose(contract.preprocess.std, 1.0, atol=0.05)
+    frame = cv2.imread(str(read_dataset(fisheye_dataset)[0].frame))
+    logits = cpu_session(model).run(None, {"input": ImagePreprocessor(contract.preprocess)(frame)})[0]
+    assert np.isfinite(logits).all()
+
+
+def test_depth_has_no_colour_to_standardise_per_frame(tmp_path):
+    options = TrainOptions(arch="scooter", epochs=1, standardise="frame")
+    with pytest.raises(ValueError, match="no colour to standardise per frame"):
+        train(write_depth_dataset(tmp_path / "data", sequences=2, frames=4, classes=11), options, tmp_path / "out")

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -73,3 +75,34 @@ def test_depth_unit_must_match_the_frame():
         DepthPreprocessor(DEPTH, "mm")(np.zeros((48, 64), np.float32))
     with pytest.raises(ValueError, match="'mm' or 'm'"):
         DepthPreprocessor(DEPTH, "cm")
+
+
+FRAME = ImagePreprocess("image", 101, 101, "area", "yuv", 25, (0.1, 0.2, 0.3), (2.0, 1.0, 0.5), standardise="frame")
+
+
+def test_frame_standardising_gives_each_channel_zero_mean_and_unit_spread_before_the_contracts():
+    frame = np.random.default_rng(2).integers(0, 256, (202, 202, 3), dtype=np.uint8)
+    out = ImagePreprocessor(FRAME)(frame)[0].astype(np.float64)
+    outside = ~disc_mask(101, 101, 25)
+    standardised = out[:, outside] * np.array(FRAME.std)[:, None] + np.array(FRAME.mean)[:, None]
+    np.testing.assert_allclose(standardised.mean(axis=1), 0.0, atol=1e-5)
+    np.testing.assert_allclose(standardised.std(axis=1), 1.0, atol=1e-5)
+    assert (out[:, ~outside] == 0).all()
+
+
+def test_frame_standardising_undoes_a_change_of_light_and_contrast_across_the_frame():
+    coarse = np.random.default_rng(3).integers(50, 200, (6, 6, 3), dtype=np.uint8)
+    frame = cv2.resize(coarse, (202, 202), interpolation=cv2.INTER_LINEAR)  # a scene, not pixel noise
+    dimmer = (frame * 0.6 + 30).round().astype(np.uint8)  # no channel clips
+    unit = replace(FRAME, mean=(0.0, 0.0, 0.0), std=(1.0, 1.0, 1.0))  # the gap in frame std units
+    for spec, differ in ((unit, False), (SPEC, True)):
+        pre = ImagePreprocessor(spec)
+        gap = np.abs(pre(frame).copy() - pre(dimmer)).max()
+        assert (gap > 1.0) if differ else (gap < 0.15), (spec.standardise, gap)
+
+
+def test_a_flat_frame_standardises_to_zero_rather_than_to_noise():
+    out = ImagePreprocessor(FRAME)(np.full((202, 202, 3), 90, np.uint8))[0]
+    outside = ~disc_mask(101, 101, 25)
+    standardised = out[:, outside] * np.array(FRAME.std)[:, None] + np.array(FRAME.mean)[:, None]
+    assert np.abs(standardised).max() < 1e-5
