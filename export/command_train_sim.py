@@ -31,7 +31,6 @@ from export.train import TrainOptions, train
 from firmware_bridge.world.seeds import parse_seeds
 from firmware_bridge.world.style import load_style
 from profiles import load_profile
-from profiles.schema import Standardise
 
 HELP = "rebuild a profile's model from its simulated world: data, a first model, DAgger data, the final model"
 
@@ -49,8 +48,6 @@ class Recipe:
     # How each model trains: model 0, then one per DAgger round; none given, none augmented. Each
     # model but the last drives the next round, so its augmentation shapes the data after it too.
     augmentations: tuple[Augmentation, ...] = ()
-    standardise: Standardise = "dataset"  # every model's input normalisation (profiles/schema.py)
-    style: str = "default"  # of the world every course is recorded in (firmware_bridge/world/style.py)
 
     def __post_init__(self) -> None:
         models, given = 1 + len(self.dagger_seeds), len(self.augmentations)
@@ -195,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
     if args.arch:
         recipe = recipe.for_arch(args.arch)
     profile = load_profile(args.profile)
-    style = load_style(recipe.style)
+    style = load_style("default")
     out: Path = args.out
     steps = StepTimer()
     folders = [out / "data-expert"]
@@ -313,7 +310,6 @@ def _train(recipe: Recipe, folders: list[Path], out: Path, epochs: int, seed: in
         lr=recipe.lr,
         seed=seed,
         augmentation=augmentation,
-        standardise=recipe.standardise,
     )
     train(samples, options, out, dataset_info=info)
     return out / "model.onnx"
