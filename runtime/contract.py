@@ -15,10 +15,11 @@ from profiles.validate import build_dataclass, build_value
 from runtime.errors import ContractError
 
 CONTRACT_KEY = "navrun.contract"
-# 2 added extra_inputs, 3 output.forward and output.lateral; an older contract is read as one with
-# none of them
-CONTRACT_VERSION = 3
-READABLE_VERSIONS = (1, 2, CONTRACT_VERSION)
+# 2 added extra_inputs, 3 output.forward and output.lateral, 4 preprocess.standardise; an older
+# contract is read as one with none of them. A newer one is refused: a navrun that skipped a
+# preprocessing step would drive on inputs its model never saw.
+CONTRACT_VERSION = 4
+READABLE_VERSIONS = (1, 2, 3, CONTRACT_VERSION)
 
 STEERING_CONVENTION = "ROS REP 103: positive is counter-clockwise (a left turn), degrees"
 
