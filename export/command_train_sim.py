@@ -29,7 +29,7 @@ from export.models import ARCHITECTURES, config_for, takes_previous_command
 from export.sim_dataset import make_sim_dataset, read_provenance
 from export.train import TrainOptions, train
 from firmware_bridge.world.seeds import parse_seeds
-from firmware_bridge.world.style import load_style
+from firmware_bridge.world.style import STYLE_CHOICES, Style, load_style
 from profiles import load_profile
 
 HELP = "rebuild a profile's model from its simulated world: data, a first model, DAgger data, the final model"
@@ -175,6 +175,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="folder for the datasets, the runs and model.onnx")
     parser.add_argument("--seed", type=int, default=0, help="seed of the perturbations and of training")
     parser.add_argument(
+        "--style",
+        default="default",
+        help=f"the look to train in (default: default, as the bundled models): {STYLE_CHOICES}, such as your site's",
+    )
+    parser.add_argument(
         "--arch",
         choices=ARCHITECTURES,
         help="train this architecture with the profile's recipe instead of its own (maze: maze, image only)",
@@ -182,17 +187,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    style = load_style(args.style)  # before anything is recorded: a bad style file costs one error line
     if args.profile in EVENT_RECIPES or args.profile in GOAL_RECIPES:
         if args.arch:
             raise ValueError(f"--arch: profile {args.profile} trains its own networks, not one of {ARCHITECTURES}")
         if args.profile in GOAL_RECIPES:
-            return _run_goal(GOAL_RECIPES[args.profile], args)
-        return _run_event(EVENT_RECIPES[args.profile], args)
+            return _run_goal(GOAL_RECIPES[args.profile], style, args)
+        return _run_event(EVENT_RECIPES[args.profile], style, args)
     recipe = RECIPES[args.profile]
     if args.arch:
         recipe = recipe.for_arch(args.arch)
     profile = load_profile(args.profile)
-    style = load_style("default")
     out: Path = args.out
     steps = StepTimer()
     folders = [out / "data-expert"]
@@ -233,9 +238,8 @@ class StepTimer:
         return {**self.seconds, "total": round(time.monotonic() - self.began, 1)}
 
 
-def _run_event(recipe: EventRecipe, args: argparse.Namespace) -> int:
+def _run_event(recipe: EventRecipe, style: Style, args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
-    style = load_style("default")
     out: Path = args.out
     options = replace(recipe.options, seed=args.seed)
     timings: dict[str, float] = {}
@@ -264,9 +268,8 @@ def _run_event(recipe: EventRecipe, args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_goal(recipe: GoalRecipe, args: argparse.Namespace) -> int:
+def _run_goal(recipe: GoalRecipe, style: Style, args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
-    style = load_style("default")
     out: Path = args.out
     steps = StepTimer()
     rooms, held_out_rooms = parse_seeds(recipe.rooms), parse_seeds(recipe.held_out_rooms)

@@ -1,0 +1,36 @@
+"""`navrun train-sim` end to end, on a recipe cut down to two short courses and one epoch."""
+
+import argparse
+
+import pytest
+
+from export.command_train_sim import RECIPES, Recipe, add_arguments, run
+from export.sim_dataset import read_provenance
+from profiles import load_profile
+from runtime.infer import ModelRunner
+
+
+def _args(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    return parser.parse_args(["--profile", "spherical", *argv])
+
+
+@pytest.fixture
+def tiny_recipe(monkeypatch):
+    monkeypatch.setitem(RECIPES, "spherical", Recipe(arch="model2", seeds="300..301", first_epochs=1, epochs=1,
+                                                     every=400))  # fmt: skip
+    monkeypatch.setattr("export.onnx_export.PARITY_SAMPLES", 10)  # the exporter's parity is test_onnx_export's
+
+
+def test_it_trains_in_the_style_it_is_given(tmp_path, tiny_recipe):
+    assert run(_args("--out", str(tmp_path), "--style", "alt")) == 0
+    assert read_provenance(tmp_path / "data-expert")["style"] == "alt"
+    contract = ModelRunner(tmp_path / "model.onnx", load_profile("spherical")).contract
+    assert [folder["style"] for folder in contract.provenance.data["folders"]] == ["alt"]
+
+
+def test_a_bad_style_file_stops_it_before_anything_is_recorded(tmp_path, tiny_recipe):
+    with pytest.raises(ValueError, match="does not exist"):
+        run(_args("--out", str(tmp_path / "run"), "--style", str(tmp_path / "site.toml")))
+    assert not (tmp_path / "run").exists()
