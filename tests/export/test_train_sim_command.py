@@ -1,4 +1,4 @@
-"""`navrun train-sim` end to end, on a recipe cut down to two short courses and one epoch."""
+"""`navrun train-sim` end to end, on a recipe cut down to two courses, every 400th frame and one epoch."""
 
 import argparse
 
