@@ -9,7 +9,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from firmware_bridge import c_library
 from firmware_bridge.board_checks import TelemetryLog, check_board_faults, evaluate_board
+from firmware_bridge.errors import FirmwareBuildError, SimulatorError
 from firmware_bridge.faults import FaultSpec, Window
 from firmware_bridge.hil_checks import HostRecord, SentCommand, evaluate
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
@@ -105,6 +107,16 @@ class HostScript:
         )
 
 
+def _build_c_firmware() -> None:
+    """Before the fault clock starts: a first build takes a second or more on a busy machine, and
+    a simulator still compiling would sleep through the first faults' windows (a disconnect at
+    0.8 s then finds no link to break)."""
+    try:
+        c_library.build()
+    except FirmwareBuildError as exc:
+        raise SimulatorError(str(exc)) from None
+
+
 def run_hil(
     profile_ref: str,
     faults: FaultSpec,
@@ -121,6 +133,8 @@ def run_hil(
     if port is not None:
         return _run_on_board(profile, port, faults, duration_s, progress)
     controller_faults = replace(faults, host_stall=())
+    if firmware == "c":
+        _build_c_firmware()
     with tempfile.TemporaryDirectory(prefix="navrun-hil-") as tmp:
         history_path = Path(tmp) / HISTORY
         epoch_ns = time.monotonic_ns()
