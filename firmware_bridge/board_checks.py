@@ -76,8 +76,11 @@ def evaluate_board(
     trials = stop_trials(host, log)
     bounds = [t["latency_bound_ms"] for t in trials]
     checks = {"armed": bool(armed_ns)}
-    if trials:
-        checks["host_stall_stopped_the_plant"] = all(b is not None and b <= STOP_LATENCY_LIMIT_MS for b in bounds)
+    if faults.host_stall:
+        # A stall that never began, or found the board not driving, tested nothing (hil_checks.evaluate).
+        checks["host_stall_stopped_the_plant"] = len(trials) == len(faults.host_stall) and all(
+            b is not None and b <= STOP_LATENCY_LIMIT_MS for b in bounds
+        )
     if host.stall_windows_ns:
         last_end = max(end for _, end in host.stall_windows_ns)
         checks["drove_after_last_fault"] = any(read_ns > last_end for read_ns in armed_ns)
@@ -94,6 +97,7 @@ def evaluate_board(
         "reconnects": link_counters["reconnects"],
         "controller_resets": link_counters["controller_resets"],
         "stop_trials": trials,
+        "host_stalls_s": host.stall_starts_s(),
         "max_stop_latency_bound_ms": max((b for b in bounds if b is not None), default=None),
         "stop_latency_limit_ms": STOP_LATENCY_LIMIT_MS,
         "link": link_counters,

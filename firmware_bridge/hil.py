@@ -14,8 +14,9 @@ from firmware_bridge.board_checks import TelemetryLog, check_board_faults, evalu
 from firmware_bridge.errors import FirmwareBuildError, SimulatorError
 from firmware_bridge.faults import FaultSpec, Window
 from firmware_bridge.hil_checks import HostRecord, SentCommand, evaluate
+from firmware_bridge.host_stalls import HostStalls
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
-from firmware_bridge.protocol import EstopReason
+from firmware_bridge.protocol import ControllerState, EstopReason
 from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import HISTORY, simulator_command, spawn_simulator
@@ -55,20 +56,19 @@ class HostScript:
         period = self.profile.period_ns
         end_ns = self.epoch_ns + round(duration_s * 1e9)
         act = self.profile.actuation
+        stalls = HostStalls(self.host_stall)
         release = time.monotonic_ns()
         tick = 0
-        stalled_since: int | None = None
         next_progress = self.epoch_ns + 1_000_000_000
         while release < end_ns:
             now = time.monotonic_ns()
             t_s = (now - self.epoch_ns) / 1e9
-            if any(window.contains(t_s) for window in self.host_stall):
-                stalled_since = stalled_since or now
-            else:
-                if stalled_since is not None:
-                    self.record.stall_windows_ns.append((stalled_since, now))
-                    stalled_since = None
-                self._tick(DriveCommand(steering_pattern(self.profile, tick), act.speed_mps, act.ttl_ms))
+            if not stalls.active(now):
+                # Polled before the stall is judged due: after the machine kept this process off
+                # the core, the state last read may say ARMED of a controller that has since tripped.
+                self.link.poll()
+                if not stalls.begin_if_due(now, t_s, self.link.controller_state is ControllerState.ARMED):
+                    self._send(DriveCommand(steering_pattern(self.profile, tick), act.speed_mps, act.ttl_ms))
             if self.progress and now >= next_progress:
                 next_progress += 1_000_000_000
                 self.progress(self._status(t_s))
@@ -79,12 +79,12 @@ class HostScript:
                 time.sleep(delay / 1e9)
             else:
                 release = time.monotonic_ns()  # fell behind: rebase instead of bursting
-        if stalled_since is not None:
-            self.record.stall_windows_ns.append((stalled_since, time.monotonic_ns()))
+        stalls.finish(time.monotonic_ns())
+        self.record.stall_windows_ns = stalls.windows_ns
+        self.record.stalls_not_begun = stalls.not_begun
 
-    def _tick(self, command: DriveCommand) -> None:
+    def _send(self, command: DriveCommand) -> None:
         link = self.link
-        link.poll()
         if link.needs_arm:
             link.arm()
             self.record.arm_calls += 1

@@ -44,11 +44,17 @@ class SentCommand:
 class HostRecord:
     epoch_ns: int
     sent: list[SentCommand] = field(default_factory=list)
-    stall_windows_ns: list[tuple[int, int]] = field(default_factory=list)
+    stall_windows_ns: list[tuple[int, int]] = field(default_factory=list)  # each host stall: (began, ended)
+    stalls_not_begun: int = 0  # host stalls the controller was never ARMED for
     arm_calls: int = 0
     late_cause: str = ""  # the link's last word on why the controller refused commands as late
     expiry_error_ms: float = 0.0  # the largest bound on the clock estimate's error at any send
     send_gaps_ns: list[tuple[int, int]] = field(default_factory=list)  # sends two periods or more apart
+
+    def stall_starts_s(self) -> list[float]:
+        """When each host stall began, in seconds since the epoch: later than its time if the
+        controller was not ARMED then (host_stalls.HostStalls)."""
+        return [round((start - self.epoch_ns) / 1e9, 3) for start, _ in self.stall_windows_ns]
 
 
 def _applied_key(event: dict[str, Any]) -> CommandKey:
@@ -153,10 +159,12 @@ def evaluate(
             transit >= ttl_ms - host.expiry_error_ms - 1 for transit in audit.late_transits_ms
         )
     # Checks of how a fault was handled exist only when that fault was injected.
-    armed_stalls = [start for start, _ in host.stall_windows_ns if _armed_at(history, start)]
-    if armed_stalls:
-        checks["host_stall_stopped_the_plant"] = all(
-            any(start <= s["t_ns"] <= start + limit_ns for s in trips) for start in armed_stalls
+    if faults.host_stall:
+        # A stall that never began, or began while the controller was not ARMED (it tripped in the
+        # moment before the host read so), stopped nothing: the fault was not tested, so it fails.
+        starts = [start for start, _ in host.stall_windows_ns]
+        checks["host_stall_stopped_the_plant"] = host.stalls_not_begun == 0 and all(
+            _armed_at(history, start) and any(start <= s["t_ns"] <= start + limit_ns for s in trips) for start in starts
         )
     if faults.disconnect:
         checks["reconnected_after_disconnect"] = link_counters["reconnects"] >= len(faults.disconnect)
@@ -186,6 +194,7 @@ def evaluate(
         "max_stop_latency_ms": max_stop_latency,
         "stop_latency_limit_ms": STOP_LATENCY_LIMIT_MS,
         "stop_trials": trials,
+        "host_stalls_s": host.stall_starts_s(),
         "arm_calls": host.arm_calls,
         "faults_injected": [event["fault"] for event in history.of_kind("fault")],
         "link": link_counters,

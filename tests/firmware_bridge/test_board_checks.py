@@ -33,6 +33,7 @@ def host_stalled(start_ms: int, end_ms: int) -> HostRecord:
     return host
 
 
+STALL = parse_fault_spec("host_stall=1+0.5")
 ARMED = (ControllerState.ARMED, StopReason.NONE)
 TRIPPED = (ControllerState.FAILSAFE, StopReason.TTL_EXPIRED)
 
@@ -41,14 +42,14 @@ TRIPPED = (ControllerState.FAILSAFE, StopReason.TTL_EXPIRED)
 def test_the_first_telemetry_of_the_stop_bounds_its_latency(age_ms, ok):
     log = log_of((990, telemetry(*ARMED, 3, 5000)), (1200, telemetry(*TRIPPED, age_ms, 5200)),
                  (1600, telemetry(*ARMED, 2, 5600)))  # fmt: skip
-    report = evaluate_board(load_profile("scooter"), FaultSpec(), host_stalled(1000, 1500), log, COUNTERS)
+    report = evaluate_board(load_profile("scooter"), STALL, host_stalled(1000, 1500), log, COUNTERS)
     assert report["stop_trials"] == [{"t_s": 1.0, "reason": "TTL_EXPIRED", "latency_bound_ms": age_ms}]
     assert report["checks"] == {"armed": True, "host_stall_stopped_the_plant": ok, "drove_after_last_fault": True}
 
 
 def test_a_board_that_drives_on_through_the_silence_fails():
     log = log_of((990, telemetry(*ARMED, 3, 5000)), (1400, telemetry(*ARMED, 400, 5400)))
-    report = evaluate_board(load_profile("scooter"), FaultSpec(), host_stalled(1000, 1500), log, COUNTERS)
+    report = evaluate_board(load_profile("scooter"), STALL, host_stalled(1000, 1500), log, COUNTERS)
     assert report["stop_trials"][0]["latency_bound_ms"] is None
     assert not report["checks"]["host_stall_stopped_the_plant"]
     assert not report["checks"]["drove_after_last_fault"]
@@ -62,9 +63,11 @@ def test_a_stop_for_another_reason_is_not_a_stop_on_silence():
     assert stop_trials(host_stalled(1000, 1500), log)[0] == {"t_s": 1.0, "reason": "ESTOP", "latency_bound_ms": None}
 
 
-def test_a_stall_while_not_driving_is_no_trial():
+def test_a_stall_while_not_driving_is_no_trial_and_tested_nothing():
     log = log_of((990, telemetry(ControllerState.DISARMED, StopReason.POWER_ON, 3, 5000)))
     assert stop_trials(host_stalled(1000, 1500), log) == []
+    report = evaluate_board(load_profile("scooter"), STALL, host_stalled(1000, 1500), log, COUNTERS)
+    assert not report["checks"]["host_stall_stopped_the_plant"]
 
 
 def test_only_host_faults_go_with_a_board():

@@ -60,7 +60,10 @@ def test_rearms_after_a_controller_reset():
 def test_host_silence_stops_the_plant_in_time():
     report = hil("spherical", "host_stall=1.2+0.5", 3.0)
     assert report["checks"]["host_stall_stopped_the_plant"]
-    stall_stops = [t for t in report["stop_trials"] if 1.2 <= t["t_s"] <= 1.2 + STOP_LATENCY_LIMIT_MS / 1000]
+    # At 1.2 s, or later if a loaded machine had the controller not yet ARMED then.
+    [began] = report["host_stalls_s"]
+    assert began >= 1.2
+    stall_stops = [t for t in report["stop_trials"] if began <= t["t_s"] <= began + STOP_LATENCY_LIMIT_MS / 1000]
     assert len(stall_stops) == 1
     # The spherical TTL is 50 ms, so the stop comes well inside the 220 ms bound; the 20 ms margin is
     # for the simulator's 1 ms tick running late on a loaded machine.
@@ -116,7 +119,7 @@ def test_the_c_firmware_holds_under_the_whole_fault_mix():
     """The C library on the pty, with the simulator's plant and fault hooks: every check passes."""
     # Lighter noise than `navrun hil`'s 10 s done-when run. The seeded noise breaks three DRIVEs in a
     # row during the re-arm after the reset, so it arms again at about 2.45 s and drives from about
-    # 3.0 s; the host stall starts half a second after that, so that it finds the plant driving.
+    # 3.0 s; the host stall is due half a second after that, and waits for ARMED if it is later.
     spec = "flip=0.002,drop=0.002,garbage=0.01,disconnect=0.8+0.4,reset=2,host_stall=3.5+0.5"
     report = hil("scooter", spec, 6.0, firmware="c")
     assert report["firmware"] == "c"

@@ -59,3 +59,41 @@ def test_a_trip_while_the_host_was_stalled_is_explained():
 def test_a_trip_with_no_stall_around_it_is_not():
     report = _clean_run_with_a_trip(host_gap=False)
     assert (report["failsafe_trips"], report["unexplained_trips"]) == (1, 1)
+
+
+def _host_stall_run(began_ms: int | None, trip_ms: int) -> dict:
+    """Spherical driving from 0 ms; the host's one stall of 500 ms began at began_ms, or never."""
+    history = SimHistory()
+    history.record("state", 0, state="ARMED", reason="NONE")
+    sent = [SentCommand(i * 10 * MS, i, 0, 500, 50) for i in range(100)]
+    for command in sent:
+        history.record("apply", command.t_ns + MS, seq=command.seq, steer_cdeg=0, speed_mm_s=500, ttl_ms=50)
+    history.record("state", trip_ms * MS, state="FAILSAFE", reason="TTL_EXPIRED")
+    host = HostRecord(epoch_ns=0, sent=sent)
+    if began_ms is None:
+        host.stalls_not_begun = 1
+    else:
+        host.stall_windows_ns.append((began_ms * MS, (began_ms + 500) * MS))
+    counters = {**COUNTERS, "controller_late_rejected": 0}
+    return evaluate(load_profile("spherical"), parse_fault_spec("host_stall=1+0.5"), host, history, counters)
+
+
+def test_a_host_stall_followed_by_a_stop_in_time_passes():
+    report = _host_stall_run(began_ms=1000, trip_ms=1050)
+    assert report["checks"]["host_stall_stopped_the_plant"]
+    assert report["host_stalls_s"] == [1.0]
+
+
+def test_a_host_stall_without_a_stop_in_time_fails():
+    assert not _host_stall_run(began_ms=1000, trip_ms=1300)["checks"]["host_stall_stopped_the_plant"]
+
+
+def test_a_host_stall_that_never_began_tested_nothing_and_fails():
+    report = _host_stall_run(began_ms=None, trip_ms=1050)
+    assert not report["checks"]["host_stall_stopped_the_plant"]
+    assert not report["ok"]
+
+
+def test_a_host_stall_that_began_after_a_trip_fails():
+    # The host read ARMED, but the controller had tripped already: that silence stopped nothing.
+    assert not _host_stall_run(began_ms=1100, trip_ms=1050)["checks"]["host_stall_stopped_the_plant"]
