@@ -16,6 +16,9 @@ STOP_LATENCY_LIMIT_MS = (WATCHDOG_NS + TELEMETRY_PERIOD_NS) / MS
 SILENCE_STOPS = ("TTL_EXPIRED", "WATCHDOG")
 FAULT_ENDS = ("reconnect", "reset", "stall_end", "burst_end")
 STALL_SLACK_NS = 2 * MS  # a trip the controller notes on the tick after its gap, give or take a tick
+# From the host's send to the controller's read on a clean line, besides the fault's latency: its
+# 1 ms tick, a tick of rounding, and a late tick too short to be noted as a stall (STALL_NOTED_NS).
+READ_SLACK_NS = 7 * MS
 
 CommandKey = tuple[int, int, int, int, int]
 
@@ -132,10 +135,9 @@ def evaluate(
     apply_times = [event["t_ns"] for event in applies]
 
     trips = [s for s in history.of_kind("state") if s["state"] == "FAILSAFE" and s["reason"] in SILENCE_STOPS]
-    stalls = host.send_gaps_ns + [(e["since_ns"], e["t_ns"]) for e in history.of_kind("stall_seen")]
-    unexplained_trips = [
-        t for t in trips if not any(start <= t["t_ns"] <= end + STALL_SLACK_NS for start, end in stalls)
-    ]
+    controller_stalls = [(e["since_ns"], e["t_ns"]) for e in history.of_kind("stall_seen")]
+    stalls = host.send_gaps_ns + controller_stalls
+    unexplained_trips = _unexplained_trips(trips, host, controller_stalls, faults, profile.actuation.ttl_ms)
     limit_ns = round(STOP_LATENCY_LIMIT_MS * MS)
     late_rejected = link_counters["controller_late_rejected"]
     checks = {
@@ -187,9 +189,7 @@ def evaluate(
         "reconnects": link_counters["reconnects"],
         "controller_resets": link_counters["controller_resets"],
         "failsafe_trips": len(trips),
-        # Trips during neither a gap in the host's sends nor one in the controller's ticks: on a clean
-        # link, only these would be the link's or the firmware's doing.
-        "unexplained_trips": len(unexplained_trips),
+        "unexplained_trips": len(unexplained_trips),  # see _unexplained_trips
         "stalls_ms": sorted(round((end - start) / MS, 1) for start, end in stalls)[-5:],
         "max_stop_latency_ms": max_stop_latency,
         "stop_latency_limit_ms": STOP_LATENCY_LIMIT_MS,
@@ -202,6 +202,32 @@ def evaluate(
         "ok": all(checks.values()),
         "forged": forged[:10],
     }
+
+
+def _unexplained_trips(
+    trips: list[dict[str, Any]],
+    host: HostRecord,
+    controller_stalls: list[tuple[int, int]],
+    faults: FaultSpec,
+    ttl_ms: int,
+) -> list[dict[str, Any]]:
+    """The silence trips that neither the host's lateness nor the controller's own stalls explain:
+    on a clean line, only these would be the link's or the firmware's doing. A trip is the host's
+    lateness when the newest command that could have been read by then had outlived the life its
+    expiry gave it (the ttl less the clock estimate's error and a millisecond of rounding). With
+    latency, that life is far shorter than the ttl: scooter's 180 ms less 30 ms each way and the
+    error their round trip leaves, about 36 ms, is 113 ms from send to read."""
+    send_times = [command.t_ns for command in host.sent]
+    reach_ns = round((faults.latency_ms + faults.jitter_ms) * MS) + READ_SLACK_NS
+    life_ns = round((ttl_ms - host.expiry_error_ms - 1) * MS)
+
+    def explained(trip_ns: int) -> bool:
+        if any(start <= trip_ns <= end + STALL_SLACK_NS for start, end in controller_stalls):
+            return True
+        newest = _latest_before(send_times, trip_ns - reach_ns)
+        return newest is None or trip_ns - newest >= life_ns
+
+    return [trip for trip in trips if not explained(trip["t_ns"])]
 
 
 def _spread(values: list[float]) -> dict[str, float] | None:

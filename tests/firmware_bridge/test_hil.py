@@ -24,9 +24,9 @@ def hil(profile: str, spec: str, duration: float, seed: int = 0, firmware: str =
 def test_clean_link_drives(profile):
     report = hil(profile, "", 2.0)
     assert report["commands_applied"] > 0
-    # A trip needs the host or the simulator to stall for its whole command lifetime, about 40 ms on
-    # spherical (ttl 50 ms less one period and the round trip), 110 ms on the scooter (ttl 180 ms). A
-    # loaded machine can stall that long; a trip outside every stall would be the link's doing.
+    # A trip needs the host or the simulator to stall for a command's whole life, its ttl less the
+    # clock estimate's error. A loaded machine can stall that long; a trip while a command read in
+    # time was still alive would be the link's doing.
     assert report["unexplained_trips"] == 0
     assert report["crc_errors"] == 0
     # Only the 0.5 s arming stream is sent and not acted on, give or take 3 ticks of phase, and

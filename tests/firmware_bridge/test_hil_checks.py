@@ -36,29 +36,46 @@ def test_a_refusal_inside_the_commands_life_means_the_expiry_was_set_early():
     assert not report["ok"]
 
 
-def _clean_run_with_a_trip(host_gap: bool) -> dict:
-    """20 commands applied, then a silence trip 60 ms after the last, with or without a host gap over it."""
+def _run_with_a_trip(gap_ms: tuple[int, int] | None, spec: str = "", error_ms: float = 0.0) -> dict:
+    """Spherical (ttl 50 ms): a command every 10 ms to 400 ms but in gap_ms, a silence trip at 250 ms."""
     history = SimHistory()
     history.record("state", 0, state="ARMED", reason="NONE")
-    sent = [SentCommand(i * 10 * MS, i, 0, 500, 50) for i in range(21)]
-    for command in sent[:20]:
+    times = [t for t in range(0, 410, 10) if gap_ms is None or not gap_ms[0] < t < gap_ms[1]]
+    sent = [SentCommand(t * MS, i, 0, 500, 50) for i, t in enumerate(times)]
+    for command in sent:
         history.record("apply", command.t_ns + MS, seq=command.seq, steer_cdeg=0, speed_mm_s=500, ttl_ms=50)
     history.record("state", 250 * MS, state="FAILSAFE", reason="TTL_EXPIRED")
-    gaps = [(190 * MS, 300 * MS)] if host_gap else []
-    host = HostRecord(epoch_ns=0, sent=sent, send_gaps_ns=gaps)
+    gaps = [] if gap_ms is None else [(gap_ms[0] * MS, gap_ms[1] * MS)]
+    host = HostRecord(epoch_ns=0, sent=sent, send_gaps_ns=gaps, expiry_error_ms=error_ms)
     counters = {**COUNTERS, "controller_late_rejected": 0}
-    return evaluate(load_profile("spherical"), parse_fault_spec(""), host, history, counters)
+    return evaluate(load_profile("spherical"), parse_fault_spec(spec), host, history, counters)
 
 
-def test_a_trip_while_the_host_was_stalled_is_explained():
-    report = _clean_run_with_a_trip(host_gap=True)
+def test_a_trip_after_the_host_fell_silent_for_the_commands_life_is_explained():
+    report = _run_with_a_trip(gap_ms=(190, 300))
     assert (report["failsafe_trips"], report["unexplained_trips"]) == (1, 0)
     assert report["stalls_ms"] == [110.0]
 
 
-def test_a_trip_with_no_stall_around_it_is_not():
-    report = _clean_run_with_a_trip(host_gap=False)
-    assert (report["failsafe_trips"], report["unexplained_trips"]) == (1, 1)
+def test_a_trip_while_a_command_read_in_time_was_alive_is_not():
+    assert _run_with_a_trip(gap_ms=None)["unexplained_trips"] == 1
+    # Sent at 220 ms, read by 227 ms and good for 49 ms: the trip at 250 ms is the link's doing.
+    assert _run_with_a_trip(gap_ms=(190, 220))["unexplained_trips"] == 1
+
+
+def test_latency_shortens_the_silence_a_trip_needs():
+    # 20 ms each way: the command sent at 240 ms is read at 260 ms at best, after the trip at 250 ms;
+    # the newest read by then is the one sent at 200 ms, past its 49 ms life. Without the latency,
+    # the one sent at 240 ms was read by 247 ms, alive.
+    assert _run_with_a_trip(gap_ms=(200, 240), spec="latency=20")["unexplained_trips"] == 0
+    assert _run_with_a_trip(gap_ms=(200, 240))["unexplained_trips"] == 1
+
+
+def test_the_clock_error_shortens_the_life_of_each_command():
+    # The command sent at 210 ms is the newest read by the trip at 250 ms, 40 ms on: past its life
+    # of 50 ms less 12 ms of clock error and 1 ms of rounding, within its life with no error.
+    assert _run_with_a_trip(gap_ms=(210, 260), error_ms=12.0)["unexplained_trips"] == 0
+    assert _run_with_a_trip(gap_ms=(210, 260))["unexplained_trips"] == 1
 
 
 def _host_stall_run(began_ms: int | None, trip_ms: int) -> dict:
