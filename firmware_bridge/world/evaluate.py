@@ -46,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
     seeds = parse_seeds(args.seeds)
     if args.jobs < 1:
         raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.model and not Path(args.model).is_file():  # else every course would fail on its own
+        raise ValueError(f"--model {args.model}: no such file")
     out = args.out or Path(f"eval-{profile.name}-{Path(args.style).stem}")
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress(len(seeds), sys.stderr)

@@ -41,6 +41,15 @@ def test_bad_seeds_are_one_line():
     assert result.stderr.strip() == "navrun eval: seeds '5..2': '5..2' must count up from 0 or more"
 
 
+def test_a_missing_model_is_one_line_before_any_course(tmp_path):
+    missing = tmp_path / "model.onnx"
+    result = subprocess.run([NAVRUN, "eval", "--profile", "scooter", "--model", str(missing), "--out",
+                             str(tmp_path / "eval")], capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"navrun eval: --model {missing}: no such file"
+    assert not (tmp_path / "eval").exists()
+
+
 def test_seed_ranges():
     assert parse_seeds("0..3,7") == [0, 1, 2, 3, 7]
     assert parse_seeds("12") == [12]
