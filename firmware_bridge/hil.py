@@ -66,8 +66,10 @@ class HostScript:
             if not stalls.active(now):
                 # Polled before the stall is judged due: after the machine kept this process off
                 # the core, the state last read may say ARMED of a controller that has since tripped.
+                # The stall is stamped after the read, so the controller was ARMED before its start.
                 self.link.poll()
-                if not stalls.begin_if_due(now, t_s, self.link.controller_state is ControllerState.ARMED):
+                armed = self.link.controller_state is ControllerState.ARMED
+                if not stalls.begin_if_due(time.monotonic_ns(), t_s, armed):
                     self._send(DriveCommand(steering_pattern(self.profile, tick), act.speed_mps, act.ttl_ms))
             if self.progress and now >= next_progress:
                 next_progress += 1_000_000_000
