@@ -36,15 +36,21 @@ def test_a_refusal_inside_the_commands_life_means_the_expiry_was_set_early():
     assert not report["ok"]
 
 
-def _run_with_a_trip(gap_ms: tuple[int, int] | None, spec: str = "", error_ms: float = 0.0) -> dict:
-    """Spherical (ttl 50 ms): a command every 10 ms to 400 ms but in gap_ms, a silence trip at 250 ms."""
+def _driven_then_tripped(times_ms: list[int], trip_ms: int) -> tuple[list[SentCommand], SimHistory]:
+    """Spherical commands (ttl 50 ms) sent at times_ms, each applied 1 ms on, then a silence trip."""
     history = SimHistory()
     history.record("state", 0, state="ARMED", reason="NONE")
-    times = [t for t in range(0, 410, 10) if gap_ms is None or not gap_ms[0] < t < gap_ms[1]]
-    sent = [SentCommand(t * MS, i, 0, 500, 50) for i, t in enumerate(times)]
+    sent = [SentCommand(t * MS, i, 0, 500, 50) for i, t in enumerate(times_ms)]
     for command in sent:
         history.record("apply", command.t_ns + MS, seq=command.seq, steer_cdeg=0, speed_mm_s=500, ttl_ms=50)
-    history.record("state", 250 * MS, state="FAILSAFE", reason="TTL_EXPIRED")
+    history.record("state", trip_ms * MS, state="FAILSAFE", reason="TTL_EXPIRED")
+    return sent, history
+
+
+def _run_with_a_trip(gap_ms: tuple[int, int] | None, spec: str = "", error_ms: float = 0.0) -> dict:
+    """A command every 10 ms to 400 ms but in gap_ms, a silence trip at 250 ms."""
+    times = [t for t in range(0, 410, 10) if gap_ms is None or not gap_ms[0] < t < gap_ms[1]]
+    sent, history = _driven_then_tripped(times, trip_ms=250)
     gaps = [] if gap_ms is None else [(gap_ms[0] * MS, gap_ms[1] * MS)]
     host = HostRecord(epoch_ns=0, sent=sent, send_gaps_ns=gaps, expiry_error_ms=error_ms)
     counters = {**COUNTERS, "controller_late_rejected": 0}
@@ -79,13 +85,8 @@ def test_the_clock_error_shortens_the_life_of_each_command():
 
 
 def _host_stall_run(began_ms: int | None, trip_ms: int) -> dict:
-    """Spherical driving from 0 ms; the host's one stall of 500 ms began at began_ms, or never."""
-    history = SimHistory()
-    history.record("state", 0, state="ARMED", reason="NONE")
-    sent = [SentCommand(i * 10 * MS, i, 0, 500, 50) for i in range(100)]
-    for command in sent:
-        history.record("apply", command.t_ns + MS, seq=command.seq, steer_cdeg=0, speed_mm_s=500, ttl_ms=50)
-    history.record("state", trip_ms * MS, state="FAILSAFE", reason="TTL_EXPIRED")
+    """Driving from 0 ms to 990 ms; the host's one stall of 500 ms began at began_ms, or never."""
+    sent, history = _driven_then_tripped(list(range(0, 1000, 10)), trip_ms)
     host = HostRecord(epoch_ns=0, sent=sent)
     if began_ms is None:
         host.stalls_not_begun = 1
