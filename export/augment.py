@@ -47,8 +47,11 @@ class BatchAugmenter:
     def __init__(self, augmentation: Augmentation, spec: ImagePreprocess | DepthPreprocess, classes: int) -> None:
         if augmentation.colour_jitter and not (isinstance(spec, ImagePreprocess) and spec.color == "yuv"):
             raise ValueError("colour jitter needs a YUV image input; this model's input is not one")
-        if augmentation.colour_jitter and spec.standardise == "frame":
-            raise ValueError("colour jitter would be undone by standardising each frame; use one or the other")
+        if augmentation.colour_jitter and spec.standardise != "dataset":
+            raise ValueError(
+                f"colour jitter would be undone by standardise {spec.standardise!r}, which works on each frame's "
+                "own colours; use one or the other"
+            )
         self.augmentation = augmentation
         self.classes = classes
         if isinstance(spec, ImagePreprocess):

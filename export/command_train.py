@@ -50,8 +50,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--standardise",
         choices=get_args(Standardise),
         default="dataset",
-        help="normalise a colour input by the training set's mean and std (dataset, the default), or "
-        "each frame by its own first (frame)",
+        help="normalise a colour input by the training set's mean and std (dataset, the default); each "
+        "frame by its own first (frame); or feed each pixel's contrast with the frame's ground (contrast, "
+        "YUV inputs): docs/models.md",
+    )
+    parser.add_argument(
+        "--mask-radius",
+        type=int,
+        metavar="PX",
+        help="radius of the fisheye input's sky disc, in pixels of the network's input (default: "
+        "floor(size/2)/2, as 000_f9af2950c2ee09f5.txt's code)",
     )
     parser.add_argument("--resume", type=Path, help="continue from this checkpoint.pt")
 
@@ -71,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         augmentation=Augmentation(args.mirror, args.colour_jitter, args.hide_command),
         standardise=args.standardise,
+        mask_radius_px=args.mask_radius,
     )
     samples = [sample for folder in args.data for sample in read_dataset(folder)]
     infos = [

@@ -55,21 +55,30 @@ def default_preprocess(
     mean: tuple[float, ...] = (0.0, 0.0, 0.0),
     std: tuple[float, ...] = (1.0, 1.0, 1.0),
     standardise: Standardise = "dataset",
+    mask_radius_px: int | None = None,
 ) -> ImagePreprocess | DepthPreprocess:
+    """The contract's preprocessing for config's input. mask_radius_px: the sky disc of a fisheye
+    input, in pixels of the network's input; None: sky_mask_radius's."""
     if isinstance(config, SphericalConfig):
         size = config.input_size
+        if mask_radius_px is not None and not 0 <= mask_radius_px <= size // 2:
+            raise ValueError(f"the sky mask's radius must be from 0 to {size // 2} px, got {mask_radius_px}")
         return ImagePreprocess(
             kind="image",
             width=size,
             height=size,
             interpolation="area",
             color="yuv",
-            mask_radius_px=sky_mask_radius(size),
+            mask_radius_px=sky_mask_radius(size) if mask_radius_px is None else mask_radius_px,
             mean=mean,
             std=std,
             standardise=standardise,
         )
+    if mask_radius_px is not None:
+        raise ValueError("only a fisheye input has a sky disc to mask")
     if isinstance(config, MazeConfig):
+        if standardise == "contrast":
+            raise ValueError("standardise 'contrast' needs a YUV input; the maze's is BGR")
         return ImagePreprocess(
             "image", config.input_width, config.input_height, "area", "bgr", 0, mean, std, standardise=standardise
         )

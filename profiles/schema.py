@@ -6,7 +6,7 @@ Steering follows ROS REP 103: positive is counter-clockwise (a left turn), in de
 from dataclasses import dataclass
 from typing import Literal
 
-Standardise = Literal["dataset", "frame"]  # ImagePreprocess.standardise
+Standardise = Literal["dataset", "frame", "contrast"]  # ImagePreprocess.standardise
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,11 @@ class ImagePreprocess:
     # frame: each channel is first standardised by its own frame's mean and std outside the mask,
     # so a site's overall colour cast, brightness and contrast do not reach the network
     # (000_f9af2950c2ee09f5.txt: "normalized in the YUV color space to achieve zero mean and unit
-    # variance"); dataset: only the training set's mean and std
+    # variance"); contrast (yuv only): each pixel becomes its contrast with the frame's ground
+    # outside the mask: luma less the mean luma, the distance of its chroma from the mean chroma,
+    # and the distance of its luma from the mean luma, each then standardised as in frame, so which
+    # way a colour points (green grass or dry) does not reach the network either; dataset: only
+    # the training set's mean and std
     standardise: Standardise = "dataset"
 
     @property

@@ -53,6 +53,10 @@ class ImagePreprocessor:
         self._keep_u8 = keep.astype(np.uint8)
         self._mean = np.asarray(spec.mean, np.float64)
         self._std = std.astype(np.float64)
+        if spec.standardise == "contrast":
+            if spec.color != "yuv":
+                raise ValueError(f"standardise 'contrast' needs color 'yuv', got {spec.color!r}")
+            self._yuv = np.empty((3, spec.height, spec.width), np.float32)
 
     def __call__(self, pixels: np.ndarray) -> np.ndarray:
         if pixels.ndim != 3 or pixels.shape[2] != 3 or pixels.dtype != np.uint8:
@@ -69,6 +73,9 @@ class ImagePreprocessor:
         if self.spec.standardise == "frame":
             self._standardise(source, planes, out)
             return self._out
+        if self.spec.standardise == "contrast":
+            self._contrast(source, planes, out)
+            return self._out
         np.multiply(planes, self._scale, out=out)
         out += self._offset
         return self._out
@@ -80,6 +87,31 @@ class ImagePreprocessor:
         gain = 1.0 / (frame_std * self._std)
         bias = (-frame_mean[:, 0] / frame_std - self._mean) / self._std
         np.multiply(planes, gain.astype(np.float32).reshape(-1, 1, 1), out=out)
+        out += bias.astype(np.float32).reshape(-1, 1, 1)
+        out *= self._keep
+
+    def _contrast(self, source: np.ndarray, planes: np.ndarray, out: np.ndarray) -> None:
+        """Luma less the ground's mean, chroma distance from its mean, luma distance; each channel
+        then standardised over the pixels outside the mask, as _standardise does."""
+        keep = self._keep_u8
+        ground_mean, ground_std = cv2.meanStdDev(source, mask=keep)
+        luma, u, v = self._yuv
+        for plane, value, mean in zip(planes, self._yuv, ground_mean[:, 0], strict=True):
+            np.subtract(plane, np.float32(mean), out=value)
+        np.copyto(out[0], luma)
+        cv2.magnitude(u, v, magnitude=out[1])
+        np.abs(luma, out=out[2])
+        # The variances follow from the ground's, so only the two distances need another pass:
+        # var(luma) is the ground's, var(|luma|) = var(luma) - mean(|luma|)^2, and the chroma
+        # distance's mean square is the sum of the ground's chroma variances.
+        var_y, var_u, var_v = ground_std[:, 0] ** 2
+        mean_chroma, mean_luma = cv2.mean(out[1], mask=keep)[0], cv2.mean(out[2], mask=keep)[0]
+        means = np.array([0.0, mean_chroma, mean_luma])
+        variances = np.array([var_y, var_u + var_v - mean_chroma**2, var_y - mean_luma**2])
+        frame_std = np.maximum(np.sqrt(np.maximum(variances, 0.0)), MIN_FRAME_STD)
+        gain = 1.0 / (frame_std * self._std)
+        bias = (-means / frame_std - self._mean) / self._std
+        out *= gain.astype(np.float32).reshape(-1, 1, 1)
         out += bias.astype(np.float32).reshape(-1, 1, 1)
         out *= self._keep
 

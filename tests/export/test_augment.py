@@ -82,9 +82,10 @@ def test_a_share_outside_0_to_1_is_refused(field, share):
         Augmentation(**{field: share})
 
 
-def test_colour_jitter_on_frames_standardised_one_by_one_is_refused():
-    with pytest.raises(ValueError, match="undone by standardising each frame"):
-        BatchAugmenter(Augmentation(colour_jitter=0.5), replace(SPEC, standardise="frame"), 7)
+@pytest.mark.parametrize("standardise", ["frame", "contrast"])
+def test_colour_jitter_on_frames_standardised_one_by_one_is_refused(standardise):
+    with pytest.raises(ValueError, match=f"undone by standardise '{standardise}'"):
+        BatchAugmenter(Augmentation(colour_jitter=0.5), replace(SPEC, standardise=standardise), 7)
 
 
 def test_a_hidden_command_is_all_zeros_and_the_rest_are_kept():

@@ -4,7 +4,9 @@ import onnx
 import pytest
 
 from export.augment import Augmentation
+from export.contracts import default_preprocess
 from export.data import read_dataset
+from export.models import config_for
 from export.onnx_export import contract_of, cpu_session
 from export.train import TrainOptions, train
 from runtime.preprocess import ImagePreprocessor
@@ -118,6 +120,27 @@ def test_a_model_trained_on_frames_standardised_one_by_one_says_so_and_drives(fi
     frame = cv2.imread(str(read_dataset(fisheye_dataset)[0].frame))
     logits = cpu_session(model).run(None, {"input": ImagePreprocessor(contract.preprocess)(frame)})[0]
     assert np.isfinite(logits).all()
+
+
+def test_a_model_trained_on_contrast_with_its_own_sky_mask_says_so(fisheye_dataset, tmp_path):
+    options = TrainOptions(arch="model1", epochs=1, lr=0.01, standardise="contrast", mask_radius_px=36)
+    contract = contract_of(onnx.load(train(read_dataset(fisheye_dataset), options, tmp_path).onnx_path), "model.onnx")
+    assert (contract.preprocess.standardise, contract.preprocess.mask_radius_px) == ("contrast", 36)
+    np.testing.assert_allclose(contract.preprocess.mean, 0.0, atol=0.05)
+    np.testing.assert_allclose(contract.preprocess.std, 1.0, atol=0.05)
+
+
+@pytest.mark.parametrize(
+    ("arch", "options", "error"),
+    [
+        ("model2", {"mask_radius_px": 51}, "radius must be from 0 to 50 px, got 51"),
+        ("maze", {"mask_radius_px": 10}, "only a fisheye input has a sky disc"),
+        ("maze", {"standardise": "contrast"}, "'contrast' needs a YUV input; the maze's is BGR"),
+    ],
+)
+def test_a_preprocessing_the_input_cannot_have_is_refused(arch, options, error):
+    with pytest.raises(ValueError, match=error):
+        default_preprocess(config_for(arch), **options)
 
 
 def test_depth_has_no_colour_to_standardise_per_frame(tmp_path):

@@ -118,6 +118,11 @@ def test_preprocess_must_fit_the_camera(tmp_path):
     assert "preprocess.kind 'depth' does not fit camera.format 'bgr8'" in message
 
 
+def test_contrast_standardising_needs_a_yuv_input(tmp_path):
+    message = _error(_replace(tmp_path, 'color = "bgr"', 'color = "bgr"\nstandardise = "contrast"', base="maze"))
+    assert "preprocess.standardise 'contrast' needs preprocess.color 'yuv', got 'bgr'" in message
+
+
 def test_an_event_camera_needs_voxel_preprocessing_with_its_bins(tmp_path):
     message = _error(_replace(tmp_path, 'format = "depth16_mm"', 'format = "events"'))
     assert "preprocess.kind 'depth' does not fit camera.format 'events'" in message

@@ -106,3 +106,60 @@ def test_a_flat_frame_standardises_to_zero_rather_than_to_noise():
     outside = ~disc_mask(101, 101, 25)
     standardised = out[:, outside] * np.array(FRAME.std)[:, None] + np.array(FRAME.mean)[:, None]
     assert np.abs(standardised).max() < 1e-5
+
+
+CONTRAST = replace(FRAME, mask_radius_px=36, standardise="contrast")
+
+
+def contrast_reference(frame: np.ndarray, spec: ImagePreprocess) -> np.ndarray:
+    """The contrast channels written out plainly: over the ground outside the mask, luma less its
+    mean, the chroma's distance from its mean, and the luma's distance; each standardised."""
+    resized = cv2.resize(frame, (spec.width, spec.height), interpolation=cv2.INTER_AREA)
+    y, u, v = cv2.cvtColor(resized, cv2.COLOR_BGR2YUV).astype(np.float64).transpose(2, 0, 1)
+    ground = ~disc_mask(spec.width, spec.height, spec.mask_radius_px)
+    luma = y - y[ground].mean()
+    channels = (luma, np.hypot(u - u[ground].mean(), v - v[ground].mean()), np.abs(luma))
+    out = np.zeros((3, spec.height, spec.width))
+    for i, channel in enumerate(channels):
+        standardised = (channel - channel[ground].mean()) / max(channel[ground].std(), 1.0)
+        out[i][ground] = ((standardised - spec.mean[i]) / spec.std[i])[ground]
+    return out[None]
+
+
+def test_contrast_standardising_computes_what_its_definition_says():
+    frame = np.random.default_rng(4).integers(0, 256, (202, 202, 3), dtype=np.uint8)
+    np.testing.assert_allclose(ImagePreprocessor(CONTRAST)(frame), contrast_reference(frame, CONTRAST), atol=1e-4)
+
+
+def _ground_with_trail(grass_yuv: tuple[int, int, int], trail_offset: tuple[int, int, int]) -> np.ndarray:
+    """A BGR frame of mottled grass of one YUV colour with a trail across it, offset from the grass."""
+    mottle = cv2.resize(np.random.default_rng(5).normal(0, 12, (12, 12)), (202, 202), interpolation=cv2.INTER_LINEAR)
+    yuv = np.empty((202, 202, 3))
+    yuv[:] = grass_yuv
+    yuv[:, 90:112] += trail_offset
+    yuv[..., 0] += mottle  # light and shade, in luma alone
+    return cv2.cvtColor(yuv.round().clip(0, 255).astype(np.uint8), cv2.COLOR_YUV2BGR)
+
+
+def test_contrast_standardising_does_not_see_which_way_the_ground_s_colour_points():
+    # Green grass with a trail more red than it, against dry grass with a trail as far from it in
+    # another direction of chroma: the same scene, in colours the frame standardising still tells apart.
+    green = _ground_with_trail((120, 110, 140), (8, 20, 15))
+    dry = _ground_with_trail((130, 140, 110), (8, -15, 20))
+    unit = {standardise: replace(CONTRAST, standardise=standardise, mean=(0.0,) * 3, std=(1.0,) * 3)
+            for standardise in ("frame", "contrast")}  # fmt: skip
+    gaps = {}
+    for standardise, spec in unit.items():
+        pre = ImagePreprocessor(spec)
+        gaps[standardise] = float(np.abs(pre(green).copy() - pre(dry)).max())
+    assert gaps["contrast"] < 0.15 and gaps["frame"] > 1.0, gaps
+
+
+def test_a_flat_frame_has_no_contrast():
+    out = ImagePreprocessor(replace(CONTRAST, mean=(0.0,) * 3, std=(1.0,) * 3))(np.full((202, 202, 3), 90, np.uint8))
+    assert np.abs(out).max() < 1e-5
+
+
+def test_contrast_standardising_needs_yuv():
+    with pytest.raises(ValueError, match="needs color 'yuv', got 'bgr'"):
+        ImagePreprocessor(replace(CONTRAST, color="bgr"))
