@@ -1,5 +1,7 @@
 """Styles: the built-in two differ, and a style file is read or refused in one line."""
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -9,6 +11,7 @@ from firmware_bridge.world.style import MIN_TRAIL_CONTRAST, colour_difference, l
 from firmware_bridge.world.trail import generate
 
 TRAIL = generate(5, 30.0)
+WINTER = str(Path(__file__).parents[2] / "docs" / "styles" / "winter.toml")
 
 
 def _render(style_name: str, seed: int = 5) -> np.ndarray:
@@ -40,6 +43,11 @@ def test_varied_gives_half_its_courses_a_random_look_whose_trail_still_shows():
         assert colour_difference(look.grass, look.unpaved) >= MIN_TRAIL_CONTRAST
     for look in looks:
         assert default.illumination[0] <= look.illumination <= default.illumination[1]
+
+
+def test_the_held_out_winter_style_file_loads_and_is_its_own_look():
+    assert load_style(WINTER).fisheye_look(0).grass == (224, 221, 216)  # BGR of its "#d8dde0"
+    assert np.abs(_render(WINTER).astype(int) - _render("default")).mean() > 10
 
 
 def test_colour_difference_is_cie76():
