@@ -77,8 +77,6 @@ def default_preprocess(
     if mask_radius_px is not None:
         raise ValueError("only a fisheye input has a sky disc to mask")
     if isinstance(config, MazeConfig):
-        if standardise == "contrast":
-            raise ValueError("standardise 'contrast' needs a YUV input; the maze's is BGR")
         return ImagePreprocess(
             "image", config.input_width, config.input_height, "area", "bgr", 0, mean, std, standardise=standardise
         )

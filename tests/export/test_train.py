@@ -135,7 +135,6 @@ def test_a_model_trained_on_contrast_with_its_own_sky_mask_says_so(fisheye_datas
     [
         ("model2", {"mask_radius_px": 51}, "radius must be from 0 to 50 px, got 51"),
         ("maze", {"mask_radius_px": 10}, "only a fisheye input has a sky disc"),
-        ("maze", {"standardise": "contrast"}, "'contrast' needs a YUV input; the maze's is BGR"),
     ],
 )
 def test_a_preprocessing_the_input_cannot_have_is_refused(arch, options, error):
