@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import torch
 
 from runtime.contract import DepthPreprocess, ImagePreprocess
-from runtime.preprocess import disc_mask
+from runtime.preprocess import blanked_pixels
 
 CHROMA_ROTATION_DEG = 180.0  # any hue
 SATURATION = (0.4, 1.6)
@@ -57,8 +57,8 @@ class BatchAugmenter:
         if isinstance(spec, ImagePreprocess):
             self._mean = torch.tensor(spec.mean, dtype=torch.float32).reshape(1, 3, 1, 1)
             self._std = torch.tensor(spec.std, dtype=torch.float32).reshape(1, 3, 1, 1)
-            mask = disc_mask(spec.width, spec.height, spec.mask_radius_px) if spec.mask_radius_px else None
-            self._mask = None if mask is None else torch.from_numpy(mask)
+            mask = blanked_pixels(spec)
+            self._mask = torch.from_numpy(mask) if mask.any() else None
 
     def __call__(
         self, x: torch.Tensor, y: torch.Tensor, generator: torch.Generator
@@ -96,5 +96,5 @@ class BatchAugmenter:
         yuv = torch.stack([luma, u + CHROMA_ZERO, v + CHROMA_ZERO], dim=1).clamp(0.0, 1.0)
         out = (yuv - self._mean) / self._std
         if self._mask is not None:
-            out[:, :, self._mask] = 0.0  # the preprocessing blanks the sky disc; keep it blank
+            out[:, :, self._mask] = 0.0  # the preprocessing blanks the sky disc and the lens's corners; keep them blank
         return out

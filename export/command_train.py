@@ -51,8 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=get_args(Standardise),
         default="dataset",
         help="normalise a colour input by the training set's mean and std (dataset, the default); each "
-        "frame by its own first (frame); or feed each pixel's contrast with the frame's ground (contrast, "
-        "YUV inputs): docs/models.md",
+        "frame by its own first (frame); feed each pixel's contrast with the frame's ground (contrast, "
+        "YUV inputs); or the frame's chroma on its own principal axes (chroma_axes, YUV inputs): docs/models.md",
     )
     parser.add_argument(
         "--mask-radius",
@@ -60,6 +60,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="PX",
         help="radius of the fisheye input's sky disc, in pixels of the network's input (default: "
         "floor(size/2)/2, as 000_f9af2950c2ee09f5.txt's code)",
+    )
+    parser.add_argument(
+        "--lens-radius",
+        type=int,
+        metavar="PX",
+        help="radius of the circle the fisheye's image fills, in pixels of the network's input: beyond it "
+        "is blanked and left out of each frame's statistics (default: none, the whole square)",
     )
     parser.add_argument("--resume", type=Path, help="continue from this checkpoint.pt")
 
@@ -80,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         augmentation=Augmentation(args.mirror, args.colour_jitter, args.hide_command),
         standardise=args.standardise,
         mask_radius_px=args.mask_radius,
+        lens_radius_px=args.lens_radius,
     )
     samples = [sample for folder in args.data for sample in read_dataset(folder)]
     infos = [

@@ -56,26 +56,35 @@ def default_preprocess(
     std: tuple[float, ...] = (1.0, 1.0, 1.0),
     standardise: Standardise = "dataset",
     mask_radius_px: int | None = None,
+    lens_radius_px: int | None = None,
 ) -> ImagePreprocess | DepthPreprocess:
     """The contract's preprocessing for config's input. mask_radius_px: the sky disc of a fisheye
-    input, in pixels of the network's input; None: sky_mask_radius's."""
+    input, in pixels of the network's input; None: sky_mask_radius's. lens_radius_px: the circle
+    its image fills; None: the whole square."""
     if isinstance(config, SphericalConfig):
         size = config.input_size
-        if mask_radius_px is not None and not 0 <= mask_radius_px <= size // 2:
-            raise ValueError(f"the sky mask's radius must be from 0 to {size // 2} px, got {mask_radius_px}")
+        mask = sky_mask_radius(size) if mask_radius_px is None else mask_radius_px
+        lens = lens_radius_px or 0
+        if not 0 <= mask <= size // 2:
+            raise ValueError(f"the sky mask's radius must be from 0 to {size // 2} px, got {mask}")
+        if lens and not mask < lens <= size // 2:
+            raise ValueError(
+                f"the lens circle's radius must be above the sky mask's ({mask}) and at most {size // 2} px, got {lens}"
+            )
         return ImagePreprocess(
             kind="image",
             width=size,
             height=size,
             interpolation="area",
             color="yuv",
-            mask_radius_px=sky_mask_radius(size) if mask_radius_px is None else mask_radius_px,
+            mask_radius_px=mask,
             mean=mean,
             std=std,
             standardise=standardise,
+            lens_radius_px=lens,
         )
-    if mask_radius_px is not None:
-        raise ValueError("only a fisheye input has a sky disc to mask")
+    if mask_radius_px is not None or lens_radius_px is not None:
+        raise ValueError("only a fisheye input has a sky disc to mask and a lens circle")
     if isinstance(config, MazeConfig):
         return ImagePreprocess(
             "image", config.input_width, config.input_height, "area", "bgr", 0, mean, std, standardise=standardise

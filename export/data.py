@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from runtime.contract import ImagePreprocess
-from runtime.preprocess import ImagePreprocessor, disc_mask
+from runtime.preprocess import ImagePreprocessor, blanked_pixels
 
 LABELS = "labels.csv"
 COLUMNS = ("frame", "label", "sequence")
@@ -278,9 +278,9 @@ def balance_small_angles(
 
 
 def channel_stats(images: Iterable[np.ndarray], spec: ImagePreprocess) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """Per-channel mean and std, after resize, colour conversion and /255, outside the sky mask."""
+    """Per-channel mean and std, after resize, colour conversion and /255, over the pixels not blanked."""
     identity = ImagePreprocessor(replace(spec, mean=(0.0, 0.0, 0.0), std=(1.0, 1.0, 1.0)))
-    outside = ~disc_mask(spec.width, spec.height, spec.mask_radius_px)
+    outside = ~blanked_pixels(spec)
     total = np.zeros(3)
     squares = np.zeros(3)
     count = 0

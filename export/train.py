@@ -56,6 +56,7 @@ class TrainOptions:
     augmentation: Augmentation = NO_AUGMENTATION  # export/augment.py
     standardise: Standardise = "dataset"  # a colour input's normalisation (profiles/schema.py)
     mask_radius_px: int | None = None  # a fisheye input's sky disc; None: the paper's (export/contracts.py)
+    lens_radius_px: int | None = None  # the circle a fisheye's image fills; None: the whole square
 
     @classmethod
     def from_saved(cls, saved: dict[str, Any]) -> "TrainOptions":
@@ -145,7 +146,12 @@ def train(
     generator = _seed_everything(options.seed)
     train_set, val_set = split_by_sequence(samples, options.val_fraction, options.seed)
 
-    preprocess = default_preprocess(config, standardise=options.standardise, mask_radius_px=options.mask_radius_px)
+    preprocess = default_preprocess(
+        config,
+        standardise=options.standardise,
+        mask_radius_px=options.mask_radius_px,
+        lens_radius_px=options.lens_radius_px,
+    )
     if isinstance(preprocess, ImagePreprocess):
         mean, std = channel_stats((load_image(s.frame) for s in train_set), preprocess)
         preprocess = replace(preprocess, mean=mean, std=std)

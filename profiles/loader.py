@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from profiles import toml
-from profiles.schema import ImagePreprocess, Profile, VoxelPreprocess
+from profiles.schema import CHROMA_STANDARDISE, ImagePreprocess, Profile, VoxelPreprocess
 from profiles.validate import build_dataclass
 
 PROFILE_DIR = Path(__file__).resolve().parent
@@ -170,9 +170,9 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         f"preprocess.kind {preprocess.kind!r} does not fit camera.format {camera.format!r}"
         if PREPROCESS_OF_FORMAT[camera.format] != preprocess.kind
         else None,
-        f"preprocess.standardise 'contrast' needs preprocess.color 'yuv', got {preprocess.color!r}"
+        f"preprocess.standardise {preprocess.standardise!r} needs preprocess.color 'yuv', got {preprocess.color!r}"
         if isinstance(preprocess, ImagePreprocess)
-        and preprocess.standardise == "contrast"
+        and preprocess.standardise in CHROMA_STANDARDISE
         and preprocess.color != "yuv"
         else None,
         "camera.fps, camera.width and camera.height must be positive"

@@ -6,13 +6,14 @@ Steering follows ROS REP 103: positive is counter-clockwise (a left turn), in de
 from dataclasses import dataclass
 from typing import Literal
 
-Standardise = Literal["dataset", "frame", "contrast"]  # ImagePreprocess.standardise
+Standardise = Literal["dataset", "frame", "contrast", "chroma_axes"]  # ImagePreprocess.standardise
+CHROMA_STANDARDISE: tuple[Standardise, ...] = ("contrast", "chroma_axes")  # these work on YUV's chroma plane
 
 
 @dataclass(frozen=True)
 class ImagePreprocess:
     """Camera BGR uint8 -> [centre crop] -> resize -> colour conversion -> /255 -> [standardise by
-    the frame's own statistics] -> (x - mean) / std -> zero the mask disc."""
+    the frame's own statistics] -> (x - mean) / std -> zero the mask disc and what lies beyond the lens circle."""
 
     kind: Literal["image"]
     width: int
@@ -34,9 +35,16 @@ class ImagePreprocess:
     # variance"); contrast (yuv only): each pixel becomes its contrast with the frame's ground
     # outside the mask: luma less the mean luma, the distance of its chroma from the mean chroma,
     # and the distance of its luma from the mean luma, each then standardised as in frame, so which
-    # way a colour points (green grass or dry) does not reach the network either; dataset: only
-    # the training set's mean and std
+    # way a colour points (green grass or dry) does not reach the network either; chroma_axes (yuv
+    # only): as frame, with the chroma first turned onto its principal axes over the kept pixels,
+    # each pointed so its skew is positive, so the ground's minority (a trail) lies on the positive
+    # side of the first whichever way its colour points, and which side of the ground a colour lies
+    # on, which contrast's distances drop, is kept; dataset: only the training set's mean and std
     standardise: Standardise = "dataset"
+    # The centred circle a fisheye's image fills, at the network's input: beyond it (the corners of
+    # the cropped square) the lens sees nothing, so those pixels are set to 0 and, like the mask
+    # disc, left out of a frame's statistics; 0: the whole square is image
+    lens_radius_px: int = 0
 
     @property
     def channels(self) -> int:

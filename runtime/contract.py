@@ -15,11 +15,11 @@ from profiles.validate import build_dataclass, build_value
 from runtime.errors import ContractError
 
 CONTRACT_KEY = "navrun.contract"
-# 2 added extra_inputs, 3 output.forward and output.lateral, 4 preprocess.standardise; an older
-# contract is read as one with none of them. A newer one is refused: a navrun that skipped a
-# preprocessing step would drive on inputs its model never saw.
-CONTRACT_VERSION = 4
-READABLE_VERSIONS = (1, 2, 3, CONTRACT_VERSION)
+# 2 added extra_inputs, 3 output.forward and output.lateral, 4 preprocess.standardise, 5
+# preprocess.lens_radius_px; an older contract is read as one with none of them. A newer one is
+# refused: a navrun that skipped a preprocessing step would drive on inputs its model never saw.
+CONTRACT_VERSION = 5
+READABLE_VERSIONS = (1, 2, 3, 4, CONTRACT_VERSION)
 
 STEERING_CONVENTION = "ROS REP 103: positive is counter-clockwise (a left turn), degrees"
 
@@ -146,6 +146,8 @@ class ModelContract:
                 problems.append("preprocess.mean and std need one value per input channel")
             if any(s <= 0 for s in pre.std):
                 problems.append("preprocess.std must be positive")
+            if pre.lens_radius_px and pre.lens_radius_px <= pre.mask_radius_px:
+                problems.append("preprocess.lens_radius_px must be above mask_radius_px, or the input is all blanked")
         elif isinstance(pre, DepthPreprocess) and pre.clip_m <= 0:
             problems.append("preprocess.clip_m must be positive")
         elif isinstance(pre, VoxelPreprocess) and self.input.shape[1] != pre.bins:

@@ -6,6 +6,7 @@ Export uses these same functions for training, so training and driving cannot pr
 import cv2
 import numpy as np
 
+from profiles.schema import CHROMA_STANDARDISE
 from runtime.contract import DepthPreprocess, ImagePreprocess, VoxelPreprocess
 
 INTERPOLATION = {
@@ -25,6 +26,17 @@ def disc_mask(width: int, height: int, radius_px: int) -> np.ndarray:
     return (xs - cx) ** 2 + (ys - cy) ** 2 <= radius_px**2
 
 
+def blanked_pixels(spec: ImagePreprocess) -> np.ndarray:
+    """True where the input is set to 0 and left out of a frame's statistics: the mask disc, and
+    beyond the lens circle where the spec has one."""
+    blank = np.zeros((spec.height, spec.width), bool)
+    if spec.mask_radius_px:
+        blank |= disc_mask(spec.width, spec.height, spec.mask_radius_px)
+    if spec.lens_radius_px:
+        blank |= ~disc_mask(spec.width, spec.height, spec.lens_radius_px)
+    return blank
+
+
 class ImagePreprocessor:
     """BGR uint8 frame of any size -> float32 (1, C, H, W), C = 3, or 1 in gray. The returned
     array is reused on every call."""
@@ -40,12 +52,10 @@ class ImagePreprocessor:
         self._converted = np.empty((spec.height, spec.width, channels)[: 2 if channels == 1 else 3], np.uint8)
         self._crop: tuple[slice, slice] | None = None  # of the frame size it was computed for
         self._crop_for: tuple[int, int] = (0, 0)
-        # Fold /255, -mean, /std and the sky mask into one multiply-add per pixel: inside the
-        # disc both factors are 0, so the mask costs nothing (a masked write took 43 us a frame).
+        # Fold /255, -mean, /std and the blanking into one multiply-add per pixel: where a pixel is
+        # blanked both factors are 0, so it costs nothing (a masked write took 43 us a frame).
         std = np.asarray(spec.std, np.float32)
-        keep = np.ones((spec.height, spec.width), np.float32)
-        if spec.mask_radius_px:
-            keep[disc_mask(spec.width, spec.height, spec.mask_radius_px)] = 0.0
+        keep = (~blanked_pixels(spec)).astype(np.float32)
         self._scale = (1.0 / (255.0 * std)).reshape(channels, 1, 1) * keep
         self._offset = (-np.asarray(spec.mean, np.float32) / std).reshape(channels, 1, 1) * keep
         self._out = np.empty((1, channels, spec.height, spec.width), np.float32)
@@ -53,10 +63,11 @@ class ImagePreprocessor:
         self._keep_u8 = keep.astype(np.uint8)
         self._mean = np.asarray(spec.mean, np.float64)
         self._std = std.astype(np.float64)
-        if spec.standardise == "contrast":
+        if spec.standardise in CHROMA_STANDARDISE:
             if spec.color != "yuv":
-                raise ValueError(f"standardise 'contrast' needs color 'yuv', got {spec.color!r}")
+                raise ValueError(f"standardise {spec.standardise!r} needs color 'yuv', got {spec.color!r}")
             self._yuv = np.empty((3, spec.height, spec.width), np.float32)
+            self._product = np.empty((spec.height, spec.width), np.float32)
 
     def __call__(self, pixels: np.ndarray) -> np.ndarray:
         if pixels.ndim != 3 or pixels.shape[2] != 3 or pixels.dtype != np.uint8:
@@ -76,12 +87,15 @@ class ImagePreprocessor:
         if self.spec.standardise == "contrast":
             self._contrast(source, planes, out)
             return self._out
+        if self.spec.standardise == "chroma_axes":
+            self._chroma_axes(source, planes, out)
+            return self._out
         np.multiply(planes, self._scale, out=out)
         out += self._offset
         return self._out
 
     def _standardise(self, source: np.ndarray, planes: np.ndarray, out: np.ndarray) -> None:
-        """((x - frame mean) / frame std - mean) / std, each channel over the pixels outside the mask."""
+        """((x - frame mean) / frame std - mean) / std, each channel over the pixels not blanked."""
         frame_mean, frame_std = cv2.meanStdDev(source, mask=self._keep_u8)
         frame_std = np.maximum(frame_std[:, 0], MIN_FRAME_STD)  # a flat frame stays flat, not noise
         gain = 1.0 / (frame_std * self._std)
@@ -92,7 +106,7 @@ class ImagePreprocessor:
 
     def _contrast(self, source: np.ndarray, planes: np.ndarray, out: np.ndarray) -> None:
         """Luma less the ground's mean, chroma distance from its mean, luma distance; each channel
-        then standardised over the pixels outside the mask, as _standardise does."""
+        then standardised over the pixels not blanked, as _standardise does."""
         keep = self._keep_u8
         ground_mean, ground_std = cv2.meanStdDev(source, mask=keep)
         luma, u, v = self._yuv
@@ -111,6 +125,39 @@ class ImagePreprocessor:
         frame_std = np.maximum(np.sqrt(np.maximum(variances, 0.0)), MIN_FRAME_STD)
         gain = 1.0 / (frame_std * self._std)
         bias = (-means / frame_std - self._mean) / self._std
+        out *= gain.astype(np.float32).reshape(-1, 1, 1)
+        out += bias.astype(np.float32).reshape(-1, 1, 1)
+        out *= self._keep
+
+    def _chroma_axes(self, source: np.ndarray, planes: np.ndarray, out: np.ndarray) -> None:
+        """Luma less the ground's mean, and the chroma less its mean turned onto the principal axes
+        of its spread over the kept pixels, each axis pointed so the cube of its values sums
+        positive; each channel then standardised by its own spread, as _standardise does."""
+        keep = self._keep_u8
+        ground_mean, ground_std = cv2.meanStdDev(source, mask=keep)
+        luma, u, v = self._yuv
+        for plane, value, mean in zip(planes, self._yuv, ground_mean[:, 0], strict=True):
+            np.subtract(plane, np.float32(mean), out=value)
+        var_y, var_u, var_v = ground_std[:, 0] ** 2
+        np.multiply(u, v, out=self._product)
+        cov_uv = cv2.mean(self._product, mask=keep)[0]
+        angle = 0.5 * np.arctan2(2.0 * cov_uv, var_u - var_v)  # of the major axis
+        cos, sin = float(np.cos(angle)), float(np.sin(angle))
+        np.copyto(out[0], luma)
+        cv2.addWeighted(u, cos, v, sin, 0.0, dst=out[1])
+        cv2.addWeighted(u, -sin, v, cos, 0.0, dst=out[2])
+        half_gap = np.hypot((var_u - var_v) / 2, cov_uv)
+        variances = np.array([var_y, (var_u + var_v) / 2 + half_gap, (var_u + var_v) / 2 - half_gap])
+        # An eigenvector's sign is arbitrary; the skew's is not: a trail, the minority of the
+        # ground, sits in the long tail, so it comes out positive in every look.
+        signs = np.ones(3)
+        for axis in (1, 2):
+            np.multiply(out[axis], out[axis], out=self._product)
+            self._product *= out[axis]
+            signs[axis] = 1.0 if cv2.mean(self._product, mask=keep)[0] >= 0 else -1.0
+        frame_std = np.maximum(np.sqrt(np.maximum(variances, 0.0)), MIN_FRAME_STD)
+        gain = signs / (frame_std * self._std)
+        bias = -self._mean / self._std
         out *= gain.astype(np.float32).reshape(-1, 1, 1)
         out += bias.astype(np.float32).reshape(-1, 1, 1)
         out *= self._keep

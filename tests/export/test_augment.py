@@ -82,7 +82,7 @@ def test_a_share_outside_0_to_1_is_refused(field, share):
         Augmentation(**{field: share})
 
 
-@pytest.mark.parametrize("standardise", ["frame", "contrast"])
+@pytest.mark.parametrize("standardise", ["frame", "contrast", "chroma_axes"])
 def test_colour_jitter_on_frames_standardised_one_by_one_is_refused(standardise):
     with pytest.raises(ValueError, match=f"undone by standardise '{standardise}'"):
         BatchAugmenter(Augmentation(colour_jitter=0.5), replace(SPEC, standardise=standardise), 7)

@@ -122,10 +122,13 @@ def test_a_model_trained_on_frames_standardised_one_by_one_says_so_and_drives(fi
     assert np.isfinite(logits).all()
 
 
-def test_a_model_trained_on_contrast_with_its_own_sky_mask_says_so(fisheye_dataset, tmp_path):
-    options = TrainOptions(arch="model1", epochs=1, lr=0.01, standardise="contrast", mask_radius_px=36)
+def test_a_model_trained_on_contrast_with_its_own_sky_mask_and_lens_circle_says_so(fisheye_dataset, tmp_path):
+    options = TrainOptions(
+        arch="model1", epochs=1, lr=0.01, standardise="contrast", mask_radius_px=36, lens_radius_px=50
+    )
     contract = contract_of(onnx.load(train(read_dataset(fisheye_dataset), options, tmp_path).onnx_path), "model.onnx")
-    assert (contract.preprocess.standardise, contract.preprocess.mask_radius_px) == ("contrast", 36)
+    pre = contract.preprocess
+    assert (pre.standardise, pre.mask_radius_px, pre.lens_radius_px) == ("contrast", 36, 50)
     np.testing.assert_allclose(contract.preprocess.mean, 0.0, atol=0.05)
     np.testing.assert_allclose(contract.preprocess.std, 1.0, atol=0.05)
 
@@ -134,7 +137,10 @@ def test_a_model_trained_on_contrast_with_its_own_sky_mask_says_so(fisheye_datas
     ("arch", "options", "error"),
     [
         ("model2", {"mask_radius_px": 51}, "radius must be from 0 to 50 px, got 51"),
+        ("model2", {"mask_radius_px": 36, "lens_radius_px": 36}, "above the sky mask's \\(36\\) and at most 50 px"),
+        ("model2", {"lens_radius_px": 51}, "at most 50 px, got 51"),
         ("maze", {"mask_radius_px": 10}, "only a fisheye input has a sky disc"),
+        ("maze", {"lens_radius_px": 10}, "and a lens circle"),
     ],
 )
 def test_a_preprocessing_the_input_cannot_have_is_refused(arch, options, error):

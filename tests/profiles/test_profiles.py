@@ -118,9 +118,10 @@ def test_preprocess_must_fit_the_camera(tmp_path):
     assert "preprocess.kind 'depth' does not fit camera.format 'bgr8'" in message
 
 
-def test_contrast_standardising_needs_a_yuv_input(tmp_path):
-    message = _error(_replace(tmp_path, 'color = "bgr"', 'color = "bgr"\nstandardise = "contrast"', base="maze"))
-    assert "preprocess.standardise 'contrast' needs preprocess.color 'yuv', got 'bgr'" in message
+@pytest.mark.parametrize("standardise", ["contrast", "chroma_axes"])
+def test_chroma_standardising_needs_a_yuv_input(tmp_path, standardise):
+    message = _error(_replace(tmp_path, 'color = "bgr"', f'color = "bgr"\nstandardise = "{standardise}"', base="maze"))
+    assert f"preprocess.standardise '{standardise}' needs preprocess.color 'yuv', got 'bgr'" in message
 
 
 def test_an_event_camera_needs_voxel_preprocessing_with_its_bins(tmp_path):

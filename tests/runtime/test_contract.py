@@ -61,6 +61,7 @@ def _broken(mutate):
         (lambda d: d["preprocess"].update(kind="lidar"), "preprocess.kind must be one of"),
         (lambda d: d["preprocess"].update(width=64), "does not match preprocess"),
         (lambda d: d["preprocess"].update(std=[1.0, 0.0, 1.0]), "std must be positive"),
+        (lambda d: d["preprocess"].update(lens_radius_px=20), "lens_radius_px must be above mask_radius_px"),
         (lambda d: d["provenance"].update(trained="yes"), "trained must be bool"),
         (lambda d: d.update(version=99), "contract version 99"),
     ],

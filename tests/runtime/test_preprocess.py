@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from runtime.contract import DepthPreprocess, ImagePreprocess
-from runtime.preprocess import DepthPreprocessor, ImagePreprocessor, disc_mask
+from runtime.preprocess import DepthPreprocessor, ImagePreprocessor, blanked_pixels, disc_mask
 
 SPEC = ImagePreprocess("image", 101, 101, "area", "yuv", 25, (0.4, 0.5, 0.45), (0.2, 0.1, 0.05))
 
@@ -160,6 +160,87 @@ def test_a_flat_frame_has_no_contrast():
     assert np.abs(out).max() < 1e-5
 
 
-def test_contrast_standardising_needs_yuv():
-    with pytest.raises(ValueError, match="needs color 'yuv', got 'bgr'"):
-        ImagePreprocessor(replace(CONTRAST, color="bgr"))
+@pytest.mark.parametrize("standardise", ["contrast", "chroma_axes"])
+def test_chroma_standardising_needs_yuv(standardise):
+    with pytest.raises(ValueError, match=f"standardise '{standardise}' needs color 'yuv', got 'bgr'"):
+        ImagePreprocessor(replace(CONTRAST, color="bgr", standardise=standardise))
+
+
+def _lens_frame(corners: tuple[int, int, int]) -> np.ndarray:
+    """A 202x202 fisheye frame: a coloured scene inside the lens circle, the corners filled with corners."""
+    coarse = np.random.default_rng(6).integers(40, 220, (8, 8, 3), dtype=np.uint8)
+    frame = cv2.resize(coarse, (202, 202), interpolation=cv2.INTER_LINEAR)
+    frame[~disc_mask(202, 202, 101)] = corners
+    return frame
+
+
+@pytest.mark.parametrize("standardise", ["dataset", "frame", "contrast"])
+def test_what_lies_beyond_the_lens_circle_does_not_reach_the_network(standardise):
+    # Black corners, as the camera gives, against bright ones: with a lens circle the network's
+    # input is the same, so a frame's statistics are its image's, and the corners are 0.
+    spec = replace(CONTRAST, standardise=standardise, lens_radius_px=50)
+    pre = ImagePreprocessor(spec)
+    black = pre(_lens_frame((0, 0, 0))).copy()
+    bright = pre(_lens_frame((250, 30, 200)))
+    np.testing.assert_array_equal(black, bright)
+    assert (black[0][:, ~disc_mask(101, 101, 50)] == 0).all()
+    assert (black[0][:, ~blanked_pixels(spec)] != 0).mean() > 0.99
+    without = ImagePreprocessor(replace(spec, lens_radius_px=0))
+    assert np.abs(without(_lens_frame((0, 0, 0))).copy() - without(_lens_frame((250, 30, 200)))).max() > 0.5
+
+
+def test_blanked_pixels_are_the_mask_disc_and_beyond_the_lens_circle():
+    spec = replace(SPEC, mask_radius_px=36, lens_radius_px=50)
+    ys, xs = np.mgrid[:101, :101]
+    radius = np.hypot(xs - 50, ys - 50)
+    np.testing.assert_array_equal(blanked_pixels(spec), (radius <= 36) | (radius > 50))
+    assert not blanked_pixels(replace(spec, mask_radius_px=0, lens_radius_px=0)).any()
+
+
+AXES = replace(CONTRAST, standardise="chroma_axes", lens_radius_px=50)
+
+
+def chroma_axes_reference(frame: np.ndarray, spec: ImagePreprocess) -> np.ndarray:
+    """The chroma_axes channels written out plainly, with numpy's eigenvectors."""
+    resized = cv2.resize(frame, (spec.width, spec.height), interpolation=cv2.INTER_AREA)
+    y, u, v = cv2.cvtColor(resized, cv2.COLOR_BGR2YUV).astype(np.float64).transpose(2, 0, 1)
+    kept = ~blanked_pixels(spec)
+    chroma = np.stack([u - u[kept].mean(), v - v[kept].mean()])
+    _, vectors = np.linalg.eigh(np.cov(chroma[:, kept], bias=True))
+    axes = [vectors[:, 1] @ chroma.reshape(2, -1), vectors[:, 0] @ chroma.reshape(2, -1)]
+    channels = [y - y[kept].mean()] + [
+        a.reshape(y.shape) * np.sign((a.reshape(y.shape)[kept] ** 3).sum()) for a in axes
+    ]
+    out = np.zeros((3, spec.height, spec.width))
+    for i, channel in enumerate(channels):
+        out[i][kept] = (channel[kept] / max(channel[kept].std(), 1.0) - spec.mean[i]) / spec.std[i]
+    return out[None]
+
+
+def test_chroma_axes_computes_what_its_definition_says():
+    coarse = np.random.default_rng(7).integers(0, 256, (12, 12, 3), dtype=np.uint8)
+    frame = cv2.resize(coarse, (202, 202), interpolation=cv2.INTER_LINEAR)
+    np.testing.assert_allclose(ImagePreprocessor(AXES)(frame), chroma_axes_reference(frame, AXES), atol=1e-4)
+
+
+def test_chroma_axes_does_not_see_which_way_the_ground_s_colour_points():
+    green = _ground_with_trail((120, 110, 140), (8, 20, 15))
+    dry = _ground_with_trail((130, 140, 110), (8, -15, 20))  # the trail's chroma offset turned by 90 degrees
+    pre = ImagePreprocessor(replace(AXES, mean=(0.0,) * 3, std=(1.0,) * 3))
+    assert np.abs(pre(green).copy() - pre(dry)).max() < 0.15
+
+
+def test_chroma_axes_keeps_which_side_of_the_ground_a_colour_lies_on():
+    # A trail on one side of the grass's chroma, and a patch as far on the other: contrast's
+    # distance puts both high, chroma_axes puts the trail high on its first axis and the patch low.
+    yuv = np.empty((202, 202, 3))
+    yuv[:] = (120, 110, 140)
+    yuv[:, 90:112] += (0, 20, 15)
+    yuv[30:40, 20:30] -= (0, 20, 15)
+    frame = cv2.cvtColor(yuv.astype(np.uint8), cv2.COLOR_YUV2BGR)
+    trail, patch = (slice(None), slice(46, 55)), (slice(15, 20), slice(10, 15))  # at the 101x101 input
+    unit = dict(mean=(0.0,) * 3, std=(1.0,) * 3, mask_radius_px=0, lens_radius_px=0)
+    axes = ImagePreprocessor(replace(AXES, **unit))(frame)[0][1]
+    assert axes[trail].min() > 0.5 and axes[patch].max() < -0.5
+    contrast = ImagePreprocessor(replace(CONTRAST, **unit))(frame)[0][1]
+    assert contrast[trail].min() > 1.0 and contrast[patch].min() > 1.0
