@@ -25,12 +25,13 @@ from export.data import read_dataset
 from export.event_train import EventTrainOptions, train_event_pipeline
 from export.goal_data import Pairs, roll_out, sample_pairs
 from export.goal_train import GoalTrainOptions, train_goal_model
-from export.models import ARCHITECTURES, config_for, takes_previous_command
+from export.models import ARCHITECTURES, SphericalConfig, config_for, takes_previous_command
 from export.sim_dataset import make_sim_dataset, read_provenance
 from export.train import TrainOptions, train
 from firmware_bridge.world.seeds import parse_seeds
 from firmware_bridge.world.style import STYLE_CHOICES, Style, load_style
-from profiles import load_profile
+from profiles import Profile, load_profile
+from profiles.schema import ImagePreprocess, Standardise
 
 HELP = "rebuild a profile's model from its simulated world: data, a first model, DAgger data, the final model"
 
@@ -203,7 +204,7 @@ def run(args: argparse.Namespace) -> int:
     folders = [out / "data-expert"]
     make_sim_dataset(profile, style, parse_seeds(recipe.seeds), folders[0], every=recipe.every, seed=args.seed)
     steps.done("expert data")
-    model = _train(recipe, folders, out / "model-0", recipe.first_epochs, args.seed, recipe.augmentation_of(0))
+    model = _train(recipe, profile, folders, out / "model-0", recipe.first_epochs, args.seed, recipe.augmentation_of(0))
     steps.done("model 0")
     for round_, round_seeds in enumerate(recipe.dagger_seeds, start=1):
         folders.append(out / f"data-dagger-{round_}")
@@ -212,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
         )
         steps.done(f"DAgger data {round_}")
         augmentation = recipe.augmentation_of(round_)
-        model = _train(recipe, folders, out / f"model-{round_}", recipe.epochs, args.seed, augmentation)
+        model = _train(recipe, profile, folders, out / f"model-{round_}", recipe.epochs, args.seed, augmentation)
         steps.done(f"model {round_}")
     shutil.copyfile(model, out / "model.onnx")
     timings = steps.with_total()
@@ -303,9 +304,21 @@ def _run_goal(recipe: GoalRecipe, style: Style, args: argparse.Namespace) -> int
     return 0
 
 
-def _train(recipe: Recipe, folders: list[Path], out: Path, epochs: int, seed: int, augmentation: Augmentation) -> Path:
+def _train(
+    recipe: Recipe, profile: Profile, folders: list[Path], out: Path, epochs: int, seed: int, augmentation: Augmentation
+) -> Path:
+    """Train on every folder so far, preprocessing as the profile says its model must, so the model
+    drives the next round and ships without a second place that says how."""
     samples = [sample for folder in folders for sample in read_dataset(folder)]
     info = {"folders": [read_provenance(f) for f in folders]}
+    preprocess = profile.preprocess
+    standardise: Standardise = "dataset"
+    mask_radius_px: int | None = None
+    lens_radius_px: int | None = None
+    if isinstance(preprocess, ImagePreprocess):
+        standardise = preprocess.standardise
+        if isinstance(config_for(recipe.arch), SphericalConfig):
+            mask_radius_px, lens_radius_px = preprocess.mask_radius_px, preprocess.lens_radius_px
     options = TrainOptions(
         recipe.arch,
         epochs=epochs,
@@ -313,6 +326,9 @@ def _train(recipe: Recipe, folders: list[Path], out: Path, epochs: int, seed: in
         lr=recipe.lr,
         seed=seed,
         augmentation=augmentation,
+        standardise=standardise,
+        mask_radius_px=mask_radius_px,
+        lens_radius_px=lens_radius_px,
     )
     train(samples, options, out, dataset_info=info)
     return out / "model.onnx"

@@ -276,10 +276,14 @@ def make_sim_dataset(
     raw = out / "recorded"
     samples: list[Sample] = []
     bar = tqdm(seeds, desc="courses", unit="course", file=sys.stderr, disable=None)
-    for recording in record_courses(profile, style, seeds, raw, every, wander, seed, length_m, policy):
+    recordings = record_courses(profile, style, seeds, raw, every, wander, seed, length_m, policy)
+    for count, recording in enumerate(recordings, start=1):
         samples += recording.samples
         bar.update()
-        bar.set_postfix(frames=len(samples), last=f"{recording.result.value} {recording.completion:.2f}")
+        last = f"{recording.result.value} {recording.completion:.2f}"
+        bar.set_postfix(frames=len(samples), last=last)
+        if bar.disable:  # no terminal (a log, CI): a line per course, as navrun eval prints
+            print(f"courses {count}/{len(seeds)}: seed {recording.seed} {last}, {len(samples)} frames", file=sys.stderr)
     bar.close()
     write_dataset(raw, samples)
     if kind == "corridor":

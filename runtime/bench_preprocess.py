@@ -1,4 +1,5 @@
-"""`navrun bench-preprocess`: what each resize interpolation costs, at several camera sizes.
+"""`navrun bench-preprocess`: what each resize interpolation costs, at several camera sizes, and
+what each colour standardisation costs at the profile's own.
 
 A benchmark, not a test: it prints medians and 99th percentiles side by side, and asserts nothing.
 INTER_AREA on a large frame can cost as much as the network; this says how much on this machine.
@@ -11,10 +12,11 @@ from dataclasses import replace
 import numpy as np
 
 from profiles import load_profile
+from profiles.schema import CHROMA_STANDARDISE, ImagePreprocess, Standardise
 from runtime.drive import DEPTH_UNIT
-from runtime.preprocess import INTERPOLATION, preprocessor_for
+from runtime.preprocess import INTERPOLATION, FramePreprocessor, ImagePreprocessor, preprocessor_for
 
-HELP = "benchmark preprocessing per interpolation and camera size (prints p50/p99 in ms)"
+HELP = "benchmark preprocessing per interpolation and camera size, and per standardisation (prints p50/p99 in ms)"
 SIZES = ((480, 480), (640, 480), (1280, 720), (1920, 1080))
 
 
@@ -38,15 +40,34 @@ def run(args: argparse.Namespace) -> int:
         cells = []
         for name in INTERPOLATION:
             spec = replace(profile.preprocess, interpolation=name)
-            preprocess = preprocessor_for(spec, DEPTH_UNIT[profile.camera.format])
-            for _ in range(20):
-                preprocess(frame)
-            samples = np.empty(args.iterations)
-            for i in range(args.iterations):
-                start = time.perf_counter_ns()
-                preprocess(frame)
-                samples[i] = time.perf_counter_ns() - start
-            p50, p99 = np.percentile(samples / 1e6, (50, 99))
-            cells.append(f"{p50:6.3f} / {p99:6.3f}")
+            cells.append(_time(preprocessor_for(spec, DEPTH_UNIT[profile.camera.format]), frame, args.iterations))
         print(f"{width:>5d}x{height:<4d} " + " ".join(f"{cell:>15s}" for cell in cells))
+    if isinstance(profile.preprocess, ImagePreprocess):
+        _standardisations(profile.preprocess, profile.camera.width, profile.camera.height, rng, args.iterations)
     return 0
+
+
+def _standardisations(
+    spec: ImagePreprocess, width: int, height: int, rng: np.random.Generator, iterations: int
+) -> None:
+    """Each standardisation the spec's colour allows, at the profile's camera size and filter."""
+    frame = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
+    modes: tuple[Standardise, ...] = ("dataset", "frame")
+    if spec.color == "yuv":
+        modes += CHROMA_STANDARDISE
+    print(f"standardise, from the profile's {width}x{height} with {spec.interpolation}, ms (p50 / p99)")
+    for mode in modes:
+        cell = _time(ImagePreprocessor(replace(spec, standardise=mode)), frame, iterations)
+        print(f"{mode:>12s} {cell:>15s}")
+
+
+def _time(preprocess: FramePreprocessor, frame: np.ndarray, iterations: int) -> str:
+    for _ in range(20):
+        preprocess(frame)
+    samples = np.empty(iterations)
+    for i in range(iterations):
+        start = time.perf_counter_ns()
+        preprocess(frame)
+        samples[i] = time.perf_counter_ns() - start
+    p50, p99 = np.percentile(samples / 1e6, (50, 99))
+    return f"{p50:6.3f} / {p99:6.3f}"

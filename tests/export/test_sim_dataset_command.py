@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import subprocess
 import sys
 from collections import Counter
@@ -22,6 +23,8 @@ def _dataset(tmp_path, profile: str, *extra: str) -> tuple[list[dict[str, str]],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
+    # Not a terminal, so a line per course instead of a bar
+    assert re.findall(r"^courses (\d)/2: seed (\d)", result.stderr, re.MULTILINE) == [("1", "5"), ("2", "6")]
     final = list(csv.DictReader((out / "labels.csv").open()))
     recorded = list(csv.DictReader((out / "recorded" / "labels.csv").open()))
     return final, recorded, json.loads((out / "dataset.json").read_text())

@@ -83,3 +83,20 @@ def test_compare_gives_every_variant_a_ratio_against_the_default(tmp_path):
     for key, words in (("bare", "back to back"), ("paced_bare", "paced at the loop's rate")):
         ratio = compared[f"end_to_end_p99_over_{key}_session_p99"]
         assert ratio is None or (ratio > 0 and f"{ratio:.2f}x the p99 of the bare session {words}" in result.stdout)
+
+
+def test_bench_preprocess_times_every_standardisation_a_colour_allows_and_none_for_depth():
+    def rows(profile: str) -> list[str]:
+        result = subprocess.run(
+            [NAVRUN, "bench-preprocess", "--profile", profile, "--iterations", "2"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            stdin=subprocess.DEVNULL,
+        )
+        assert result.returncode == 0, result.stderr
+        return [line.split()[0] for line in result.stdout.splitlines()[1:]]
+
+    spherical = rows("spherical")
+    assert spherical[spherical.index("standardise,") + 1 :] == ["dataset", "frame", "contrast", "chroma_axes"]
+    assert "standardise," not in rows("scooter")
