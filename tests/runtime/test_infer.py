@@ -39,7 +39,7 @@ def test_a_profile_and_model_that_do_not_match_give_one_clear_error():
     with pytest.raises(ContractError, match=r"preprocess\.width: profile 64, model 101; preprocess\.mask_radius_px"):
         check_contract(contract, sized, "spherical.onnx")
     per_frame = replace(spherical, preprocess=replace(spherical.preprocess, standardise="frame"))
-    with pytest.raises(ContractError, match=r"preprocess\.standardise: profile 'frame', model 'dataset'"):
+    with pytest.raises(ContractError, match=r"preprocess\.standardise: profile 'frame', model 'chroma_axes'"):
         check_contract(contract, per_frame, "spherical.onnx")
 
 
