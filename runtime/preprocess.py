@@ -108,37 +108,26 @@ class ImagePreprocessor:
         """Luma less the ground's mean, chroma distance from its mean, luma distance; each channel
         then standardised over the pixels not blanked, as _standardise does."""
         keep = self._keep_u8
-        ground_mean, ground_std = cv2.meanStdDev(source, mask=keep)
+        var_y, var_u, var_v = self._centre_on_ground(source, planes)
         luma, u, v = self._yuv
-        for plane, value, mean in zip(planes, self._yuv, ground_mean[:, 0], strict=True):
-            np.subtract(plane, np.float32(mean), out=value)
         np.copyto(out[0], luma)
         cv2.magnitude(u, v, magnitude=out[1])
         np.abs(luma, out=out[2])
         # The variances follow from the ground's, so only the two distances need another pass:
         # var(luma) is the ground's, var(|luma|) = var(luma) - mean(|luma|)^2, and the chroma
         # distance's mean square is the sum of the ground's chroma variances.
-        var_y, var_u, var_v = ground_std[:, 0] ** 2
         mean_chroma, mean_luma = cv2.mean(out[1], mask=keep)[0], cv2.mean(out[2], mask=keep)[0]
         means = np.array([0.0, mean_chroma, mean_luma])
         variances = np.array([var_y, var_u + var_v - mean_chroma**2, var_y - mean_luma**2])
-        frame_std = np.maximum(np.sqrt(np.maximum(variances, 0.0)), MIN_FRAME_STD)
-        gain = 1.0 / (frame_std * self._std)
-        bias = (-means / frame_std - self._mean) / self._std
-        out *= gain.astype(np.float32).reshape(-1, 1, 1)
-        out += bias.astype(np.float32).reshape(-1, 1, 1)
-        out *= self._keep
+        self._standardise_channels(out, means, variances, np.ones(3))
 
     def _chroma_axes(self, source: np.ndarray, planes: np.ndarray, out: np.ndarray) -> None:
         """Luma less the ground's mean, and the chroma less its mean turned onto the principal axes
         of its spread over the kept pixels, each axis pointed so the cube of its values sums
         positive; each channel then standardised by its own spread, as _standardise does."""
         keep = self._keep_u8
-        ground_mean, ground_std = cv2.meanStdDev(source, mask=keep)
+        var_y, var_u, var_v = self._centre_on_ground(source, planes)
         luma, u, v = self._yuv
-        for plane, value, mean in zip(planes, self._yuv, ground_mean[:, 0], strict=True):
-            np.subtract(plane, np.float32(mean), out=value)
-        var_y, var_u, var_v = ground_std[:, 0] ** 2
         np.multiply(u, v, out=self._product)
         cov_uv = cv2.mean(self._product, mask=keep)[0]
         angle = 0.5 * np.arctan2(2.0 * cov_uv, var_u - var_v)  # of the major axis
@@ -155,9 +144,25 @@ class ImagePreprocessor:
             np.multiply(out[axis], out[axis], out=self._product)
             self._product *= out[axis]
             signs[axis] = 1.0 if cv2.mean(self._product, mask=keep)[0] >= 0 else -1.0
+        self._standardise_channels(out, np.zeros(3), variances, signs)
+
+    def _centre_on_ground(self, source: np.ndarray, planes: np.ndarray) -> np.ndarray:
+        """Each YUV plane less its mean over the pixels not blanked, into self._yuv; returns the
+        planes' variances there."""
+        ground_mean, ground_std = cv2.meanStdDev(source, mask=self._keep_u8)
+        for plane, value, mean in zip(planes, self._yuv, ground_mean[:, 0], strict=True):
+            np.subtract(plane, np.float32(mean), out=value)
+        return ground_std[:, 0] ** 2
+
+    def _standardise_channels(
+        self, out: np.ndarray, means: np.ndarray, variances: np.ndarray, signs: np.ndarray
+    ) -> None:
+        """out's channels, of these means and variances over the pixels not blanked, to unit
+        spread (at least MIN_FRAME_STD) times their signs; then the dataset's mean and std; then
+        the blanked pixels to 0."""
         frame_std = np.maximum(np.sqrt(np.maximum(variances, 0.0)), MIN_FRAME_STD)
         gain = signs / (frame_std * self._std)
-        bias = -self._mean / self._std
+        bias = (-signs * means / frame_std - self._mean) / self._std
         out *= gain.astype(np.float32).reshape(-1, 1, 1)
         out += bias.astype(np.float32).reshape(-1, 1, 1)
         out *= self._keep
