@@ -200,10 +200,11 @@ def _texture(rng: np.random.Generator, colour: tuple[int, int, int], contrast: f
 
 def _trail_mask(trail: Trail) -> tuple[np.ndarray, np.ndarray]:
     """The trail drawn onto a grid of MASK_CELL_M cells covering its bounding box and a margin of grass."""
-    origin = trail.centreline.min(axis=0) - MARGIN_M
-    extent = trail.centreline.max(axis=0) + MARGIN_M - origin
+    drawn = trail.drawn
+    origin = drawn.min(axis=0) - MARGIN_M
+    extent = drawn.max(axis=0) + MARGIN_M - origin
     width, height = np.ceil(extent / MASK_CELL_M).astype(int)
     mask = np.zeros((height, width), np.uint8)
-    points = np.round((trail.centreline - origin) / MASK_CELL_M).astype(np.int32)
+    points = np.round((drawn - origin) / MASK_CELL_M).astype(np.int32)
     cv2.polylines(mask, [points.reshape(-1, 1, 2)], False, 1, thickness=max(1, round(trail.width_m / MASK_CELL_M)))
     return mask, origin  # 0 grass, 1 trail: also the index of its texture

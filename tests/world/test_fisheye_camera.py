@@ -46,6 +46,17 @@ def test_the_trail_ahead_is_below_the_centre(renderer):
     assert np.linalg.norm(behind - np.array(look.grass, float)) < np.linalg.norm(behind - trail_colour)
 
 
+def test_the_trail_runs_on_ahead_of_the_finish(renderer):
+    """At the course's end the ground ahead is trail, not a dead end in the grass."""
+    x, y = TRAIL.centreline[-1]
+    dx, dy = TRAIL.centreline[-1] - TRAIL.centreline[-2]
+    image = renderer.render(x, y, np.arctan2(dy, dx)).astype(float)
+    look = Look()
+    trail_colour = np.array(look.paved if TRAIL.paved else look.unpaved, float)
+    ahead = image[445:450, 237:243].reshape(-1, 3).mean(axis=0)  # 5.3 to 6.2 m ahead
+    assert np.linalg.norm(ahead - trail_colour) < np.linalg.norm(ahead - np.array(look.grass, float))
+
+
 def test_an_object_hides_the_ground_beyond_it_and_the_sky_below_its_top():
     # One tree 5 m due east of the camera, 1 m in radius and 6 m tall; the trail runs far away.
     tree = np.array([[5.0, 0.0, 1.0, 6.0, 1.0]])
