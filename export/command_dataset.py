@@ -67,6 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a trained ONNX model drives and the expert labels (DAgger); a pipeline's models: once each, in order",
     )
     sim.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
+    sim.add_argument("--jobs", type=int, default=1, help="courses recorded at once, the same frames (default 1)")
     sim.add_argument("--seed", type=int, default=0, help="seed of the perturbations and the post-processing")
     sharp = tool("sharpness", "reject blurry frames by temporal relative sharpness (eq. 4-5)")
     sharp.add_argument("--group", type=int, default=60, help="frames compared together (default 60: 1 s at 60 fps)")
@@ -129,6 +130,7 @@ def _simulated(args: argparse.Namespace) -> int:
         seed=args.seed,
         length_m=args.length,
         driver=args.driver,
+        jobs=args.jobs,
     )
     print(f"wrote {args.out / 'labels.csv'}: {len(final)} frames from {recorded}")
     return 0

@@ -13,6 +13,7 @@ Evaluation seeds (0..19 in the model cards) are never among the training seeds.
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import time
@@ -181,6 +182,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"the look to train in (default: default, as the bundled models): {STYLE_CHOICES}, such as your site's",
     )
     parser.add_argument(
+        "--jobs",
+        type=int,
+        default=len(os.sched_getaffinity(0)),
+        help="courses recorded at once (default: one per CPU); the frames are the same",
+    )
+    parser.add_argument(
         "--arch",
         choices=ARCHITECTURES,
         help="train this architecture with the profile's recipe instead of its own (maze: maze, image only)",
@@ -202,14 +209,23 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     steps = StepTimer()
     folders = [out / "data-expert"]
-    make_sim_dataset(profile, style, parse_seeds(recipe.seeds), folders[0], every=recipe.every, seed=args.seed)
+    make_sim_dataset(
+        profile, style, parse_seeds(recipe.seeds), folders[0], every=recipe.every, seed=args.seed, jobs=args.jobs
+    )
     steps.done("expert data")
     model = _train(recipe, profile, folders, out / "model-0", recipe.first_epochs, args.seed, recipe.augmentation_of(0))
     steps.done("model 0")
     for round_, round_seeds in enumerate(recipe.dagger_seeds, start=1):
         folders.append(out / f"data-dagger-{round_}")
         make_sim_dataset(
-            profile, style, parse_seeds(round_seeds), folders[-1], every=recipe.every, seed=args.seed, driver=[model]
+            profile,
+            style,
+            parse_seeds(round_seeds),
+            folders[-1],
+            every=recipe.every,
+            seed=args.seed,
+            driver=[model],
+            jobs=args.jobs,
         )
         steps.done(f"DAgger data {round_}")
         augmentation = recipe.augmentation_of(round_)
@@ -247,7 +263,7 @@ def _run_event(recipe: EventRecipe, style: Style, args: argparse.Namespace) -> i
     began = start = time.monotonic()
     folders = {"teach": out / "data-teach", "held_out": out / "data-held-out"}
     for name, seeds in (("teach", recipe.seeds), ("held_out", recipe.held_out_seeds)):
-        make_sim_dataset(profile, style, parse_seeds(seeds), folders[name], every=1, seed=args.seed)
+        make_sim_dataset(profile, style, parse_seeds(seeds), folders[name], every=1, seed=args.seed, jobs=args.jobs)
     timings["drives"] = round(time.monotonic() - start, 1)
     start = time.monotonic()
     models = train_event_pipeline([folders["teach"]], [folders["held_out"]], profile, options, out / "models")

@@ -15,11 +15,14 @@ so one course yields many recoveries instead of ending at the first crash.
 
 import dataclasses
 import json
+import multiprocessing
 import random
 import sys
 from collections import deque
 from collections.abc import Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -241,11 +244,35 @@ def record_courses(
     wander: Wander,
     seed: int,
     length_m: float | None = None,
-    policy: Policy | None = None,
+    driver: Sequence[Path] = (),
+    jobs: int = 1,
 ) -> Iterator[CourseRecording]:
-    rng = random.Random(seed)
-    for course_seed in seeds:
-        yield record_course(profile, style, course_seed, out, every, wander, rng, length_m, policy)
+    """The courses in the order of seeds, `jobs` at a time. Each draws its perturbations from its own
+    generator, seeded by `seed` and the course's seed, and a driver model starts afresh on each, so a
+    course records the same frames whatever is recorded with it and however many at once."""
+    task = partial(_record_alone, profile, style, out, every, wander, seed, length_m, tuple(driver))
+    if jobs == 1:
+        yield from map(task, seeds)
+        return
+    # spawn: a forked worker would inherit the parent's threads (onnxruntime's, tqdm's) mid-state.
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        yield from pool.map(task, seeds)
+
+
+def _record_alone(
+    profile: Profile,
+    style: Style,
+    out: Path,
+    every: int,
+    wander: Wander,
+    seed: int,
+    length_m: float | None,
+    driver: tuple[Path, ...],
+    course_seed: int,
+) -> CourseRecording:
+    rng = random.Random(f"{seed}/{course_seed}")
+    policy = Policy(driver, profile) if driver else None
+    return record_course(profile, style, course_seed, out, every, wander, rng, length_m, policy)
 
 
 def make_sim_dataset(
@@ -260,10 +287,11 @@ def make_sim_dataset(
     seed: int = 0,
     length_m: float | None = None,
     driver: Sequence[Path] = (),
+    jobs: int = 1,
 ) -> tuple[list[Sample], int]:
-    """Record the courses under out/recorded, then the paper's own step: rotation synthesis
-    (spherical), class balancing (scooter), or none (maze). Writes out/labels.csv and out/dataset.json; returns
-    the final samples and how many frames were recorded."""
+    """Record the courses under out/recorded, `jobs` at a time, then the paper's own step: rotation
+    synthesis (spherical), class balancing (scooter), or none (maze). Writes out/labels.csv and
+    out/dataset.json; returns the final samples and how many frames were recorded."""
     kind = profile.world.kind
     if kind == "room":
         raise ValueError(
@@ -272,11 +300,13 @@ def make_sim_dataset(
         )
     every = every or max(1, round(profile.rate_hz / 10))
     wander = Wander(max_offset=max_offset or {"corridor": 4, "trail": 2, "maze": 1}[kind])
-    policy = Policy(driver, profile) if driver else None
+    if jobs < 1:
+        raise ValueError(f"jobs must be at least 1, got {jobs}")
+    policy = Policy(driver, profile) if driver else None  # a driver that will not load fails here, once
     raw = out / "recorded"
     samples: list[Sample] = []
     bar = tqdm(seeds, desc="courses", unit="course", file=sys.stderr, disable=None)
-    recordings = record_courses(profile, style, seeds, raw, every, wander, seed, length_m, policy)
+    recordings = record_courses(profile, style, seeds, raw, every, wander, seed, length_m, driver, jobs)
     for count, recording in enumerate(recordings, start=1):
         samples += recording.samples
         bar.update()

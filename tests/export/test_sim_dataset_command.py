@@ -56,3 +56,31 @@ def test_a_room_has_no_course_to_record_and_says_where_its_pairs_come_from(tmp_p
     )  # fmt: skip
     assert result.returncode == 2 and not (tmp_path / "goal").exists()
     assert result.stderr.strip().endswith("navrun train-sim --profile goal samples its view pairs (docs/models.md)")
+
+
+def test_a_course_records_the_same_frames_alone_or_beside_others_at_once(tmp_path):
+    """Each course draws its own perturbations, so --jobs and the other seeds change nothing of it."""
+    _, recorded_together, _ = _dataset(tmp_path / "together", "spherical", "--every", "20", "--jobs", "2")
+    out = tmp_path / "alone"
+    result = subprocess.run(
+        [NAVRUN, "dataset", "sim", "--profile", "spherical", "--seeds", "6", "--length", "12", "--out", str(out),
+         "--every", "20"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    alone = list(csv.DictReader((out / "recorded" / "labels.csv").open()))
+    six = [row for row in recorded_together if row["sequence"] == "default-6"]
+    assert [(r["frame"], r["label"]) for r in six] == [(r["frame"], r["label"]) for r in alone] and alone
+    for row in alone:
+        a = (out / "recorded" / row["frame"]).read_bytes()
+        assert a == (tmp_path / "together" / "spherical" / "recorded" / row["frame"]).read_bytes()
+
+
+def test_jobs_below_one_is_refused_in_one_line(tmp_path):
+    result = subprocess.run(
+        [NAVRUN, "dataset", "sim", "--profile", "spherical", "--seeds", "6", "--out", str(tmp_path / "d"),
+         "--jobs", "0"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 2 and not (tmp_path / "d").exists()
+    assert result.stderr.strip().splitlines() == ["navrun dataset: jobs must be at least 1, got 0"]
