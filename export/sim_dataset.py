@@ -64,6 +64,7 @@ class Policy:
         if len(names) != len(models):
             given, runs = len(models), " then ".join(names)
             raise ValueError(f"profile {profile.name} runs {runs}: it takes {len(names)} driver models, not {given}")
+        self.models = tuple(models)
         self.runner = pipeline_of(list(zip(names, models, strict=True)), profile)
         self.preprocess = preprocessor_for(self.runner.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
         self.name = " and ".join(model.name for model in models)
@@ -244,19 +245,45 @@ def record_courses(
     wander: Wander,
     seed: int,
     length_m: float | None = None,
-    driver: Sequence[Path] = (),
+    policy: Policy | None = None,
     jobs: int = 1,
 ) -> Iterator[CourseRecording]:
     """The courses in the order of seeds, `jobs` at a time. Each draws its perturbations from its own
     generator, seeded by `seed` and the course's seed, and a driver model starts afresh on each, so a
     course records the same frames whatever is recorded with it and however many at once."""
-    task = partial(_record_alone, profile, style, out, every, wander, seed, length_m, tuple(driver))
     if jobs == 1:
-        yield from map(task, seeds)
+        for course_seed in seeds:
+            yield _record_alone(profile, style, out, every, wander, seed, length_m, policy, course_seed)
         return
     # spawn: a forked worker would inherit the parent's threads (onnxruntime's, tqdm's) mid-state.
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        yield from pool.map(task, seeds)
+    with ProcessPoolExecutor(
+        jobs,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_load_worker_policy,
+        initargs=(policy.models if policy else (), profile),
+    ) as pool:
+        yield from pool.map(partial(_record_in_worker, profile, style, out, every, wander, seed, length_m), seeds)
+
+
+_worker_policy: Policy | None = None  # a worker process's own driver, loaded once for all its courses
+
+
+def _load_worker_policy(models: tuple[Path, ...], profile: Profile) -> None:
+    global _worker_policy
+    _worker_policy = Policy(models, profile) if models else None
+
+
+def _record_in_worker(
+    profile: Profile,
+    style: Style,
+    out: Path,
+    every: int,
+    wander: Wander,
+    seed: int,
+    length_m: float | None,
+    course_seed: int,
+) -> CourseRecording:
+    return _record_alone(profile, style, out, every, wander, seed, length_m, _worker_policy, course_seed)
 
 
 def _record_alone(
@@ -267,11 +294,12 @@ def _record_alone(
     wander: Wander,
     seed: int,
     length_m: float | None,
-    driver: tuple[Path, ...],
+    policy: Policy | None,
     course_seed: int,
 ) -> CourseRecording:
+    if policy is not None:
+        policy.runner.reset_state()
     rng = random.Random(f"{seed}/{course_seed}")
-    policy = Policy(driver, profile) if driver else None
     return record_course(profile, style, course_seed, out, every, wander, rng, length_m, policy)
 
 
@@ -302,11 +330,11 @@ def make_sim_dataset(
     wander = Wander(max_offset=max_offset or {"corridor": 4, "trail": 2, "maze": 1}[kind])
     if jobs < 1:
         raise ValueError(f"jobs must be at least 1, got {jobs}")
-    policy = Policy(driver, profile) if driver else None  # a driver that will not load fails here, once
+    policy = Policy(driver, profile) if driver else None  # a driver that will not load fails here, before any course
     raw = out / "recorded"
     samples: list[Sample] = []
     bar = tqdm(seeds, desc="courses", unit="course", file=sys.stderr, disable=None)
-    recordings = record_courses(profile, style, seeds, raw, every, wander, seed, length_m, driver, jobs)
+    recordings = record_courses(profile, style, seeds, raw, every, wander, seed, length_m, policy, jobs)
     for count, recording in enumerate(recordings, start=1):
         samples += recording.samples
         bar.update()

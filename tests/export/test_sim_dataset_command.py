@@ -9,8 +9,10 @@ from collections import Counter
 from pathlib import Path
 
 import cv2
+import pytest
 
 from profiles import load_profile
+from profiles.loader import PROFILE_DIR
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
 
@@ -58,13 +60,20 @@ def test_a_room_has_no_course_to_record_and_says_where_its_pairs_come_from(tmp_p
     assert result.stderr.strip().endswith("navrun train-sim --profile goal samples its view pairs (docs/models.md)")
 
 
-def test_a_course_records_the_same_frames_alone_or_beside_others_at_once(tmp_path):
-    """Each course draws its own perturbations, so --jobs and the other seeds change nothing of it."""
-    _, recorded_together, _ = _dataset(tmp_path / "together", "spherical", "--every", "20", "--jobs", "2")
+@pytest.mark.parametrize(
+    ("profile", "extra"),
+    [
+        ("spherical", ["--every", "20"]),  # one after the other: 5 draws nothing of 6's
+        ("maze", ["--driver", str(PROFILE_DIR / "maze.onnx"), "--jobs", "2"]),  # each worker loads the driver
+    ],
+    ids=["expert", "dagger"],
+)
+def test_a_course_records_the_same_frames_whatever_is_recorded_with_it(tmp_path, profile, extra):
+    """Each course draws its own perturbations, so the other seeds and --jobs change nothing of it."""
+    _, recorded_together, _ = _dataset(tmp_path / "together", profile, *extra)
     out = tmp_path / "alone"
     result = subprocess.run(
-        [NAVRUN, "dataset", "sim", "--profile", "spherical", "--seeds", "6", "--length", "12", "--out", str(out),
-         "--every", "20"],
+        [NAVRUN, "dataset", "sim", "--profile", profile, "--seeds", "6", "--length", "12", "--out", str(out), *extra],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -73,7 +82,7 @@ def test_a_course_records_the_same_frames_alone_or_beside_others_at_once(tmp_pat
     assert [(r["frame"], r["label"]) for r in six] == [(r["frame"], r["label"]) for r in alone] and alone
     for row in alone:
         a = (out / "recorded" / row["frame"]).read_bytes()
-        assert a == (tmp_path / "together" / "spherical" / "recorded" / row["frame"]).read_bytes()
+        assert a == (tmp_path / "together" / profile / "recorded" / row["frame"]).read_bytes()
 
 
 def test_jobs_below_one_is_refused_in_one_line(tmp_path):
