@@ -251,9 +251,9 @@ def record_courses(
     """The courses in the order of seeds, `jobs` at a time. Each draws its perturbations from its own
     generator, seeded by `seed` and the course's seed, and a driver model starts afresh on each, so a
     course records the same frames whatever is recorded with it and however many at once."""
+    plan = _CoursePlan(profile, style, out, every, wander, seed, length_m)
     if jobs == 1:
-        for course_seed in seeds:
-            yield _record_alone(profile, style, out, every, wander, seed, length_m, policy, course_seed)
+        yield from (plan.record(course_seed, policy) for course_seed in seeds)
         return
     # spawn: a forked worker would inherit the parent's threads (onnxruntime's, tqdm's) mid-state.
     with ProcessPoolExecutor(
@@ -262,7 +262,28 @@ def record_courses(
         initializer=_load_worker_policy,
         initargs=(policy.models if policy else (), profile),
     ) as pool:
-        yield from pool.map(partial(_record_in_worker, profile, style, out, every, wander, seed, length_m), seeds)
+        yield from pool.map(partial(_record_in_worker, plan), seeds)
+
+
+@dataclass(frozen=True)
+class _CoursePlan:
+    """What each course of one dataset is recorded with."""
+
+    profile: Profile
+    style: Style
+    out: Path
+    every: int
+    wander: Wander
+    seed: int
+    length_m: float | None
+
+    def record(self, course_seed: int, policy: Policy | None) -> CourseRecording:
+        if policy is not None:
+            policy.runner.reset_state()
+        rng = random.Random(f"{self.seed}/{course_seed}")
+        return record_course(
+            self.profile, self.style, course_seed, self.out, self.every, self.wander, rng, self.length_m, policy
+        )
 
 
 _worker_policy: Policy | None = None  # a worker process's own driver, loaded once for all its courses
@@ -273,34 +294,8 @@ def _load_worker_policy(models: tuple[Path, ...], profile: Profile) -> None:
     _worker_policy = Policy(models, profile) if models else None
 
 
-def _record_in_worker(
-    profile: Profile,
-    style: Style,
-    out: Path,
-    every: int,
-    wander: Wander,
-    seed: int,
-    length_m: float | None,
-    course_seed: int,
-) -> CourseRecording:
-    return _record_alone(profile, style, out, every, wander, seed, length_m, _worker_policy, course_seed)
-
-
-def _record_alone(
-    profile: Profile,
-    style: Style,
-    out: Path,
-    every: int,
-    wander: Wander,
-    seed: int,
-    length_m: float | None,
-    policy: Policy | None,
-    course_seed: int,
-) -> CourseRecording:
-    if policy is not None:
-        policy.runner.reset_state()
-    rng = random.Random(f"{seed}/{course_seed}")
-    return record_course(profile, style, course_seed, out, every, wander, rng, length_m, policy)
+def _record_in_worker(plan: _CoursePlan, course_seed: int) -> CourseRecording:
+    return plan.record(course_seed, _worker_policy)
 
 
 def make_sim_dataset(
