@@ -80,6 +80,10 @@ class Policy:
             self.runner.reset_state()
         return decision.class_index if decision.finite else None
 
+    def start_course(self) -> None:
+        """No recurrent state and no previous command carried over from the course before."""
+        self.runner.reset_state()
+
     def commanded(self, class_index: int) -> None:
         """The filtered class this tick commanded, which a previous_command input sees next."""
         self.runner.feed_back(class_index)
@@ -279,7 +283,7 @@ class _CoursePlan:
 
     def record(self, course_seed: int, policy: Policy | None) -> CourseRecording:
         if policy is not None:
-            policy.runner.reset_state()
+            policy.start_course()
         rng = random.Random(f"{self.seed}/{course_seed}")
         return record_course(
             self.profile, self.style, course_seed, self.out, self.every, self.wander, rng, self.length_m, policy
