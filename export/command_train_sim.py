@@ -50,6 +50,9 @@ class Recipe:
     # How each model trains: model 0, then one per DAgger round; none given, none augmented. Each
     # model but the last drives the next round, so its augmentation shapes the data after it too.
     augmentations: tuple[Augmentation, ...] = ()
+    # Each model after a DAgger round trains on from the one before instead of from scratch, so
+    # `epochs` can be fewer: most of what it learns is already learnt.
+    warm_start: bool = False
 
     def __post_init__(self) -> None:
         models, given = 1 + len(self.dagger_seeds), len(self.augmentations)
@@ -82,15 +85,17 @@ RECIPES = {
     # second, so a round costs about 1.1 s of rendering and inference per metre of trail on one core.
     # The models after the first also train on mirrored frames (export/augment.py), with the
     # mirrored class: after one round, mean completion 0.948 against 0.927 without; after the
-    # second, 0.984 (profiles/spherical.md).
+    # second, 0.984 (profiles/spherical.md). They train on from the model before for 2 epochs: from
+    # scratch, 4 epochs each took the recipe to 43 minutes.
     "spherical": Recipe(
         arch="model2",
         seeds="200..259",
         first_epochs=5,
-        epochs=4,
+        epochs=2,
         every=40,
         dagger_seeds=("260..279", "280..299"),
         augmentations=(NO_AUGMENTATION, Augmentation(mirror=True), Augmentation(mirror=True)),
+        warm_start=True,
     ),
     # 001's "wandering" data: the expert drives every maze and now and then turns the wrong way for
     # a moment; two DAgger rounds then add the states the model itself gets into, with its own
@@ -229,7 +234,8 @@ def run(args: argparse.Namespace) -> int:
         )
         steps.done(f"DAgger data {round_}")
         augmentation = recipe.augmentation_of(round_)
-        model = _train(recipe, profile, folders, out / f"model-{round_}", recipe.epochs, args.seed, augmentation)
+        start = model.with_name("checkpoint.pt") if recipe.warm_start else None
+        model = _train(recipe, profile, folders, out / f"model-{round_}", recipe.epochs, args.seed, augmentation, start)
         steps.done(f"model {round_}")
     shutil.copyfile(model, out / "model.onnx")
     timings = steps.with_total()
@@ -321,10 +327,18 @@ def _run_goal(recipe: GoalRecipe, style: Style, args: argparse.Namespace) -> int
 
 
 def _train(
-    recipe: Recipe, profile: Profile, folders: list[Path], out: Path, epochs: int, seed: int, augmentation: Augmentation
+    recipe: Recipe,
+    profile: Profile,
+    folders: list[Path],
+    out: Path,
+    epochs: int,
+    seed: int,
+    augmentation: Augmentation,
+    start: Path | None = None,
 ) -> Path:
     """Train on every folder so far, preprocessing as the profile says its model must, so the model
-    drives the next round and ships without a second place that says how."""
+    drives the next round and ships without a second place that says how; from the checkpoint
+    `start` if given."""
     samples = [sample for folder in folders for sample in read_dataset(folder)]
     info = {"folders": [read_provenance(f) for f in folders]}
     preprocess = profile.preprocess
@@ -346,5 +360,5 @@ def _train(
         mask_radius_px=mask_radius_px,
         lens_radius_px=lens_radius_px,
     )
-    train(samples, options, out, dataset_info=info)
+    train(samples, options, out, dataset_info=info, start=start)
     return out / "model.onnx"

@@ -124,13 +124,20 @@ def depth_unit(path: Path) -> str:
 
 
 def split_by_sequence(samples: Sequence[Sample], val_fraction: float, seed: int) -> tuple[list[Sample], list[Sample]]:
-    """Whole recordings go to one side, so validation never sees frames next to training frames."""
+    """Whole recordings go to one side, so validation never sees frames next to training frames.
+    A recording's side is drawn from its name and the seed alone, so data that grows (a DAgger
+    round's) leaves every earlier recording where it was, and a model trained on from one before
+    is never validated on what it already learnt."""
     sequences = sorted({s.sequence for s in samples})
     if len(sequences) < 2:
         raise DatasetError(f"need at least 2 sequences to split by sequence, got {len(sequences)}")
-    random.Random(seed).shuffle(sequences)
-    n_val = min(len(sequences) - 1, max(1, round(len(sequences) * val_fraction)))
-    val_ids = set(sequences[:n_val])
+    draws = {sequence: random.Random(f"{seed}/{sequence}").random() for sequence in sequences}
+    val_ids = {sequence for sequence, draw in draws.items() if draw < val_fraction}
+    # A few recordings may all fall on one side; both must have one.
+    if not val_ids:
+        val_ids = {min(sequences, key=draws.__getitem__)}
+    elif len(val_ids) == len(sequences):
+        val_ids.remove(max(sequences, key=draws.__getitem__))
     return [s for s in samples if s.sequence not in val_ids], [s for s in samples if s.sequence in val_ids]
 
 

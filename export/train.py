@@ -106,12 +106,38 @@ def previous_one_hot(samples: list[Sample], classes: int) -> torch.Tensor:
     return nn.functional.one_hot(index.clamp(min=0), classes).float() * (index >= 0)[:, None]
 
 
+def _channels_last(x: torch.Tensor) -> torch.Tensor:
+    """A batch of images with channels innermost: oneDNN's convolutions on a CPU train Model 2 about
+    1.5 times as fast so (torch's default, channels outermost, is the layout ONNX export uses)."""
+    return x.contiguous(memory_format=torch.channels_last) if x.ndim == 4 else x
+
+
+def _check_same_network(checkpoint: dict[str, Any], options: TrainOptions, path: Path | None) -> None:
+    saved = TrainOptions.from_saved(checkpoint["options"])
+    if options.arch != saved.arch or options.classes not in (None, saved.classes):
+        classes = config_for(saved.arch, saved.classes).classes
+        raise ValueError(f"{path} is a {saved.arch} run with {classes} classes; train it as that")
+
+
+def _kept_preprocess(
+    checkpoint: dict[str, Any], wanted: ImagePreprocess | DepthPreprocess, path: Path | None
+) -> ImagePreprocess | DepthPreprocess:
+    """The preprocessing a model began from was trained with, if it is the one these options ask for."""
+    kept = preprocess_from_dict(checkpoint["preprocess"], str(path))
+    if isinstance(kept, ImagePreprocess) and isinstance(wanted, ImagePreprocess):
+        wanted = replace(wanted, mean=kept.mean, std=kept.std)
+    if kept != wanted:
+        raise ValueError(f"{path} was trained with other preprocessing than these options give; cannot start from it")
+    return kept
+
+
 def _evaluate(
     model: nn.Module, x: torch.Tensor, extra: list[torch.Tensor], y: torch.Tensor, classes: int
 ) -> tuple[float, float, np.ndarray]:
     model.eval()
     with torch.no_grad():
-        logits = torch.cat([model(x[i : i + 256], *(e[i : i + 256] for e in extra)) for i in range(0, len(x), 256)])
+        batches = range(0, len(x), 256)
+        logits = torch.cat([model(_channels_last(x[i : i + 256]), *(e[i : i + 256] for e in extra)) for i in batches])
     loss = nn.functional.cross_entropy(logits, y).item()
     predicted = logits.argmax(1)
     confusion = np.zeros((classes, classes), dtype=np.int64)
@@ -125,19 +151,27 @@ def train(
     out: Path,
     resume: Path | None = None,
     dataset_info: dict[str, Any] | None = None,
+    start: Path | None = None,
 ) -> TrainResult:
-    """dataset_info: what made the samples (a dataset folder's dataset.json), for the contract."""
+    """dataset_info: what made the samples (a dataset folder's dataset.json), for the contract.
+    start: the checkpoint of a model before, on part of this data (a DAgger round's); the network
+    starts from its best weights and keeps its preprocessing, the mean and std those weights learnt."""
+    if resume and start:
+        raise ValueError("resume continues a run, start begins one from another: give one of them")
     out.mkdir(parents=True, exist_ok=True)
     digest = dataset_sha256(samples)
+    dataset_info = dict(dataset_info or {})
     state = torch.load(resume, weights_only=False) if resume else None
+    begun_from = torch.load(start, weights_only=False) if start else None
+    if begun_from is not None:
+        _check_same_network(begun_from, options, start)
+        dataset_info["started_from"] = {"dataset_sha256": begun_from["dataset_sha256"], "epochs": begun_from["epoch"]}
     if state is not None:
         if state["dataset_sha256"] != digest:
             raise ValueError(f"{resume} was trained on other data (dataset hash differs); cannot resume")
-        saved = TrainOptions.from_saved(state["options"])
-        if options.arch != saved.arch or options.classes not in (None, saved.classes):
-            raise ValueError(f"{resume} is a {saved.arch} run with classes={saved.classes}; resume it as that")
+        _check_same_network(state, options, resume)
         # The run's own options win, so a resumed run is the same run; only the epoch count grows.
-        options = replace(saved, epochs=options.epochs)
+        options = replace(TrainOptions.from_saved(state["options"]), epochs=options.epochs)
     config = config_for(options.arch, options.classes)
     classes = config.classes
     bad = sorted({s.label for s in samples if not 0 <= s.label < classes})
@@ -152,7 +186,9 @@ def train(
         mask_radius_px=options.mask_radius_px,
         lens_radius_px=options.lens_radius_px,
     )
-    if isinstance(preprocess, ImagePreprocess):
+    if begun_from is not None:
+        preprocess = _kept_preprocess(begun_from, preprocess, start)
+    elif isinstance(preprocess, ImagePreprocess):
         mean, std = channel_stats((load_image(s.frame) for s in train_set), preprocess)
         preprocess = replace(preprocess, mean=mean, std=std)
     x_train = torch.from_numpy(preprocess_all(train_set, preprocess))
@@ -169,7 +205,9 @@ def train(
         raise ValueError(f"{options.arch} takes no previous command to hide")
 
     augment = BatchAugmenter(options.augmentation, preprocess, classes)
-    model = build_model(config)
+    model = build_model(config).to(memory_format=torch.channels_last)
+    if begun_from is not None:
+        model.load_state_dict(begun_from["best"]["weights"] or begun_from["model"])
     optimizer = torch.optim.Adagrad(model.parameters(), lr=options.lr or DEFAULT_LR[options.arch])
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, factor=0.1, patience=options.plateau_patience)
     result = TrainResult()
@@ -206,7 +244,7 @@ def train(
                 continue  # BatchNorm cannot train on a batch of one
             x, y = augment(x_train[index], y_train[index], generator)
             extra = [augment.hide_commands(e[index], generator) for e in extra_train]  # the previous command
-            logits = model(x, *extra)
+            logits = model(_channels_last(x), *extra)
             loss = loss_fn(logits, y)
             optimizer.zero_grad()
             loss.backward()
@@ -247,7 +285,7 @@ def train(
                 "history": [asdict(e) for e in result.history],
                 "best": best,
                 "dataset_sha256": digest,
-                "dataset": dataset_info or {},
+                "dataset": dataset_info,
                 "preprocess": asdict(preprocess),
             },
             result.checkpoint_path,

@@ -112,11 +112,32 @@ def test_channel_stats_of_a_flat_image():
     assert max(std) < 1e-3
 
 
+def _sides(samples: list[Sample], seed: int = 3) -> tuple[set[str], set[str]]:
+    train, val = split_by_sequence(samples, 0.25, seed)
+    return {s.sequence for s in train}, {s.sequence for s in val}
+
+
 def test_split_never_cuts_a_sequence(tmp_path):
     samples = [Sample(tmp_path / f"{s}{i}", 0, s) for s in "abcdefgh" for i in range(5)]
-    train, val = split_by_sequence(samples, 0.25, seed=3)
-    assert {s.sequence for s in train}.isdisjoint({s.sequence for s in val})
-    assert len({s.sequence for s in val}) == 2
+    train, val = _sides(samples)
+    assert train.isdisjoint(val) and train | val == set("abcdefgh")
+
+
+def test_more_sequences_leave_every_earlier_one_on_its_side(tmp_path):
+    def recordings(names: range) -> list[Sample]:
+        return [Sample(tmp_path / f"{n}", 0, f"course-{n}") for n in names]
+
+    train, val = _sides(recordings(range(60)))
+    grown_train, grown_val = _sides(recordings(range(100)))
+    assert train <= grown_train and val <= grown_val
+    assert 0.2 < len(grown_val) / 100 < 0.3  # the fraction asked for, drawn per recording
+    assert _sides(recordings(range(100)), seed=4) != (grown_train, grown_val)
+
+
+def test_two_sequences_put_one_on_each_side(tmp_path):
+    for seed in range(20):
+        train, val = _sides([Sample(tmp_path / s, 0, s) for s in "ab"], seed)
+        assert len(train) == len(val) == 1
 
 
 def test_dataset_errors_name_file_and_line(tmp_path):

@@ -152,3 +152,33 @@ def test_depth_has_no_colour_to_standardise_per_frame(tmp_path):
     options = TrainOptions(arch="scooter", epochs=1, standardise="frame")
     with pytest.raises(ValueError, match="no colour to standardise per frame"):
         train(write_depth_dataset(tmp_path / "data", sequences=2, frames=4, classes=11), options, tmp_path / "out")
+
+
+def test_a_run_started_from_a_model_begins_with_its_weights_and_preprocessing(
+    trained_model1, fisheye_dataset, tmp_path
+):
+    before = trained_model1[0]
+    samples = read_dataset(fisheye_dataset)
+    # A learning rate too small to move a weight: the model made is the one it started from.
+    options = TrainOptions(arch="model1", epochs=1, lr=1e-12)
+    started = train(samples, options, tmp_path, start=before.checkpoint_path)
+    old, new = (contract_of(onnx.load(p), "model.onnx") for p in (before.onnx_path, started.onnx_path))
+    assert (new.preprocess.mean, new.preprocess.std) == (old.preprocess.mean, old.preprocess.std)
+    assert new.provenance.data["started_from"] == {"dataset_sha256": old.provenance.dataset_sha256, "epochs": 3}
+    tensor = ImagePreprocessor(new.preprocess)(cv2.imread(str(samples[0].frame)))
+    logits = [cpu_session(onnx.load(p)).run(None, {"input": tensor})[0] for p in (before.onnx_path, started.onnx_path)]
+    np.testing.assert_allclose(logits[1], logits[0], rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("options", "resume", "error"),
+    [
+        (TrainOptions(arch="model2", epochs=1), False, "is a model1 run with 7 classes; train it as that"),
+        (TrainOptions(arch="model1", epochs=1, standardise="frame"), False, "other preprocessing"),
+        (TrainOptions(arch="model1", epochs=4), True, "give one of them"),
+    ],
+)
+def test_a_start_it_cannot_train_on_from_is_refused(trained_model1, fisheye_dataset, tmp_path, options, resume, error):
+    checkpoint = trained_model1[0].checkpoint_path
+    with pytest.raises(ValueError, match=error):
+        train(read_dataset(fisheye_dataset), options, tmp_path, resume=checkpoint if resume else None, start=checkpoint)
