@@ -69,6 +69,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "is blanked and left out of each frame's statistics (default: none, the whole square)",
     )
     parser.add_argument("--resume", type=Path, help="continue from this checkpoint.pt")
+    parser.add_argument(
+        "--start",
+        type=Path,
+        metavar="CHECKPOINT",
+        help="begin from this checkpoint.pt's best weights and its preprocessing: a model before, on part of "
+        "this data, such as a DAgger round's",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -96,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         if (f / "dataset.json").is_file()
     ]
     info = {"folders": infos} if infos else None
-    result = train(samples, options, args.out, resume=args.resume, dataset_info=info)
+    result = train(samples, options, args.out, resume=args.resume, dataset_info=info, start=args.start)
     last = result.history[-1]
     print(f"train accuracy {last.train_acc:.3f}, validation accuracy {last.val_acc:.3f} (last epoch)")
     print("validation confusion matrix (rows: true class, columns: predicted):")

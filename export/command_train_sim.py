@@ -86,11 +86,12 @@ RECIPES = {
     # The models after the first also train on mirrored frames (export/augment.py), with the
     # mirrored class: after one round, mean completion 0.948 against 0.927 without; after the
     # second, 0.984 (profiles/spherical.md). They train on from the model before for 2 epochs: from
-    # scratch, 4 epochs each took the recipe to 43 minutes.
+    # scratch, 4 epochs each took the recipe to 43 minutes. Model 0's validation loss was least
+    # after its third epoch of 5, and the fourth and fifth took 2.3 minutes.
     "spherical": Recipe(
         arch="model2",
         seeds="200..259",
-        first_epochs=5,
+        first_epochs=3,
         epochs=2,
         every=40,
         dagger_seeds=("260..279", "280..299"),

@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from export.contracts import INPUT_NAME
+from export.models import channels_last
 from runtime.contract import CONTRACT_KEY, ModelContract, read_contract
 
 OPSET = 18
@@ -121,7 +122,7 @@ def parity_check(
     for start in range(0, samples, 100):
         batch = example_inputs(contract, input_shape, min(100, samples - start), generator)
         with torch.no_grad():
-            expected = model(*batch.values())
+            expected = model(*(channels_last(tensor) for tensor in batch.values()))
         expected = [t.numpy() for t in (expected if isinstance(expected, tuple) else (expected,))]
         got = session.run(output_names(contract), {name: tensor.numpy() for name, tensor in batch.items()})
         worst = max([worst, *(float(np.max(np.abs(g - e))) for g, e in zip(got, expected, strict=True))])

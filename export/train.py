@@ -2,8 +2,11 @@
 or 1e-5 (Model 2) divided by 10 when the validation loss stops falling, mini-batches of 10
 shuffled every epoch, and a train/validation split by recording."""
 
+import itertools
+import os
 import random
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -25,7 +28,14 @@ from export.data import (
     load_image,
     split_by_sequence,
 )
-from export.models import SphericalConfig, build_model, config_for, input_shape, takes_previous_command
+from export.models import (
+    SphericalConfig,
+    build_model,
+    channels_last,
+    config_for,
+    input_shape,
+    takes_previous_command,
+)
 from export.onnx_export import ParityResult, export_checked
 from profiles.schema import Standardise
 from runtime.contract import DepthPreprocess, ImagePreprocess, preprocess_from_dict
@@ -84,11 +94,27 @@ class TrainResult:
 
 
 def preprocess_all(samples: list[Sample], spec: ImagePreprocess | DepthPreprocess) -> np.ndarray:
-    """Every frame through the runtime's own preprocessing, so training sees what driving will."""
+    """Every frame through the runtime's own preprocessing, so training sees what driving will. A
+    thread per CPU, each with a preprocessor of its own: decoding and OpenCV's calls release the GIL."""
     unit = depth_unit(samples[0].frame)
-    preprocessor = preprocessor_for(spec, unit)
     load = load_depth if isinstance(spec, DepthPreprocess) else load_image
-    return np.concatenate([preprocessor(load(s.frame)).copy() for s in samples])
+    workers = min(len(os.sched_getaffinity(0)), len(samples))
+    bounds = np.linspace(0, len(samples), workers + 1).astype(int)
+    with tqdm(
+        total=len(samples), desc="preprocessing", unit="frame", leave=False, file=sys.stderr, disable=None
+    ) as bar:
+
+        def run(part: list[Sample]) -> list[np.ndarray]:
+            preprocessor = preprocessor_for(spec, unit)
+            frames = []
+            for sample in part:
+                frames.append(preprocessor(load(sample.frame)).copy())
+                bar.update()
+            return frames
+
+        with ThreadPoolExecutor(workers) as pool:
+            parts = pool.map(run, [samples[start:end] for start, end in itertools.pairwise(bounds)])
+            return np.concatenate([frame for part in parts for frame in part])
 
 
 def _seed_everything(seed: int) -> torch.Generator:
@@ -104,12 +130,6 @@ def previous_one_hot(samples: list[Sample], classes: int) -> torch.Tensor:
     if not all(-1 <= s.previous < classes for s in samples):
         raise ValueError(f"previous commands must be in -1..{classes - 1}, got {sorted(set(index.tolist()))}")
     return nn.functional.one_hot(index.clamp(min=0), classes).float() * (index >= 0)[:, None]
-
-
-def _channels_last(x: torch.Tensor) -> torch.Tensor:
-    """A batch of images with channels innermost: oneDNN's convolutions on a CPU train Model 2 about
-    1.5 times as fast so (torch's default, channels outermost, is the layout ONNX export uses)."""
-    return x.contiguous(memory_format=torch.channels_last) if x.ndim == 4 else x
 
 
 def _check_same_network(checkpoint: dict[str, Any], options: TrainOptions, path: Path | None) -> None:
@@ -137,7 +157,7 @@ def _evaluate(
     model.eval()
     with torch.no_grad():
         batches = range(0, len(x), 256)
-        logits = torch.cat([model(_channels_last(x[i : i + 256]), *(e[i : i + 256] for e in extra)) for i in batches])
+        logits = torch.cat([model(channels_last(x[i : i + 256]), *(e[i : i + 256] for e in extra)) for i in batches])
     loss = nn.functional.cross_entropy(logits, y).item()
     predicted = logits.argmax(1)
     confusion = np.zeros((classes, classes), dtype=np.int64)
@@ -205,7 +225,7 @@ def train(
         raise ValueError(f"{options.arch} takes no previous command to hide")
 
     augment = BatchAugmenter(options.augmentation, preprocess, classes)
-    model = build_model(config).to(memory_format=torch.channels_last)
+    model = build_model(config).to(memory_format=torch.channels_last)  # the layout of channels_last's batches
     if begun_from is not None:
         model.load_state_dict(begun_from["best"]["weights"] or begun_from["model"])
     optimizer = torch.optim.Adagrad(model.parameters(), lr=options.lr or DEFAULT_LR[options.arch])
@@ -244,7 +264,7 @@ def train(
                 continue  # BatchNorm cannot train on a batch of one
             x, y = augment(x_train[index], y_train[index], generator)
             extra = [augment.hide_commands(e[index], generator) for e in extra_train]  # the previous command
-            logits = model(_channels_last(x), *extra)
+            logits = model(channels_last(x), *extra)
             loss = loss_fn(logits, y)
             optimizer.zero_grad()
             loss.backward()

@@ -8,7 +8,7 @@ from export.contracts import default_preprocess
 from export.data import read_dataset
 from export.models import config_for
 from export.onnx_export import contract_of, cpu_session
-from export.train import TrainOptions, train
+from export.train import TrainOptions, preprocess_all, train
 from runtime.preprocess import ImagePreprocessor
 
 from .synthetic import write_command_dataset, write_depth_dataset
@@ -182,3 +182,27 @@ def test_a_start_it_cannot_train_on_from_is_refused(trained_model1, fisheye_data
     checkpoint = trained_model1[0].checkpoint_path
     with pytest.raises(ValueError, match=error):
         train(read_dataset(fisheye_dataset), options, tmp_path, resume=checkpoint if resume else None, start=checkpoint)
+
+
+def test_navrun_train_starts_from_a_checkpoint_and_refuses_a_resume_beside_it(
+    trained_model1, fisheye_dataset, tmp_path, capsys
+):
+    from runtime import cli
+
+    checkpoint = str(trained_model1[0].checkpoint_path)
+    common = ["train", "--data", str(fisheye_dataset), "--arch", "model1", "--epochs", "1", "--start", checkpoint]
+    assert cli.main([*common, "--out", str(tmp_path / "a")]) == 0
+    started = contract_of(onnx.load(tmp_path / "a" / "model.onnx"), "model.onnx").provenance.data["started_from"]
+    assert started["epochs"] == 3
+    capsys.readouterr()
+    assert cli.main([*common, "--out", str(tmp_path / "b"), "--resume", checkpoint]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "navrun train: resume continues a run, start begins one from another: give one of them"
+    )
+
+
+def test_every_frame_is_preprocessed_as_the_runtime_does_in_the_order_given(fisheye_dataset):
+    samples = read_dataset(fisheye_dataset)[::-1]  # not the order they were written in
+    spec = default_preprocess(config_for("model2"), standardise="chroma_axes", mask_radius_px=36, lens_radius_px=50)
+    one_by_one = [ImagePreprocessor(spec)(cv2.imread(str(s.frame))).copy() for s in samples]
+    np.testing.assert_array_equal(preprocess_all(samples, spec), np.concatenate(one_by_one))
