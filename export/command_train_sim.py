@@ -5,9 +5,10 @@ The recipe, with every number fixed here so the model card can name it:
 2. train a first model on them;
 3. DAgger, once per entry of `dagger_seeds`: the latest model drives those courses while the
    expert labels every frame, so the data covers the states the model itself gets into; then a
-   new model is trained on all the data so far, with the recipe's augmentation for it. The last
-   one is the result. A later round drives new courses: the model's mistakes on
-   courses it has not seen are the ones left to correct.
+   new model is trained on all the data so far, with the recipe's augmentation for it, from
+   scratch or, with `warm_start`, from the model before. The last one is the result. A later
+   round drives new courses: the model's mistakes on courses it has not seen are the ones left
+   to correct.
 Evaluation seeds (0..19 in the model cards) are never among the training seeds.
 """
 
