@@ -42,8 +42,9 @@ HELP = "rebuild a profile's model from its simulated world: data, a first model,
 class Recipe:
     arch: str
     seeds: str  # the expert's courses
-    first_epochs: int
-    epochs: int  # for each model trained after a DAgger round
+    # How many epochs each model trains: model 0, then one per DAgger round. The best epoch's
+    # weights are kept, so an epoch after the last best one only costs time.
+    epochs: tuple[int, ...]
     dagger_seeds: tuple[str, ...] = ()  # the courses of each DAgger round
     every: int | None = None  # keep every Nth frame; None: 10 per second of course
     batch_size: int = 64  # 000's 10 is four times slower per sample on two cores
@@ -59,6 +60,8 @@ class Recipe:
         models, given = 1 + len(self.dagger_seeds), len(self.augmentations)
         if given and given != models:
             raise ValueError(f"a recipe with {models} models needs {models} augmentations, not {given}")
+        if len(self.epochs) != models:
+            raise ValueError(f"a recipe with {models} models needs {models} epoch counts, not {len(self.epochs)}")
 
     def augmentation_of(self, model: int) -> Augmentation:
         """How model N (0 the first, then one per DAgger round) trains."""
@@ -78,7 +81,7 @@ class Recipe:
 
 RECIPES = {
     "scooter": Recipe(
-        arch="scooter", seeds="100..139", first_epochs=30, epochs=20, dagger_seeds=("100..139", "140..179")
+        arch="scooter", seeds="100..139", epochs=(30, 20, 20), dagger_seeds=("100..139", "140..179")
     ),
     # Many courses, few frames each: at 1 m/s, frames 10 cm apart are near copies, and one look
     # (lighting, colours) per course is what a model overfits to when courses are few.
@@ -86,14 +89,14 @@ RECIPES = {
     # second, so a round costs about 1.1 s of rendering and inference per metre of trail on one core.
     # The models after the first also train on mirrored frames (export/augment.py), with the
     # mirrored class: after one round, mean completion 0.948 against 0.927 without; after the
-    # second, 0.984 (profiles/spherical.md). They train on from the model before for 2 epochs: from
-    # scratch, 4 epochs each took the recipe to 43 minutes. Model 0's validation loss was least
-    # after its third epoch of 5, and the fourth and fifth took 2.3 minutes.
+    # second, 0.984 (profiles/spherical.md). They train on from the model before: from scratch, 4
+    # epochs each took the recipe to 43 minutes. The epochs are where each model's validation loss
+    # was least: model 0's after its third of 5, model 1's after its first of 2, the last model's
+    # after its second of 2; model 0's fourth and fifth took 2.3 minutes.
     "spherical": Recipe(
         arch="model2",
         seeds="200..259",
-        first_epochs=3,
-        epochs=2,
+        epochs=(3, 1, 2),
         every=40,
         dagger_seeds=("260..279", "280..299"),
         augmentations=(NO_AUGMENTATION, Augmentation(mirror=True), Augmentation(mirror=True)),
@@ -109,8 +112,7 @@ RECIPES = {
     "maze": Recipe(
         arch="maze_command",
         seeds="100..159",
-        first_epochs=10,
-        epochs=8,
+        epochs=(10, 8, 8),
         every=4,  # 5 frames a second of maze: at 0.5 m/s, 10 cm apart
         dagger_seeds=("160..189", "190..219"),
         lr=0.002,
@@ -220,7 +222,7 @@ def run(args: argparse.Namespace) -> int:
         profile, style, parse_seeds(recipe.seeds), folders[0], every=recipe.every, seed=args.seed, jobs=args.jobs
     )
     steps.done("expert data")
-    model = _train(recipe, profile, folders, out / "model-0", recipe.first_epochs, args.seed, recipe.augmentation_of(0))
+    model = _train(recipe, profile, folders, out / "model-0", recipe.epochs[0], args.seed, recipe.augmentation_of(0))
     steps.done("model 0")
     for round_, round_seeds in enumerate(recipe.dagger_seeds, start=1):
         folders.append(out / f"data-dagger-{round_}")
@@ -237,7 +239,8 @@ def run(args: argparse.Namespace) -> int:
         steps.done(f"DAgger data {round_}")
         augmentation = recipe.augmentation_of(round_)
         start = model.with_name("checkpoint.pt") if recipe.warm_start else None
-        model = _train(recipe, profile, folders, out / f"model-{round_}", recipe.epochs, args.seed, augmentation, start)
+        epochs = recipe.epochs[round_]
+        model = _train(recipe, profile, folders, out / f"model-{round_}", epochs, args.seed, augmentation, start)
         steps.done(f"model {round_}")
     shutil.copyfile(model, out / "model.onnx")
     timings = steps.with_total()

@@ -94,7 +94,7 @@ class FisheyeRenderer:
         t = np.clip(elevation / (np.pi / 2), 0, 1)[:, None]
         sky_colour = np.array(look.sky_horizon) * (1 - t) + np.array(look.sky_zenith) * t
         base = np.where(sky.ravel()[:, None], sky_colour, 0.0)
-        self._base = (base * look.illumination).clip(0, 255).astype(np.uint8)
+        self._base = _packed((base * look.illumination).clip(0, 255).astype(np.uint8))
         sky_index = np.flatnonzero(sky)
         order = np.argsort(elevation[sky_index], kind="stable")
         self._sky_index = sky_index[order]
@@ -113,17 +113,19 @@ class FisheyeRenderer:
         self._sky_image = None
         if look.sky_texture is not None:
             lit = (look.sky_texture.astype(np.float32) * look.illumination).clip(0, 255).astype(np.uint8)
-            self._sky_image = cv2.resize(lit, (model.azimuth_bins, TEXTURE_PX), interpolation=cv2.INTER_AREA)
+            self._sky_image = _packed(cv2.resize(lit, (model.azimuth_bins, TEXTURE_PX), interpolation=cv2.INTER_AREA))
             self._sky_row = (
                 ((1 - elevation[self._sky_index] / (np.pi / 2)) * TEXTURE_PX).astype(np.int32).clip(0, TEXTURE_PX - 1)
             )
-        self._object_colours = (np.array(look.objects, np.float32) * look.illumination).clip(0, 255).astype(np.uint8)
+        self._object_colours = _packed(
+            (np.array(look.objects, np.float32) * look.illumination).clip(0, 255).astype(np.uint8)
+        )
         rng = np.random.default_rng(seed)
         grass = _texture(rng, look.grass, look.texture_contrast)
         trail_look = _texture(rng, look.paved if trail.paved else look.unpaved, look.texture_contrast)
         grass = grass if look.ground_texture is None else look.ground_texture
         trail_look = trail_look if look.trail_texture is None else look.trail_texture
-        self._textures = np.stack([grass, trail_look]).reshape(2, -1, 3)
+        self._textures = np.stack([grass, trail_look]).reshape(-1, 3)  # grass's texels, then the trail's
         self._mask, self._mask_origin = _trail_mask(trail)
 
     def objects_by_azimuth(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -137,9 +139,9 @@ class FisheyeRenderer:
         along = self._bin_directions @ offset.T  # (B, K)
         miss2 = (offset**2).sum(axis=1)[None, :] - along**2
         radius2 = objects[:, 2][None, :] ** 2
-        with np.errstate(invalid="ignore"):
-            hit = along - np.sqrt(np.where(miss2 <= radius2, radius2 - miss2, np.nan))
-        hit = np.where(np.isfinite(hit) & (hit > 0), hit, np.inf)
+        with np.errstate(invalid="ignore"):  # a ray that misses has a negative root: NaN, no hit
+            hit = along - np.sqrt(np.subtract(radius2, miss2, out=miss2), out=miss2)
+        hit = np.where(hit > 0, hit, np.inf)  # NaN > 0 is false
         nearest = hit.argmin(axis=1)
         distance = hit[np.arange(bins), nearest]
         top = np.arctan2(objects[nearest, 3] - self.model.mount_height_m, distance)
@@ -162,9 +164,10 @@ class FisheyeRenderer:
         wrap = TEXTURE_PX - 1
         texel = ((gy * (1 / TEXEL_M)).astype(np.int32) & wrap) * TEXTURE_PX
         texel += (gx * (1 / TEXEL_M)).astype(np.int32) & wrap
-        ground = self._textures[self._sample_mask(gx, gy), texel]
+        texel += self._sample_mask(gx, gy) * np.int32(TEXTURE_PX * TEXTURE_PX)
+        ground = np.take(self._textures, texel, axis=0)
         ground = (ground * self._ground_keep + self._ground_haze) * np.float32(self.look.illumination)
-        ground = ground.clip(0, 255).astype(np.uint8)
+        ground = _packed(ground.clip(0, 255).astype(np.uint8))
         g_bin = (self._ground_bin + shift) & (bins - 1)
         blocked = distance[g_bin] < d
         ground[blocked] = self._object_colours[kind[g_bin[blocked]]]
@@ -178,14 +181,21 @@ class FisheyeRenderer:
         first = np.cumsum(hidden) - hidden
         positions = np.repeat(self._group_start - first, hidden) + np.arange(int(hidden.sum()))
         image[self._group_index[positions]] = self._object_colours[np.repeat(kind[world_bin], hidden)]
-        return image.reshape(model.size, model.size, 3)
+        return cv2.cvtColor(image.view(np.uint8).reshape(model.size, model.size, 4), cv2.COLOR_BGRA2BGR)
 
     def _sample_mask(self, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
         """On the trail or not; ground beyond the mask is grass, as its border cells are."""
         height, width = self._mask.shape
         col = ((gx - self._mask_origin[0]) * (1 / MASK_CELL_M)).astype(np.int32).clip(0, width - 1)
         row = ((gy - self._mask_origin[1]) * (1 / MASK_CELL_M)).astype(np.int32).clip(0, height - 1)
-        return self._mask[row, col]
+        return np.take(self._mask, row * width + col)
+
+
+def _packed(bgr: np.ndarray) -> np.ndarray:
+    """Pixels (..., 3) as one uint32 each, B, G, R and an opaque alpha byte: a frame's gathers and
+    scatters then move one word a pixel, several times faster than three bytes."""
+    words = cv2.cvtColor(np.ascontiguousarray(bgr).reshape(-1, 1, 3), cv2.COLOR_BGR2BGRA)
+    return words.view(np.uint32).reshape(bgr.shape[:-1])
 
 
 def _texture(rng: np.random.Generator, colour: tuple[int, int, int], contrast: float) -> np.ndarray:

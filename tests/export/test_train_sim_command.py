@@ -21,7 +21,7 @@ def _args(*argv: str) -> argparse.Namespace:
 
 @pytest.fixture
 def tiny_recipe(monkeypatch):
-    monkeypatch.setitem(RECIPES, "spherical", Recipe(arch="model2", seeds="300..301", first_epochs=1, epochs=1,
+    monkeypatch.setitem(RECIPES, "spherical", Recipe(arch="model2", seeds="300..301", epochs=(1, 1),
                                                      every=400, dagger_seeds=("302",), warm_start=True))  # fmt: skip
     monkeypatch.setattr("export.onnx_export.PARITY_SAMPLES", 10)  # the exporter's parity is test_onnx_export's
 

@@ -62,12 +62,20 @@ def test_the_bundled_model_is_trained_and_names_its_data(name):
 
 def test_each_model_of_a_recipe_trains_with_its_own_augmentation():
     mirror, both = Augmentation(mirror=True), Augmentation(mirror=True, colour_jitter=0.5)
-    rounds = Recipe("model2", "200..201", 1, 1, ("202..203", "204..205"), augmentations=(NO_AUGMENTATION, mirror, both))
+    rounds = Recipe(
+        "model2", "200..201", (1, 1, 1), ("202..203", "204..205"), augmentations=(NO_AUGMENTATION, mirror, both)
+    )
     assert [rounds.augmentation_of(m) for m in range(3)] == [NO_AUGMENTATION, mirror, both]
-    plain = Recipe("model2", "200..201", 1, 1, ("202..203",))
+    plain = Recipe("model2", "200..201", (1, 1), ("202..203",))
     assert [plain.augmentation_of(m) for m in range(2)] == [NO_AUGMENTATION, NO_AUGMENTATION]
     with pytest.raises(ValueError, match="2 models needs 2 augmentations, not 1"):
-        Recipe("model2", "200..201", 1, 1, ("202..203",), augmentations=(mirror,))
+        Recipe("model2", "200..201", (1, 1), ("202..203",), augmentations=(mirror,))
+
+
+def test_a_recipe_names_the_epochs_of_each_of_its_models():
+    assert Recipe("model2", "200..201", (3, 1, 2), ("202..203", "204..205")).epochs[2] == 2
+    with pytest.raises(ValueError, match="3 models needs 3 epoch counts, not 2"):
+        Recipe("model2", "200..201", (3, 1), ("202..203", "204..205"))
 
 
 def test_the_maze_recipe_for_the_image_only_network_hides_no_command():
