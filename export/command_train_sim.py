@@ -15,6 +15,7 @@ Evaluation seeds (0..19 in the model cards) are never among the training seeds.
 import argparse
 import json
 import os
+import platform
 import shutil
 import sys
 import time
@@ -80,9 +81,7 @@ class Recipe:
 
 
 RECIPES = {
-    "scooter": Recipe(
-        arch="scooter", seeds="100..139", epochs=(30, 20, 20), dagger_seeds=("100..139", "140..179")
-    ),
+    "scooter": Recipe(arch="scooter", seeds="100..139", epochs=(30, 20, 20), dagger_seeds=("100..139", "140..179")),
     # Many courses, few frames each: at 1 m/s, frames 10 cm apart are near copies, and one look
     # (lighting, colours) per course is what a model overfits to when courses are few.
     # Two DAgger rounds on 20 new trails each: the model must see every frame it drives on, 100 a
@@ -244,9 +243,23 @@ def run(args: argparse.Namespace) -> int:
         steps.done(f"model {round_}")
     shutil.copyfile(model, out / "model.onnx")
     timings = steps.with_total()
-    (out / "recipe.json").write_text(json.dumps({"recipe": asdict(recipe), "seconds": timings}, indent=2))
+    summary = {"recipe": asdict(recipe), "seconds": timings, "machine": machine()}
+    (out / "recipe.json").write_text(json.dumps(summary, indent=2))
     print(f"wrote {out / 'model.onnx'} in {timings['total'] / 60:.1f} min; copy it to profiles/{args.profile}.onnx")
     return 0
+
+
+def machine() -> dict[str, Any]:
+    """The CPU a recipe's seconds were measured on: between two machine types of the same size
+    they have differed by more than a change to the recipe does."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        names = [line for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name")]
+    except OSError:  # not Linux
+        names = []
+    if names:
+        cpu = names[0].split(":", 1)[1].strip()
+    return {"cpu": cpu, "cpus": len(os.sched_getaffinity(0))}
 
 
 class StepTimer:
@@ -283,7 +296,13 @@ def _run_event(recipe: EventRecipe, style: Style, args: argparse.Namespace) -> i
     for made, name in ((models.depth, "depth"), (models.path, "path")):
         shutil.copyfile(made, out / stages[name])
     timings["total"] = round(time.monotonic() - began, 1)
-    summary = {"recipe": asdict(recipe), "seconds": timings, "depth": models.depth_metrics, "path": models.path_metrics}
+    summary = {
+        "recipe": asdict(recipe),
+        "seconds": timings,
+        "machine": machine(),
+        "depth": models.depth_metrics,
+        "path": models.path_metrics,
+    }
     print("train-sim: " + ", ".join(f"{step} {seconds / 60:.1f} min" for step, seconds in timings.items()),
           file=sys.stderr)  # fmt: skip
     (out / "recipe.json").write_text(json.dumps(summary, indent=2))
@@ -322,7 +341,13 @@ def _run_goal(recipe: GoalRecipe, style: Style, args: argparse.Namespace) -> int
         steps.done(f"model {round_}")
     shutil.copyfile(model.path, out / "model.onnx")
     timings = steps.with_total()
-    summary = {"recipe": asdict(recipe), "seconds": timings, "metrics": model.metrics, "rollouts": rollouts}
+    summary = {
+        "recipe": asdict(recipe),
+        "seconds": timings,
+        "machine": machine(),
+        "metrics": model.metrics,
+        "rollouts": rollouts,
+    }
     (out / "recipe.json").write_text(json.dumps(summary, indent=2))
     print(f"held-out accuracy {model.metrics['held_out_accuracy']:.3f}; confusion (rows: the expert's move):")
     for row in model.metrics["confusion"]:

@@ -41,6 +41,8 @@ from profiles.schema import Standardise
 from runtime.contract import DepthPreprocess, ImagePreprocess, preprocess_from_dict
 from runtime.preprocess import preprocessor_for
 
+TRAIN_ACCURACY_FRAMES = 5000  # the final training accuracy's sample of the training frames
+
 # Learning rates the paper gives (Model 1, Model 2); the others reuse Model 1's.
 DEFAULT_LR = {
     "giusti": 1e-4,
@@ -272,7 +274,7 @@ def train(
             total_loss += loss.item() * len(index)
             correct += int((logits.argmax(1) == y).sum())
             bar.set_postfix(loss=f"{loss.item():.3f}")
-        val_loss, val_acc, _ = _evaluate(model, x_val, extra_val, y_val, classes)
+        val_loss, val_acc, confusion = _evaluate(model, x_val, extra_val, y_val, classes)
         scheduler.step(val_loss)
         record = EpochResult(
             epoch,
@@ -291,6 +293,8 @@ def train(
         if val_loss < best["val_loss"]:
             best = {
                 "val_loss": val_loss,
+                "val_acc": val_acc,
+                "confusion": confusion.tolist(),
                 "epoch": epoch,
                 "weights": {k: v.clone() for k, v in model.state_dict().items()},
             }
@@ -313,9 +317,18 @@ def train(
 
     if best["weights"] is not None:
         model.load_state_dict(best["weights"])
-    _, train_acc, _ = _evaluate(model, x_train, extra_train, y_train, classes)
-    val_loss, val_acc, confusion = _evaluate(model, x_val, extra_val, y_val, classes)
-    result.confusion = confusion.tolist()
+    # Accuracy on an even spread of the training frames, not all of them: at the 2.9 ms a frame
+    # measured for model2 on two cores, all 32 000 of the last spherical model's would take 1.5 min,
+    # for a figure whose sampling error at 5 000 frames is about 0.005.
+    spread = torch.from_numpy(
+        np.unique(np.linspace(0, len(x_train) - 1, TRAIN_ACCURACY_FRAMES).round().astype(np.int64))
+    )
+    _, train_acc, _ = _evaluate(model, x_train[spread], [e[spread] for e in extra_train], y_train[spread], classes)
+    if "confusion" in best:  # the best epoch's own validation, of the weights now loaded
+        val_loss, val_acc, result.confusion = best["val_loss"], best["val_acc"], best["confusion"]
+    else:  # no epoch was best (every validation loss NaN), or a checkpoint from before this field
+        val_loss, val_acc, confusion = _evaluate(model, x_val, extra_val, y_val, classes)
+        result.confusion = confusion.tolist()
     checkpoint = torch.load(result.checkpoint_path, weights_only=False)
     checkpoint["final_metrics"] = {
         "train_accuracy": train_acc,
@@ -323,6 +336,7 @@ def train(
         "val_loss": val_loss,
         "best_epoch": best.get("epoch"),
         "train_frames": len(train_set),
+        "train_accuracy_frames": len(spread),
         "val_frames": len(val_set),
         "val_sequences": sorted({s.sequence for s in val_set}),
         "confusion": result.confusion,

@@ -40,6 +40,33 @@ def test_tiny_training_lowers_the_loss_and_writes_a_loadable_model(trained_model
     assert logits.shape == (1, 7) and np.isfinite(logits).all()
 
 
+def test_the_validation_metrics_are_the_shipped_weights_own(trained_model1, fisheye_dataset):
+    """The best epoch's validation is reused, not run again: it must be that of the weights kept."""
+    result, _ = trained_model1
+    model = onnx.load(result.onnx_path)
+    metrics = contract_of(model, "model.onnx").provenance.metrics
+    best = min(result.history, key=lambda e: e.val_loss)
+    assert metrics["best_epoch"] == best.epoch and metrics["val_loss"] == best.val_loss
+    preprocess = ImagePreprocessor(contract_of(model, "model.onnx").preprocess)
+    held_out = [s for s in read_dataset(fisheye_dataset) if s.sequence in metrics["val_sequences"]]
+    assert len(held_out) == metrics["val_frames"]
+    session = cpu_session(model)
+    confusion = np.zeros((7, 7), dtype=np.int64)
+    for sample in held_out:
+        logits = session.run(None, {"input": preprocess(cv2.imread(str(sample.frame)))})[0]
+        confusion[sample.label, int(logits.argmax())] += 1
+    assert confusion.tolist() == metrics["confusion"]
+    assert np.trace(confusion) / len(held_out) == pytest.approx(metrics["val_accuracy"])
+
+
+def test_the_training_accuracy_is_measured_on_an_even_spread_of_the_frames(fisheye_dataset, tmp_path, monkeypatch):
+    monkeypatch.setattr("export.train.TRAIN_ACCURACY_FRAMES", 5)
+    result = train(read_dataset(fisheye_dataset), TrainOptions(arch="model1", epochs=1, lr=0.01), tmp_path)
+    metrics = contract_of(onnx.load(result.onnx_path), "model.onnx").provenance.metrics
+    assert metrics["train_frames"] > 5 and metrics["train_accuracy_frames"] == 5
+    assert round(metrics["train_accuracy"] * 5, 6).is_integer()
+
+
 def test_resume_continues_the_same_run(fisheye_dataset, tmp_path):
     samples = read_dataset(fisheye_dataset)
     first = train(samples, TrainOptions(arch="model1", epochs=1, lr=0.01), tmp_path)

@@ -2,6 +2,8 @@
 and a DAgger round on one course."""
 
 import argparse
+import json
+import os
 from pathlib import Path
 
 import pytest
@@ -37,6 +39,9 @@ def test_it_trains_in_the_style_it_is_given_each_model_on_from_the_one_before(tm
     assert [folder["style"] for folder in data["folders"]] == ["alt", "alt"]
     first = _contract(tmp_path / "model-0" / "model.onnx").provenance
     assert data["started_from"] == {"dataset_sha256": first.dataset_sha256, "epochs": 1}
+    summary = json.loads((tmp_path / "recipe.json").read_text())
+    assert summary["machine"]["cpus"] == len(os.sched_getaffinity(0)) and summary["machine"]["cpu"]
+    assert set(summary["seconds"]) == {"expert data", "model 0", "DAgger data 1", "model 1", "total"}
 
 
 def test_a_bad_style_file_stops_it_before_anything_is_recorded(tmp_path, tiny_recipe):
