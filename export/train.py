@@ -318,7 +318,7 @@ def train(
     if best["weights"] is not None:
         model.load_state_dict(best["weights"])
     # Accuracy on an even spread of the training frames, not all of them: at the 2.9 ms a frame
-    # measured for model2 on two cores, all 32 000 of the last spherical model's would take 1.5 min,
+    # measured for model2 on two cores, all 30 562 of the last spherical model's would take 1.5 min,
     # for a figure whose sampling error at 5 000 frames is about 0.005.
     spread = torch.from_numpy(
         np.unique(np.linspace(0, len(x_train) - 1, TRAIN_ACCURACY_FRAMES).round().astype(np.int64))
