@@ -29,6 +29,7 @@ from export.data import (
     split_by_sequence,
 )
 from export.models import (
+    Config,
     SphericalConfig,
     build_model,
     channels_last,
@@ -85,6 +86,12 @@ class EpochResult:
     val_loss: float
     val_acc: float
 
+    def line(self) -> str:
+        return (
+            f"epoch {self.epoch:3d}  lr {self.lr:.1e}  train loss {self.train_loss:.4f} acc {self.train_acc:.3f}"
+            f"  val loss {self.val_loss:.4f} acc {self.val_acc:.3f}"
+        )
+
 
 @dataclass
 class TrainResult:
@@ -134,11 +141,57 @@ def previous_one_hot(samples: list[Sample], classes: int) -> torch.Tensor:
     return nn.functional.one_hot(index.clamp(min=0), classes).float() * (index >= 0)[:, None]
 
 
+@dataclass
+class _Frames:
+    """One side of the split as the network takes it: the preprocessed frames, their labels, and the
+    extra inputs beside the frame in the network's argument order."""
+
+    x: torch.Tensor
+    y: torch.Tensor
+    extra: list[torch.Tensor]
+
+    @classmethod
+    def of(cls, samples: list[Sample], preprocess: ImagePreprocess | DepthPreprocess, config: Config) -> "_Frames":
+        commanded = takes_previous_command(config)
+        return cls(
+            torch.from_numpy(preprocess_all(samples, preprocess)),
+            torch.tensor([s.label for s in samples]),
+            [previous_one_hot(samples, config.classes)] if commanded else [],
+        )
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    def __getitem__(self, index: torch.Tensor | slice) -> "_Frames":
+        return _Frames(self.x[index], self.y[index], [e[index] for e in self.extra])
+
+
 def _check_same_network(checkpoint: dict[str, Any], options: TrainOptions, path: Path | None) -> None:
     saved = TrainOptions.from_saved(checkpoint["options"])
     if options.arch != saved.arch or options.classes not in (None, saved.classes):
         classes = config_for(saved.arch, saved.classes).classes
         raise ValueError(f"{path} is a {saved.arch} run with {classes} classes; train it as that")
+
+
+def _resumed_options(state: dict[str, Any], options: TrainOptions, digest: str, resume: Path) -> TrainOptions:
+    if state["dataset_sha256"] != digest:
+        raise ValueError(f"{resume} was trained on other data (dataset hash differs); cannot resume")
+    _check_same_network(state, options, resume)
+    # The run's own options win, so a resumed run is the same run; only the epoch count grows.
+    return replace(TrainOptions.from_saved(state["options"]), epochs=options.epochs)
+
+
+def _check_trainable(samples: list[Sample], options: TrainOptions, config: Config) -> None:
+    """Refuse, before any frame is preprocessed, what this network cannot be trained on or with."""
+    classes = config.classes
+    bad = sorted({s.label for s in samples if not 0 <= s.label < classes})
+    if bad:
+        raise ValueError(f"labels {bad} are outside 0..{classes - 1} for {options.arch} with {classes} classes")
+    commanded = takes_previous_command(config)
+    if commanded and options.augmentation.mirror:
+        raise ValueError(f"{options.arch} takes the previous command, which a mirror would not follow")
+    if not commanded and options.augmentation.hide_command:
+        raise ValueError(f"{options.arch} takes no previous command to hide")
 
 
 def _kept_preprocess(
@@ -153,18 +206,169 @@ def _kept_preprocess(
     return kept
 
 
-def _evaluate(
-    model: nn.Module, x: torch.Tensor, extra: list[torch.Tensor], y: torch.Tensor, classes: int
-) -> tuple[float, float, np.ndarray]:
+def _training_preprocess(
+    options: TrainOptions,
+    config: Config,
+    train_set: list[Sample],
+    begun_from: dict[str, Any] | None,
+    start: Path | None,
+) -> ImagePreprocess | DepthPreprocess:
+    """What the options ask for, with the mean and std of the training frames, or of the frames the
+    model it starts from learnt."""
+    preprocess = default_preprocess(
+        config,
+        standardise=options.standardise,
+        mask_radius_px=options.mask_radius_px,
+        lens_radius_px=options.lens_radius_px,
+    )
+    if begun_from is not None:
+        return _kept_preprocess(begun_from, preprocess, start)
+    if isinstance(preprocess, ImagePreprocess):
+        mean, std = channel_stats((load_image(s.frame) for s in train_set), preprocess)
+        return replace(preprocess, mean=mean, std=std)
+    return preprocess
+
+
+def _evaluate(model: nn.Module, frames: _Frames, classes: int) -> tuple[float, float, np.ndarray]:
     model.eval()
     with torch.no_grad():
-        batches = range(0, len(x), 256)
-        logits = torch.cat([model(channels_last(x[i : i + 256]), *(e[i : i + 256] for e in extra)) for i in batches])
-    loss = nn.functional.cross_entropy(logits, y).item()
+        parts = (frames[i : i + 256] for i in range(0, len(frames), 256))
+        logits = torch.cat([model(channels_last(part.x), *part.extra) for part in parts])
+    loss = nn.functional.cross_entropy(logits, frames.y).item()
     predicted = logits.argmax(1)
     confusion = np.zeros((classes, classes), dtype=np.int64)
-    np.add.at(confusion, (y.numpy(), predicted.numpy()), 1)
-    return loss, float((predicted == y).float().mean()), confusion
+    np.add.at(confusion, (frames.y.numpy(), predicted.numpy()), 1)
+    return loss, float((predicted == frames.y).float().mean()), confusion
+
+
+@dataclass
+class _Run:
+    """The network and all that moves with it from epoch to epoch: what a checkpoint holds."""
+
+    model: nn.Module
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.ReduceLROnPlateau
+    generator: torch.Generator
+    history: list[EpochResult] = field(default_factory=list)
+    best: dict[str, Any] = field(default_factory=lambda: {"val_loss": float("inf"), "weights": None})
+    epoch: int = 0
+
+    def restore(self, state: dict[str, Any]) -> None:
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.scheduler.load_state_dict(state["scheduler"])
+        self.generator.set_state(state["generator"])
+        self.history = [EpochResult(**e) for e in state["history"]]
+        self.best = state["best"]
+        self.epoch = state["epoch"]
+
+    def checkpoint(
+        self,
+        options: TrainOptions,
+        digest: str,
+        dataset_info: dict[str, Any],
+        preprocess: ImagePreprocess | DepthPreprocess,
+    ) -> dict[str, Any]:
+        return {
+            "options": asdict(options),
+            "epoch": self.epoch,
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+            "generator": self.generator.get_state(),
+            "history": [asdict(e) for e in self.history],
+            "best": self.best,
+            "dataset_sha256": digest,
+            "dataset": dataset_info,
+            "preprocess": asdict(preprocess),
+        }
+
+
+def _train_one_epoch(
+    run: _Run, frames: _Frames, augment: BatchAugmenter, options: TrainOptions, skips_singles: bool
+) -> tuple[float, float]:
+    """The mean loss and the accuracy over the epoch's batches, as they were trained."""
+    run.model.train()
+    order = torch.randperm(len(frames), generator=run.generator)  # shuffled every epoch
+    total_loss, correct = 0.0, 0
+    bar = tqdm(
+        range(0, len(order), options.batch_size),
+        desc=f"epoch {run.epoch + 1}/{options.epochs}",
+        unit="batch",
+        leave=False,
+        file=sys.stderr,
+        disable=None,
+    )
+    for start in bar:
+        index = order[start : start + options.batch_size]
+        if len(index) < 2 and skips_singles:
+            continue  # BatchNorm cannot train on a batch of one
+        batch = frames[index]
+        x, y = augment(batch.x, batch.y, run.generator)
+        extra = [augment.hide_commands(e, run.generator) for e in batch.extra]  # the previous command
+        logits = run.model(channels_last(x), *extra)
+        loss = nn.functional.cross_entropy(logits, y)
+        run.optimizer.zero_grad()
+        loss.backward()
+        run.optimizer.step()
+        total_loss += loss.item() * len(index)
+        correct += int((logits.argmax(1) == y).sum())
+        bar.set_postfix(loss=f"{loss.item():.3f}")
+    return total_loss / len(frames), correct / len(frames)
+
+
+def _epoch(
+    run: _Run, training: _Frames, validation: _Frames, augment: BatchAugmenter, options: TrainOptions, config: Config
+) -> EpochResult:
+    """Train one epoch, validate it, and keep its weights if its validation loss is the least yet."""
+    skips_singles = isinstance(config, SphericalConfig) and config.variant == "model2"
+    train_loss, train_acc = _train_one_epoch(run, training, augment, options, skips_singles)
+    run.epoch += 1
+    val_loss, val_acc, confusion = _evaluate(run.model, validation, config.classes)
+    run.scheduler.step(val_loss)
+    record = EpochResult(run.epoch, run.optimizer.param_groups[0]["lr"], train_loss, train_acc, val_loss, val_acc)
+    run.history.append(record)
+    if val_loss < run.best["val_loss"]:
+        run.best = {
+            "val_loss": val_loss,
+            "val_acc": val_acc,
+            "confusion": confusion.tolist(),
+            "epoch": run.epoch,
+            "weights": {k: v.clone() for k, v in run.model.state_dict().items()},
+        }
+    return record
+
+
+def _final_metrics(
+    run: _Run, training: _Frames, validation: _Frames, train_set: list[Sample], val_set: list[Sample], classes: int
+) -> dict[str, Any]:
+    """The metrics of the best weights, which are loaded into the network."""
+    if run.best["weights"] is not None:
+        run.model.load_state_dict(run.best["weights"])
+    # Accuracy on an even spread of the training frames, not all of them: at the 2.9 ms a frame
+    # measured for model2 on two cores, all 30 562 of the last spherical model's would take 1.5 min,
+    # for a figure whose sampling error at 5 000 frames is about 0.005.
+    spread = torch.from_numpy(
+        np.unique(np.linspace(0, len(training) - 1, TRAIN_ACCURACY_FRAMES).round().astype(np.int64))
+    )
+    _, train_acc, _ = _evaluate(run.model, training[spread], classes)
+    best = run.best
+    if "confusion" in best:  # the best epoch's own validation, of the weights now loaded
+        val_loss, val_acc, confusion = best["val_loss"], best["val_acc"], best["confusion"]
+    else:  # no epoch was best (every validation loss NaN), or a checkpoint from before this field
+        val_loss, val_acc, evaluated = _evaluate(run.model, validation, classes)
+        confusion = evaluated.tolist()
+    return {
+        "train_accuracy": train_acc,
+        "val_accuracy": val_acc,
+        "val_loss": val_loss,
+        "best_epoch": best.get("epoch"),
+        "train_frames": len(train_set),
+        "train_accuracy_frames": len(spread),
+        "val_frames": len(val_set),
+        "val_sequences": sorted({s.sequence for s in val_set}),
+        "confusion": confusion,
+    }
 
 
 def train(
@@ -189,159 +393,36 @@ def train(
         _check_same_network(begun_from, options, start)
         dataset_info["started_from"] = {"dataset_sha256": begun_from["dataset_sha256"], "epochs": begun_from["epoch"]}
     if state is not None:
-        if state["dataset_sha256"] != digest:
-            raise ValueError(f"{resume} was trained on other data (dataset hash differs); cannot resume")
-        _check_same_network(state, options, resume)
-        # The run's own options win, so a resumed run is the same run; only the epoch count grows.
-        options = replace(TrainOptions.from_saved(state["options"]), epochs=options.epochs)
+        options = _resumed_options(state, options, digest, resume)
     config = config_for(options.arch, options.classes)
-    classes = config.classes
-    bad = sorted({s.label for s in samples if not 0 <= s.label < classes})
-    if bad:
-        raise ValueError(f"labels {bad} are outside 0..{classes - 1} for {options.arch} with {classes} classes")
+    _check_trainable(samples, options, config)
     generator = _seed_everything(options.seed)
     train_set, val_set = split_by_sequence(samples, options.val_fraction, options.seed)
+    preprocess = _training_preprocess(options, config, train_set, begun_from, start)
+    training = _Frames.of(train_set, preprocess, config)
+    validation = _Frames.of(val_set, preprocess, config)
 
-    preprocess = default_preprocess(
-        config,
-        standardise=options.standardise,
-        mask_radius_px=options.mask_radius_px,
-        lens_radius_px=options.lens_radius_px,
-    )
-    if begun_from is not None:
-        preprocess = _kept_preprocess(begun_from, preprocess, start)
-    elif isinstance(preprocess, ImagePreprocess):
-        mean, std = channel_stats((load_image(s.frame) for s in train_set), preprocess)
-        preprocess = replace(preprocess, mean=mean, std=std)
-    x_train = torch.from_numpy(preprocess_all(train_set, preprocess))
-    y_train = torch.tensor([s.label for s in train_set])
-    x_val = torch.from_numpy(preprocess_all(val_set, preprocess))
-    y_val = torch.tensor([s.label for s in val_set])
-    # The extra inputs beside the frame, in the network's argument order.
-    commanded = takes_previous_command(config)
-    extra_train = [previous_one_hot(train_set, classes)] if commanded else []
-    extra_val = [previous_one_hot(val_set, classes)] if commanded else []
-    if commanded and options.augmentation.mirror:
-        raise ValueError(f"{options.arch} takes the previous command, which a mirror would not follow")
-    if not commanded and options.augmentation.hide_command:
-        raise ValueError(f"{options.arch} takes no previous command to hide")
-
-    augment = BatchAugmenter(options.augmentation, preprocess, classes)
+    augment = BatchAugmenter(options.augmentation, preprocess, config.classes)
     model = build_model(config).to(memory_format=torch.channels_last)  # the layout of channels_last's batches
     if begun_from is not None:
         model.load_state_dict(begun_from["best"]["weights"] or begun_from["model"])
     optimizer = torch.optim.Adagrad(model.parameters(), lr=options.lr or DEFAULT_LR[options.arch])
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, factor=0.1, patience=options.plateau_patience)
-    result = TrainResult()
-    best: dict[str, Any] = {"val_loss": float("inf"), "weights": None}
-    start_epoch = 0
+    run = _Run(model, optimizer, scheduler, generator)
+    result = TrainResult(checkpoint_path=out / "checkpoint.pt")
     if state is not None:
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        scheduler.load_state_dict(state["scheduler"])
-        generator.set_state(state["generator"])
-        result.history = [EpochResult(**e) for e in state["history"]]
-        best = state["best"]
-        start_epoch = state["epoch"]
-
-    result.checkpoint_path = out / "checkpoint.pt"
-    if state is not None:
+        run.restore(state)
         torch.save(state, result.checkpoint_path)
-    loss_fn = nn.CrossEntropyLoss()
-    for epoch in range(start_epoch + 1, options.epochs + 1):
-        model.train()
-        order = torch.randperm(len(x_train), generator=generator)  # shuffled every epoch
-        total_loss, correct = 0.0, 0
-        bar = tqdm(
-            range(0, len(order), options.batch_size),
-            desc=f"epoch {epoch}/{options.epochs}",
-            unit="batch",
-            leave=False,
-            file=sys.stderr,
-            disable=None,
-        )
-        for start in bar:
-            index = order[start : start + options.batch_size]
-            if len(index) < 2 and isinstance(config, SphericalConfig) and config.variant == "model2":
-                continue  # BatchNorm cannot train on a batch of one
-            x, y = augment(x_train[index], y_train[index], generator)
-            extra = [augment.hide_commands(e[index], generator) for e in extra_train]  # the previous command
-            logits = model(channels_last(x), *extra)
-            loss = loss_fn(logits, y)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            total_loss += loss.item() * len(index)
-            correct += int((logits.argmax(1) == y).sum())
-            bar.set_postfix(loss=f"{loss.item():.3f}")
-        val_loss, val_acc, confusion = _evaluate(model, x_val, extra_val, y_val, classes)
-        scheduler.step(val_loss)
-        record = EpochResult(
-            epoch,
-            optimizer.param_groups[0]["lr"],
-            total_loss / len(x_train),
-            correct / len(x_train),
-            val_loss,
-            val_acc,
-        )
-        result.history.append(record)
-        print(
-            f"epoch {epoch:3d}  lr {record.lr:.1e}  train loss {record.train_loss:.4f} acc {record.train_acc:.3f}"
-            f"  val loss {val_loss:.4f} acc {val_acc:.3f}",
-            file=sys.stderr,
-        )
-        if val_loss < best["val_loss"]:
-            best = {
-                "val_loss": val_loss,
-                "val_acc": val_acc,
-                "confusion": confusion.tolist(),
-                "epoch": epoch,
-                "weights": {k: v.clone() for k, v in model.state_dict().items()},
-            }
-        torch.save(
-            {
-                "options": asdict(options),
-                "epoch": epoch,
-                "model": model.state_dict(),
-                "optimizer": optimizer.state_dict(),
-                "scheduler": scheduler.state_dict(),
-                "generator": generator.get_state(),
-                "history": [asdict(e) for e in result.history],
-                "best": best,
-                "dataset_sha256": digest,
-                "dataset": dataset_info,
-                "preprocess": asdict(preprocess),
-            },
-            result.checkpoint_path,
-        )
+    while run.epoch < options.epochs:
+        record = _epoch(run, training, validation, augment, options, config)
+        print(record.line(), file=sys.stderr)
+        torch.save(run.checkpoint(options, digest, dataset_info, preprocess), result.checkpoint_path)
 
-    if best["weights"] is not None:
-        model.load_state_dict(best["weights"])
-    # Accuracy on an even spread of the training frames, not all of them: at the 2.9 ms a frame
-    # measured for model2 on two cores, all 30 562 of the last spherical model's would take 1.5 min,
-    # for a figure whose sampling error at 5 000 frames is about 0.005.
-    spread = torch.from_numpy(
-        np.unique(np.linspace(0, len(x_train) - 1, TRAIN_ACCURACY_FRAMES).round().astype(np.int64))
-    )
-    _, train_acc, _ = _evaluate(model, x_train[spread], [e[spread] for e in extra_train], y_train[spread], classes)
-    if "confusion" in best:  # the best epoch's own validation, of the weights now loaded
-        val_loss, val_acc, result.confusion = best["val_loss"], best["val_acc"], best["confusion"]
-    else:  # no epoch was best (every validation loss NaN), or a checkpoint from before this field
-        val_loss, val_acc, confusion = _evaluate(model, x_val, extra_val, y_val, classes)
-        result.confusion = confusion.tolist()
+    metrics = _final_metrics(run, training, validation, train_set, val_set, config.classes)
     checkpoint = torch.load(result.checkpoint_path, weights_only=False)
-    checkpoint["final_metrics"] = {
-        "train_accuracy": train_acc,
-        "val_accuracy": val_acc,
-        "val_loss": val_loss,
-        "best_epoch": best.get("epoch"),
-        "train_frames": len(train_set),
-        "train_accuracy_frames": len(spread),
-        "val_frames": len(val_set),
-        "val_sequences": sorted({s.sequence for s in val_set}),
-        "confusion": result.confusion,
-    }
+    checkpoint["final_metrics"] = metrics
     torch.save(checkpoint, result.checkpoint_path)
+    result.history, result.confusion = run.history, metrics["confusion"]
     result.onnx_path = out / "model.onnx"
     _, result.parity = export_checkpoint(result.checkpoint_path, result.onnx_path)
     return result

@@ -122,15 +122,23 @@ def test_a_command_network_trains_with_hidden_commands_and_says_so(tmp_path):
     assert contract.provenance.data["augmentation"]["hide_command"] == 0.5
 
 
-def test_a_command_network_refuses_the_mirror(tmp_path):
+def _preprocessing_fails(*_: object) -> None:
+    raise AssertionError("frames were preprocessed before the options were refused")
+
+
+def test_a_command_network_refuses_the_mirror_before_preprocessing(tmp_path, monkeypatch):
     samples = write_command_dataset(tmp_path / "data", sequences=2, frames=4)
     options = TrainOptions(arch="maze_command", epochs=1, augmentation=Augmentation(mirror=True))
+    monkeypatch.setattr("export.train.preprocess_all", _preprocessing_fails)
     with pytest.raises(ValueError, match="mirror would not follow"):
         train(samples, options, tmp_path / "out")
 
 
-def test_hiding_a_command_from_a_network_without_one_is_refused(fisheye_dataset, tmp_path):
+def test_hiding_a_command_from_a_network_without_one_is_refused_before_preprocessing(
+    fisheye_dataset, tmp_path, monkeypatch
+):
     options = TrainOptions(arch="model1", epochs=1, augmentation=Augmentation(hide_command=0.5))
+    monkeypatch.setattr("export.train.preprocess_all", _preprocessing_fails)
     with pytest.raises(ValueError, match="no previous command"):
         train(read_dataset(fisheye_dataset), options, tmp_path)
 
