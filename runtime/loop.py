@@ -133,56 +133,73 @@ class ControlLoop:
         return measured_ns if self._tick_clock is None else self._woke_ns
 
     def tick(self) -> None:
-        c = self.counters
         release, skipped = self.ratekeeper.wait()
         if self._tick_clock is not None:
             self._woke_ns, self._woke_tick_ns = self.clock(), self._tick_clock()
         for series in self.series:
             self.last_tick[series] = -1
         self._record("wake_up", self.ratekeeper.lag_ns)
+        frame, captured = self._capture()
+        finite, decided = self._perceive(frame, captured)
+        action = self.supervisor.decide(self._status(frame, finite, decided, len(skipped)))
+        self._act(action)
+        sent = self._now()
+        self._stage("actuate", decided, sent)
+        self._account(action, release, skipped, sent)
+
+    def _capture(self) -> tuple[Frame | None, int]:
+        """The newest frame, if there is a new one to act on, and when the capture stage ended."""
         t0 = self._now()
         frame = self._accept(self.camera.read_latest())
         t1 = self._now()
         self._stage("capture", t0, t1)
         if frame is None:
-            c.ticks_without_new_frame += 1
+            self.counters.ticks_without_new_frame += 1
         else:
             self._frame = frame
-        finite = True
-        after_filter = t1
+        return frame, t1
+
+    def _perceive(self, frame: Frame | None, captured: int) -> tuple[bool, int]:
+        """Infer and filter the frame if it is young enough. Returns whether the model's output was
+        finite, and when the filter stage ended: the capture's end, where nothing was inferred."""
         self.last_inference = self.last_frame = None
-        if frame is not None and self._judged(t1) - frame.t_capture_ns <= self._max_age_ns:
-            inference = self.decider.infer(frame.pixels, self._now)
-            t2, t3 = inference.preprocessed_ns, inference.inferred_ns
-            self.last_confidence = inference.decision.confidence
-            if inference.filtered is not None:
-                self._command_frame = frame
-            else:
-                finite = False
-                c.nonfinite_outputs += 1
-            self.last_inference, self.last_frame = inference, frame
-            after_filter = self._now()
-            self._stage("preprocess", t1, t2)
-            self._stage("infer", t2, t3)
-            for line, took in zip(self.model_lines, self.runner.stage_ns(), strict=True):
-                self._stage_took(line, took)
-            self._stage("filter", t3, after_filter)
-            c.frames_inferred += 1
-        elif self._frame is not None and (
-            frame is not None or self._judged(t1) - self._frame.t_capture_ns > self._max_age_ns
-        ):
-            c.stale_frames_rejected += 1
+        if frame is None or self._judged(captured) - frame.t_capture_ns > self._max_age_ns:
+            if self._frame is not None and (
+                frame is not None or self._judged(captured) - self._frame.t_capture_ns > self._max_age_ns
+            ):
+                self.counters.stale_frames_rejected += 1
+            return True, captured
+        inference = self.decider.infer(frame.pixels, self._now)
+        preprocessed, inferred = inference.preprocessed_ns, inference.inferred_ns
+        self.last_confidence = inference.decision.confidence
+        finite = inference.filtered is not None
+        if finite:
+            self._command_frame = frame
+        else:
+            self.counters.nonfinite_outputs += 1
+        self.last_inference, self.last_frame = inference, frame
+        filtered = self._now()
+        self._stage("preprocess", captured, preprocessed)
+        self._stage("infer", preprocessed, inferred)
+        for line, took in zip(self.model_lines, self.runner.stage_ns(), strict=True):
+            self._stage_took(line, took)
+        self._stage("filter", inferred, filtered)
+        self.counters.frames_inferred += 1
+        return finite, filtered
+
+    def _status(self, frame: Frame | None, finite: bool, decided: int, skipped: int) -> TickStatus:
+        """What the supervisor decides on, judged when the command is about to be made."""
         # The command in hand is usable only while the frame it came from is young enough, judged
         # now, just before it is sent, not when the frame was read.
         fresh = (
             self.decider.filtered is not None
             and self._command_frame is not None
-            and self._judged(after_filter) - self._command_frame.t_capture_ns <= self._max_age_ns
+            and self._judged(decided) - self._command_frame.t_capture_ns <= self._max_age_ns
         )
         link = self.link
         telemetry = link.telemetry
-        status = TickStatus(
-            now_ns=self._judged(after_filter),
+        return TickStatus(
+            now_ns=self._judged(decided),
             link_healthy=link.healthy,
             controller_armed=link.controller_state is ControllerState.ARMED,
             controller_reason=None if telemetry is None else StopReason(telemetry.reason),
@@ -190,22 +207,21 @@ class ControlLoop:
             frame_fresh=fresh,
             outputs_finite=finite,
             # A release that never ran is a deadline missed too: a hang of k periods is k misses.
-            misses=self._missed + len(skipped),
+            misses=self._missed + skipped,
             stop_requested=self.stop_requested,
             source_ended=self.camera.ended and frame is None,
         )
-        action = self.supervisor.decide(status)
-        self._act(action)
-        sent = self._now()
-        self._stage("actuate", after_filter, sent)
+
+    def _account(self, action: Action, release: int, skipped: list[int], sent: int) -> None:
+        """The sent command's latencies and deadline, and the telemetry poll that follows it."""
+        c = self.counters
         if action is Action.DRIVE and self._command_frame is not None:
             self._record("end_to_end", sent - self._command_frame.t_capture_ns)
         self._record("from_release", sent - release)
         for missed_release in skipped:  # releases that never ran: their wait counts too
             self.latency.add("from_release", sent - missed_release)
-        link.poll()
-        end = self._now()
-        self._record("telemetry", end - sent)
+        self.link.poll()
+        self._record("telemetry", self._now() - sent)
         c.skipped_releases += len(skipped)
         # The deadline is the command's. A poll that runs long makes the next tick late, and that
         # tick's from_release counts it. Counted as measured; acted on as judged.
