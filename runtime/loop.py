@@ -163,10 +163,8 @@ class ControlLoop:
         """Infer and filter the frame if it is young enough. Returns whether the model's output was
         finite, and when the filter stage ended: the capture's end, where nothing was inferred."""
         self.last_inference = self.last_frame = None
-        if frame is None or self._judged(captured) - frame.t_capture_ns > self._max_age_ns:
-            if self._frame is not None and (
-                frame is not None or self._judged(captured) - self._frame.t_capture_ns > self._max_age_ns
-            ):
+        if frame is None or not self._young(frame, captured):
+            if self._frame is not None and (frame is not None or not self._young(self._frame, captured)):
                 self.counters.stale_frames_rejected += 1
             return True, captured
         inference = self.decider.infer(frame.pixels, self._now)
@@ -187,14 +185,14 @@ class ControlLoop:
         self.counters.frames_inferred += 1
         return finite, filtered
 
-    def _status(self, frame: Frame | None, finite: bool, decided: int, skipped: int) -> TickStatus:
+    def _status(self, frame: Frame | None, finite: bool, decided: int, releases_skipped: int) -> TickStatus:
         """What the supervisor decides on, judged when the command is about to be made."""
         # The command in hand is usable only while the frame it came from is young enough, judged
         # now, just before it is sent, not when the frame was read.
         fresh = (
             self.decider.filtered is not None
             and self._command_frame is not None
-            and self._judged(decided) - self._command_frame.t_capture_ns <= self._max_age_ns
+            and self._young(self._command_frame, decided)
         )
         link = self.link
         telemetry = link.telemetry
@@ -207,7 +205,7 @@ class ControlLoop:
             frame_fresh=fresh,
             outputs_finite=finite,
             # A release that never ran is a deadline missed too: a hang of k periods is k misses.
-            misses=self._missed + skipped,
+            misses=self._missed + releases_skipped,
             stop_requested=self.stop_requested,
             source_ended=self.camera.ended and frame is None,
         )
@@ -229,6 +227,10 @@ class ControlLoop:
         self._missed = self._judged(sent) > release + self._total_ns
         c.deadline_misses += late + len(skipped)
         c.ticks += 1
+
+    def _young(self, frame: Frame, at_ns: int) -> bool:
+        """Whether the frame is young enough to act on, judged at at_ns."""
+        return self._judged(at_ns) - frame.t_capture_ns <= self._max_age_ns
 
     def _accept(self, frame: Frame | None) -> Frame | None:
         """The frame, or None if it must not be acted on: the wrong shape or dtype, or a frame that
