@@ -340,7 +340,7 @@ def _epoch(
 
 
 def _final_metrics(
-    run: _Run, training: _Frames, validation: _Frames, train_set: list[Sample], val_set: list[Sample], classes: int
+    run: _Run, training: _Frames, validation: _Frames, val_set: list[Sample], classes: int
 ) -> dict[str, Any]:
     """The metrics of the best weights, which are loaded into the network."""
     if run.best["weights"] is not None:
@@ -363,9 +363,9 @@ def _final_metrics(
         "val_accuracy": val_acc,
         "val_loss": val_loss,
         "best_epoch": best.get("epoch"),
-        "train_frames": len(train_set),
+        "train_frames": len(training),
         "train_accuracy_frames": len(spread),
-        "val_frames": len(val_set),
+        "val_frames": len(validation),
         "val_sequences": sorted({s.sequence for s in val_set}),
         "confusion": confusion,
     }
@@ -418,7 +418,7 @@ def train(
         print(record.line(), file=sys.stderr)
         torch.save(run.checkpoint(options, digest, dataset_info, preprocess), result.checkpoint_path)
 
-    metrics = _final_metrics(run, training, validation, train_set, val_set, config.classes)
+    metrics = _final_metrics(run, training, validation, val_set, config.classes)
     checkpoint = torch.load(result.checkpoint_path, weights_only=False)
     checkpoint["final_metrics"] = metrics
     torch.save(checkpoint, result.checkpoint_path)
