@@ -142,6 +142,8 @@ class Model:
     warmup_runs: int = 20
     trt_fp16: bool = True
     trt_engine_cache: str = "/var/cache/navrun/trt"
+    # ONNX Runtime's own log, routed through navrun's at its severity; "verbose" shows how it builds a session
+    log_level: Literal["verbose", "info", "warning", "error", "fatal"] = "warning"
     contract_from_profile: bool = False  # run a model without a contract using this profile's preprocess
     allow_untrained: bool = False  # drive a real port with an untrained model (sim:// always may)
     goal_image: str = ""  # the target view of a model with a goal_image input, relative to the profile

@@ -26,13 +26,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import onnxruntime as ort
 
 from profiles import Profile
 from runtime.capture.synthetic import SyntheticCamera
 from runtime.drive import DEPTH_UNIT, SPIN_NS, DriveOptions, drive
 from runtime.infer import ModelRunner
 from runtime.loop import SERIES, ControlLoop
+from runtime.onnxruntime_log import onnxruntime
 from runtime.pipeline import load_pipeline
 from runtime.preprocess import preprocessor_for
 from runtime.realtime import apply_realtime
@@ -75,8 +75,9 @@ def variants(profile: Profile, int8_model: Path | None, period_ns: int) -> list[
         sets = [f"model.intra_op_threads={threads}", f"model.intra_op_spinning={str(spinning).lower()}"]
         name = f"{threads} thread{'s' if threads > 1 else ''}, spinning {'on' if spinning else 'off'}"
         found.append(Variant(name, sets))
-    wanted = [p for p in profile.model.providers if p in ort.get_available_providers()]
-    for provider in ort.get_available_providers():
+    available = onnxruntime().get_available_providers()
+    wanted = [p for p in profile.model.providers if p in available]
+    for provider in available:
         if wanted and provider != wanted[0] and provider not in NOT_LOCAL:
             found.append(Variant(f"provider {provider}", [f'model.providers=["{provider}"]']))
     if int8_model is not None:

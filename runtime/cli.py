@@ -45,8 +45,8 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
     add_record_arguments(parser)
     world = parser.add_argument_group("simulated world (the default of the bundled profiles; docs/sim.md)")
     world.add_argument("--sim", action="store_true", help="drive the simulated world: --camera sim:// --port sim://")
-    world.add_argument("--sim-seed", type=int, default=0, help="course seed (default 0)")
-    world.add_argument("--sim-style", default="default", help="default, varied, alt, or a style file (.toml)")
+    world.add_argument("--sim-seed", type=int, help="course seed (default 0)")
+    world.add_argument("--sim-style", help="default, varied, alt, or a style file (.toml) (default: default)")
     world.add_argument("--sim-length", type=float, help="course length in metres (default: the world's own)")
     world.add_argument(
         "--lockstep",
@@ -100,7 +100,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         quiet=options.quiet,
         replay=options.loop,
         sim=options.sim,
-        world=WorldOptions(options.sim_seed, options.sim_style, options.lockstep, options.sim_length),
+        world=WorldOptions(options.sim_seed or 0, options.sim_style or "default", options.lockstep, options.sim_length),
+        world_flags=tuple(
+            flag
+            for flag, value in (
+                ("--sim-seed", options.sim_seed),
+                ("--sim-style", options.sim_style),
+                ("--sim-length", options.sim_length),
+                ("--lockstep/--no-lockstep", options.lockstep),
+            )
+            if value is not None
+        ),
         record=options.record,
         record_codec=options.record_codec,
     )

@@ -59,6 +59,7 @@ class DriveOptions:
     replay: bool = False  # start a file or folder camera again at its end
     sim: bool = False  # shorthand for --camera sim:// --port sim://: drive the simulated world
     world: WorldOptions = field(default_factory=WorldOptions)
+    world_flags: tuple[str, ...] = ()  # the world's options given on the command line, refused without a world
     observer: "TickObserver | None" = None  # navrun bench's per-tick record
     record: Path | None = None  # --record FILE.mcap (runtime/record.py)
     record_codec: str = "png"
@@ -104,6 +105,11 @@ def camera_phase_ns(camera: Camera, timeout_s: float) -> int:
 
 def drive(options: DriveOptions) -> int:
     profile = resolve_profile(options)
+    if options.world_flags and profile.camera.uri != SIM_URI:
+        raise ValueError(
+            f"{', '.join(options.world_flags)}: only the simulated world takes this, and camera "
+            f"{profile.camera.uri} is not it; add --sim, or drop it"
+        )
     check_writable_folder("--report", options.report)
     check_writable_folder("--record", options.record)
     runner, preprocess = _load_model(profile, options)
@@ -132,7 +138,7 @@ def drive(options: DriveOptions) -> int:
             recorder.start()  # before realtime: a thread started after would inherit SCHED_FIFO
             observers.append(recorder)
         loop = _control_loop(profile, options, sources, loop_runner, preprocess, link)
-        # On SIGINT/SIGTERM the next tick commands the safe stop; the loop ends after it.
+        # On SIGINT, SIGTERM or SIGHUP the next tick commands the safe stop; the loop ends after it.
         stack.callback(link.safe_stop, EstopReason.SHUTDOWN)
         realtime: dict[str, str] = {}  # what apply_realtime did, for the report
         make_report = _report_builder(loop, profile, runner, sources, Service(notifier, watchdog), realtime)
@@ -145,9 +151,9 @@ def drive(options: DriveOptions) -> int:
             notifier.stopping()
             loop.stop_requested = True
 
-        _on_signals(
-            stack, {signal.SIGINT: request_stop, signal.SIGTERM: request_stop, signal.SIGUSR1: publisher.request}
-        )
+        # SIGHUP: the terminal that started navrun is gone, so nobody is watching the robot.
+        stop_signals = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+        _on_signals(stack, {**dict.fromkeys(stop_signals, request_stop), signal.SIGUSR1: publisher.request})
         # The model is warm, the camera has delivered a frame and the controller has reported.
         notifier.ready(f"driving {profile.name} at {profile.rate_hz:g} Hz")
         _run(loop, options, sources, RunHooks(EventLog(loop), notifier, watchdog, observers))

@@ -6,12 +6,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import onnxruntime as ort
 
 from profiles.schema import ImagePreprocess, Profile
 from profiles.schema import Model as ModelConfig
 from runtime.contract import ModelContract, OutputSpec, Provenance, TensorPreprocess, TensorSpec, read_contract
 from runtime.errors import ContractError, ModelError
+from runtime.onnxruntime_log import SEVERITY, onnxruntime, routed_native_log
 
 log = logging.getLogger("navrun.infer")
 
@@ -45,6 +45,7 @@ class ModelRunner:
         if not path.is_file():
             raise ModelError(f"model {path} does not exist")
         config = profile.model
+        ort = onnxruntime()
         available = ort.get_available_providers()
         wanted = [p for p in config.providers if p in available]
         if not wanted:
@@ -55,11 +56,12 @@ class ModelRunner:
         options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         # A spinning worker thread would steal the CPU the control loop runs on.
         options.add_session_config_entry("session.intra_op.allow_spinning", "1" if config.intra_op_spinning else "0")
-        options.log_severity_level = 3
+        options.log_severity_level = SEVERITY[config.log_level]
         try:
-            self.session = ort.InferenceSession(
-                str(path), options, providers=[(p, _provider_options(p, config)) for p in wanted]
-            )
+            with routed_native_log():
+                self.session = ort.InferenceSession(
+                    str(path), options, providers=[(p, _provider_options(p, config)) for p in wanted]
+                )
         except Exception as exc:  # onnxruntime raises its own untyped errors for bad files
             raise ModelError(f"model {path} cannot be loaded: {exc}") from exc
         self.path = path

@@ -3,15 +3,15 @@
 import argparse
 from pathlib import Path
 
+from profiles import available_profiles
 from runtime.record_schema import FRAME_CODECS
 
 
 def add_profile_arguments(parser: argparse.ArgumentParser, required: bool) -> None:
     """The profile and its layers: the profile, /etc/navrun/<name>.toml, each --config, each --set
     (later wins); --camera, --port and --model are shorthands applied last."""
-    parser.add_argument(
-        "--profile", required=required, help="platform profile: a bundled name (spherical, scooter) or a .toml"
-    )
+    bundled = ", ".join(available_profiles())
+    parser.add_argument("--profile", required=required, help=f"platform profile: a bundled name ({bundled}) or a .toml")
     parser.add_argument("--config", type=Path, action="append", default=[], help="TOML overriding the profile")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one key")
     parser.add_argument("--camera", help="camera URI (synthetic://, /dev/video0, 0, a file, a folder, gst:...)")

@@ -11,12 +11,14 @@ import sys
 from pathlib import Path
 
 from profiles import available_profiles, load_profile
+from runtime.onnxruntime_log import onnxruntime
 from runtime.unit import UnitOptions, parse_usb_id, robot_config, udev_rule, unit_text
 
 HELP = "systemd: print the unit for a profile, or install the template unit, udev rule and /etc config"
 TEMPLATE = Path("etc/systemd/system/navrun@.service")
 UDEV_RULE = Path("etc/udev/rules.d/70-navrun-motorctl.rules")
 CONFIG_DIR = Path("etc/navrun")
+GPU_PROVIDERS = ("TensorrtExecutionProvider", "CUDAExecutionProvider")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,6 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     unit.add_argument("--profile", required=True, help="a bundled profile name, or a .toml")
     unit.add_argument("--user", default="navrun", help="the account it runs as (default navrun)")
     unit.add_argument("--port", help="the controller's port (default: the one in /etc/navrun/<profile>.toml)")
+    unit.add_argument("--camera", help="the camera (default: the one in /etc/navrun/<profile>.toml)")
     install = actions.add_parser("install", help="write navrun@.service, the udev rule and /etc/navrun/*.toml")
     install.add_argument("--prefix", type=Path, default=Path("/"), help="root to install under (default /)")
     install.add_argument("--user", default="navrun", help="the account it runs as (default navrun)")
@@ -40,6 +43,9 @@ def run(args: argparse.Namespace) -> int:
             profile=profile.name,
             user=args.user,
             port=args.port,
+            camera=args.camera,
+            configured_camera=profile.camera.uri,
+            gpu=_gpu_provider_installed(),
             cpus=",".join(map(str, profile.realtime.cpu_affinity)),
             rtprio=profile.realtime.sched_fifo_priority or UnitOptions.rtprio,
         )
@@ -47,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     prefix: Path = args.prefix
     usb_id = None if args.usb_id is None else parse_usb_id(args.usb_id)
-    _write(prefix / TEMPLATE, unit_text(UnitOptions(executable, user=args.user)))
+    _write(prefix / TEMPLATE, unit_text(UnitOptions(executable, user=args.user, gpu=_gpu_provider_installed())))
     _write(prefix / UDEV_RULE, udev_rule(usb_id))
     for name in available_profiles():
         _write(prefix / CONFIG_DIR / f"{name}.toml", robot_config(name, load_profile(name).camera.format), keep=True)
@@ -59,6 +65,11 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     return 0
+
+
+def _gpu_provider_installed() -> bool:
+    """Whether this machine's ONNX Runtime has a GPU provider, which the unit's hardening allows for."""
+    return any(p in onnxruntime().get_available_providers() for p in GPU_PROVIDERS)
 
 
 def _executable() -> Path:

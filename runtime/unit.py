@@ -10,10 +10,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 MOTOR_LINK = "/dev/motorctl"  # the udev rule's stable name for the motor controller's serial port
+CAMERA = "/dev/video0"  # the camera of /etc/navrun/<profile>.toml as installed
 STATE_DIR = "/var/lib/navrun"  # StateDirectory=navrun
-# Serial and camera devices by their driver's major name (/proc/devices), so a replugged adapter
-# that comes back as ttyUSB1 is still allowed: USB serial, CDC-ACM, the Jetson's UARTs, V4L2.
-DEVICE_CLASSES = ("char-ttyUSB", "char-ttyACM", "char-ttyTHS", "char-video4linux")
+# What a camera or port of these kinds opens on the network, so the unit lets it.
+NETWORK_SCHEMES = ("rtsp://", "rtsps://", "http://", "https://", "udp://", "tcp://", "socket://", "rfc2217://")
+NETWORK_ELEMENTS = ("rtspsrc", "udpsrc", "tcpclientsrc", "souphttpsrc", "srtsrc")  # gst: pipelines
 
 
 @dataclass(frozen=True)
@@ -22,10 +23,13 @@ class UnitOptions:
     profile: str = "%i"  # the template's instance
     user: str = "navrun"
     port: str | None = None  # None: the port of /etc/navrun/<profile>.toml (the udev link)
+    camera: str | None = None  # None: the camera of /etc/navrun/<profile>.toml
+    configured_camera: str = CAMERA  # that camera: the unit allows its device node, or the network
     cpus: str = ""  # CPUAffinity=; '' keeps CPU 0, which takes most interrupts, for the kernel
     rtprio: int = 50  # LimitRTPRIO=: the profiles' realtime.sched_fifo_priority
     watchdog_s: int = 2
     start_timeout_s: int = 300  # a first TensorRT engine build takes minutes
+    gpu: bool = False  # a GPU execution provider is installed (CUDA, TensorRT)
 
 
 def default_cpus(count: int | None = None) -> str:
@@ -43,21 +47,55 @@ def device_unit(path: str) -> str:
     return escaped.replace("/", "-") + ".device"
 
 
+def uses_network(camera: str, port: str) -> bool:
+    """Whether the camera or the controller's port is reached over IP."""
+    return (
+        camera.startswith(NETWORK_SCHEMES)
+        or port.startswith(NETWORK_SCHEMES)
+        or (camera.startswith("gst:") and any(element in camera for element in NETWORK_ELEMENTS))
+    )
+
+
+def device_rules(camera: str, port: str) -> list[str]:
+    """DeviceAllow= for exactly the devices the service opens, by the names it opens them by."""
+    allowed = [f"DeviceAllow={port} rw"] if port.startswith("/dev/") else []
+    if port.startswith("sim://"):  # the simulated controller's pseudo-terminal
+        allowed += ["DeviceAllow=/dev/ptmx rw", "DeviceAllow=char-pts rw"]
+    nodes = re.findall(r"device=(/dev/\S+)", camera) if camera.startswith("gst:") else [camera]
+    allowed += [f"DeviceAllow={node} rw" for node in nodes if node.startswith("/dev/")]
+    if camera.startswith("realsense://"):  # librealsense talks to the camera through libusb
+        allowed.append("DeviceAllow=char-usb_device rw")
+    return allowed
+
+
+def exec_argument(value: str) -> str:
+    """One argument of ExecStart=, as systemd splits and expands it: a gst: pipeline has spaces."""
+    escaped = value.replace("%", "%%").replace("$", "$$")
+    if not re.search(r"[\s\"'\\;]", escaped):
+        return escaped
+    return '"' + escaped.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
 def unit_text(o: UnitOptions) -> str:
     port = o.port or MOTOR_LINK
     exec_start = f"{o.executable} --profile {o.profile} --report {STATE_DIR}/{o.profile}-report.json"
     if o.port:
-        exec_start += f" --port {o.port}"
-    device_allow = [f"DeviceAllow={device} rw" for device in DEVICE_CLASSES]
-    if port.startswith("/dev/"):
-        device_allow.insert(0, f"DeviceAllow={port} rw")
+        exec_start += f" --port {exec_argument(o.port)}"
+    if o.camera:
+        exec_start += f" --camera {exec_argument(o.camera)}"
+    camera = o.camera or o.configured_camera
+    # Only a device path has a .device unit to wait for; a URL (sim://, socket://) has none.
+    device = [f"Wants={device_unit(port)}", f"After={device_unit(port)}"] if port.startswith("/dev/") else []
+    network = uses_network(camera, port)
+    families = "AF_UNIX AF_INET AF_INET6" if network else "AF_UNIX"
+    if camera.startswith("realsense://"):
+        families += " AF_NETLINK"  # librealsense watches udev for the camera's hotplug
     lines = [
         f"# navrun, profile {o.profile}: written by `navrun service` (docs/deploy.md)",
         "[Unit]",
         f"Description=navrun edge-inference loop, profile {o.profile}",
         # Start once the controller's port exists (the udev rule's TAG+="systemd" makes it a unit).
-        f"Wants={device_unit(port)}",
-        f"After={device_unit(port)}",
+        *device,
         "StartLimitIntervalSec=120",
         "StartLimitBurst=5",
         "",
@@ -77,14 +115,50 @@ def unit_text(o: UnitOptions) -> str:
         f"User={o.user}",
         f"Group={o.user}",
         "SupplementaryGroups=dialout video",
+        # SCHED_FIFO up to this priority without any capability: RestrictRealtime= stays off.
         f"LimitRTPRIO={o.rtprio}",
         f"CPUAffinity={o.cpus or default_cpus()}",
+        "",
+        "# Hardening: `systemd-analyze security navrun@<profile>` scores what is left open.",
         "NoNewPrivileges=yes",
+        "CapabilityBoundingSet=",
+        "AmbientCapabilities=",
         "ProtectSystem=strict",
         "ProtectHome=yes",
         "PrivateTmp=yes",
+        "PrivateMounts=yes",
+        "PrivateUsers=yes",
+        "ProtectKernelTunables=yes",
+        "ProtectKernelModules=yes",
+        "ProtectKernelLogs=yes",
+        "ProtectControlGroups=yes",
+        "ProtectClock=yes",
+        "ProtectHostname=yes",
+        "ProtectProc=invisible",
+        # ProcSubset= stays all: ONNX Runtime reads /proc/cpuinfo to choose its kernels.
+        "RestrictNamespaces=yes",
+        "RestrictSUIDSGID=yes",
+        "LockPersonality=yes",
+        "RemoveIPC=yes",
+        "UMask=0027",
+        *(
+            # Not tested here, where no GPU is: turn it on in a drop-in once the GPU's providers run under it.
+            ["# MemoryDenyWriteExecute= stays off: a GPU execution provider is installed (docs/deploy.md)"]
+            if o.gpu
+            else ["MemoryDenyWriteExecute=yes"]  # ONNX Runtime's CPU kernels are compiled ahead, not JIT
+        ),
+        f"RestrictAddressFamilies={families}",  # AF_UNIX: the notify socket and the journal
+        *(
+            ["# The network stays open: the camera or the controller's port is reached over IP."]
+            if network
+            else ["PrivateNetwork=yes", "IPAddressDeny=any"]
+        ),
+        "SystemCallArchitectures=native",
+        "SystemCallFilter=@system-service",
+        "SystemCallFilter=~@privileged",
+        "SystemCallErrorNumber=EPERM",  # a refused call fails with EPERM rather than killing the loop
         "DevicePolicy=closed",
-        *device_allow,
+        *device_rules(camera, port),
         # Writable under ProtectSystem=strict: reports, logs, and TensorRT's engine cache
         # (model.trt_engine_cache, /var/cache/navrun/trt by default).
         "StateDirectory=navrun",

@@ -1,5 +1,9 @@
 """`python -m firmware_bridge.simulator` is `navrun sim-controller`, for spawning without the CLI."""
 
+from firmware_bridge.child_process import outlive_unit_wide_signals
+
+outlive_unit_wide_signals()  # before the slow imports: see firmware_bridge/child_process.py
+
 import argparse
 import sys
 

@@ -6,6 +6,10 @@ DIR/summary.json (the run's result and driven path) and DIR/history.jsonl (the s
 controller's history).
 """
 
+from firmware_bridge.child_process import outlive_unit_wide_signals
+
+outlive_unit_wide_signals()  # before the slow imports: see firmware_bridge/child_process.py
+
 import argparse
 import signal
 import sys

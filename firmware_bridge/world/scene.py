@@ -96,6 +96,8 @@ def build_scene(
         raise ValueError(f"an event camera rides only in the maze world, not in world.kind {kind!r}")
     if site is not None and kind != "maze":
         raise ValueError(f"a taught site is a maze's, not world.kind {kind!r}'s")
+    if length_m is not None:
+        check_length(kind, length_m)
     if kind == "trail":
         trail = generate_trail(seed, length_m or 80.0)
         look = style.fisheye_look(seed)
@@ -145,6 +147,23 @@ def _repeat_start(taught: tuple[float, float, float], seed: int) -> tuple[float,
     lateral = rng.uniform(-REPEAT_START_LATERAL_M, REPEAT_START_LATERAL_M)
     yaw_off = math.radians(rng.uniform(-REPEAT_START_YAW_DEG, REPEAT_START_YAW_DEG))
     return x - lateral * math.sin(yaw), y + lateral * math.cos(yaw), yaw + yaw_off
+
+
+# The course lengths each world kind can build, in metres: a corridor has 1 to 6 corners, about
+# 10.5 m apart, and a maze 3 to 12 cells a side; a room's course is the way to its goal.
+LENGTHS_M = {"trail": (10.0, 2000.0), "corridor": (10.0, 84.0), "maze": (6.0, 156.0)}
+
+
+def check_length(kind: str, length_m: float) -> None:
+    """Raises ValueError in one line for a length this kind of world cannot build, rather than
+    building another length than the one asked for."""
+    if kind not in LENGTHS_M:
+        raise ValueError(
+            f"course length {length_m:g} m: a {kind} world's course has no length to set (its goal sets it)"
+        )
+    low, high = LENGTHS_M[kind]
+    if not low <= length_m <= high:
+        raise ValueError(f"course length {length_m:g} m: a {kind} world builds courses of {low:g} to {high:g} m")
 
 
 def _maze_side(length_m: float) -> int:

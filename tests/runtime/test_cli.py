@@ -154,3 +154,25 @@ def test_the_simulator_gets_the_profile_layers(tmp_path):
     with pytest.raises(ValueError, match=r"plant\.kind must be one of") as error:
         SimulatorProcess(command, tmp_path).start()
     assert "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (
+            ("--profile", "scooter", "--sim-length", "400"),
+            "course length 400 m: a corridor world builds courses of 10 to 84 m",
+        ),
+        (("--profile", "goal", "--sim-length", "30"), "course length 30 m: a room world's course has no length to set"),
+        (
+            ("--profile", "scooter", "--camera", "synthetic://", "--port", "sim://", "--sim-seed", "3"),
+            "--sim-seed: only the simulated world takes this, and camera synthetic:// is not it",
+        ),
+    ],
+)
+def test_a_world_option_that_cannot_apply_is_refused_in_one_line(args, expected):
+    """Not a course of another length, or a run that ignores the option."""
+    result = navrun(*args, "--frames", "5", "--quiet")
+    assert result.returncode == 2, result.stderr
+    errors = [line for line in result.stderr.splitlines() if "provider fallback" not in line]
+    assert len(errors) == 1 and expected in errors[0], result.stderr

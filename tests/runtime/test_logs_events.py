@@ -12,6 +12,7 @@ from pathlib import Path
 from firmware_bridge.link import LinkConfig
 from runtime.events import EventLog
 from runtime.logs import LineFormatter, configure_logging, is_journal_stream, priority_of
+from runtime.onnxruntime_log import routed_native_log
 from runtime.report_publisher import ReportPublisher
 
 from .fakes import arm, run
@@ -189,3 +190,18 @@ def test_reports_come_on_their_interval_unasked():
         assert all(built.acquire(timeout=10) for _ in range(3))
     finally:
         publisher.close()
+
+
+def test_native_lines_of_onnxruntime_are_logged_at_their_severity_and_the_rest_kept(caplog, capfd):
+    warning = (
+        "\x1b[0;93m2026-12-24 00:42:10.664333312 [W:onnxruntime:Default, cpuid_info.cc:116 LogEarlyWarning] "
+        "Failed to initialize PyTorch cpuinfo library.\x1b[m\n"
+    )
+    error = "2026-12-24 00:42:11.000 [E:onnxruntime:, inference_session.cc:2045 operator()] Exception\n"
+    with caplog.at_level(logging.DEBUG, logger="navrun.onnxruntime"), routed_native_log():
+        os.write(2, f"{warning}someone else's line\n{error}".encode())
+    assert [(r.levelno, r.getMessage()) for r in caplog.records] == [
+        (logging.WARNING, "onnxruntime: Failed to initialize PyTorch cpuinfo library."),
+        (logging.ERROR, "onnxruntime: Exception"),
+    ]
+    assert capfd.readouterr().err == "someone else's line\n"

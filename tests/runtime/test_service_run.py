@@ -147,3 +147,90 @@ def test_without_notify_socket_the_run_is_the_same_and_says_nothing_of_systemd(t
     assert report["service"] == {"notify": {"socket": None, "sent": 0, "errors": 0, "last_error": ""},
                                  "watchdog_pings": 0}  # fmt: skip
     assert "notify" not in result.stderr and "\r" not in result.stderr and "\x1b" not in result.stderr
+
+
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is pid, from /proc."""
+    found = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found.update(int(child) for child in (task / "children").read_text().split())
+    return found
+
+
+def test_unit_wide_sigusr1_and_sighup_leave_the_world_alive_then_stop_safely(tmp_path):
+    """systemd signals every process of the unit; a terminal's hangup, its whole process group."""
+    address = str(tmp_path / "notify")
+    listener = NotifyListener(address)
+    report_path = tmp_path / "r.json"
+    env = {**os.environ, "NOTIFY_SOCKET": address, "WATCHDOG_USEC": str(WATCHDOG_USEC)}
+    proc = subprocess.Popen(
+        [NAVRUN, "--profile", "scooter", "--sim", "--no-lockstep", "--report", str(report_path)],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,  # its own process group, which stands in for the unit's cgroup
+    )
+    try:
+        listener.wait_for("READY")
+        world = _children(proc.pid)
+        assert world, "the world process is not running"
+        os.killpg(proc.pid, signal.SIGUSR1)
+        deadline = time.monotonic() + 30
+        while not report_path.exists():
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        assert proc.poll() is None and _children(proc.pid) == world
+        watchdogs = sum("WATCHDOG" in m for _, m in listener.messages)
+        listener.wait_for("WATCHDOG", count=watchdogs + 2)  # still driving
+        os.killpg(proc.pid, signal.SIGHUP)
+        _, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        listener.close()
+    assert proc.returncode == 0, stderr
+    assert "so far, scooter:" in stderr
+    report = json.loads(report_path.read_text())
+    assert "error" not in report["sim"] and report["sim"]["result"], report["sim"]
+    assert report["supervisor"]["transitions"][-1] == ["STOPPED", "shutdown requested"]
+    assert report["link"]["reconnects"] == 0
+
+
+def test_the_report_gives_the_cpu_affinity_in_effect_not_the_profiles(tmp_path):
+    """A unit's CPUAffinity= pins navrun without the profile saying so."""
+    report_path = tmp_path / "r.json"
+    command = [NAVRUN, "--profile", "scooter", "--camera", "synthetic://", "--port", "sim://", "--frames", "20"]
+    result = subprocess.run(
+        [*command, "--quiet", "--report", str(report_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        stdin=subprocess.DEVNULL,
+        preexec_fn=lambda: os.sched_setaffinity(0, {0}),  # as CPUAffinity=0 does before exec
+    )
+    assert result.returncode == 0, result.stderr
+    realtime = json.loads(report_path.read_text())["realtime"]
+    assert realtime["cpu_affinity"] == "0 (inherited: the profile sets none)", realtime
+    assert realtime["sched_fifo"].startswith(("priority 50", "off (priority 50 asked, skipped: ")), realtime
+
+
+def test_onnxruntimes_own_lines_reach_the_journal_at_their_priority_without_colour(tmp_path):
+    stderr_path = tmp_path / "stderr"
+    with stderr_path.open("w") as stderr:
+        status = os.fstat(stderr.fileno())
+        env = {**os.environ, "JOURNAL_STREAM": f"{status.st_dev}:{status.st_ino}"}
+        result = subprocess.run(
+            [NAVRUN, "check", "--profile", "scooter", "--set", 'model.log_level="info"'],
+            stdout=subprocess.DEVNULL,
+            stderr=stderr,
+            env=env,
+            timeout=120,
+            stdin=subprocess.DEVNULL,
+        )
+    text = stderr_path.read_text()
+    assert result.returncode == 0, text
+    ort = [line for line in text.splitlines() if "onnxruntime: " in line]
+    assert len(ort) > 3 and all(line.startswith("<6>navrun: onnxruntime: ") for line in ort), ort
+    assert "\x1b" not in text and all(line.startswith("<") for line in text.splitlines()), text

@@ -1,5 +1,6 @@
 """`navrun service`: the units it writes pass systemd's own checker, and the files install as documented."""
 
+import re
 import shutil
 import subprocess
 import sys
@@ -48,8 +49,7 @@ def test_the_unit_of_each_profile_passes_systemd_analyze_verify_silently(tmp_pat
         "ProtectHome=yes",
         "PrivateTmp=yes",
         "DevicePolicy=closed",
-        "DeviceAllow=char-ttyUSB rw",
-        "DeviceAllow=char-video4linux rw",
+        "DeviceAllow=/dev/motorctl rw",
         "StateDirectory=navrun",
         "LogsDirectory=navrun",
         "CacheDirectory=navrun",
@@ -58,6 +58,57 @@ def test_the_unit_of_each_profile_passes_systemd_analyze_verify_silently(tmp_pat
         assert expected in lines, expected
     assert any(line.startswith("CPUAffinity=") for line in lines)
     assert f"--profile {profile} " in result.stdout
+
+
+def exposure(unit: Path) -> float:
+    """The overall exposure `systemd-analyze security` gives a unit file, 0 (safe) to 10."""
+    result = subprocess.run(
+        [ANALYZE, "security", "--offline=yes", "--no-pager", unit.name], capture_output=True, text=True, cwd=unit.parent
+    )
+    found = re.search(r"Overall exposure level for \S+: ([0-9.]+) ", result.stdout)
+    assert found, result.stdout + result.stderr
+    return float(found[1])
+
+
+@needs_analyze
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("--profile", "scooter"),
+        ("--profile", "spherical", "--port", "sim://"),
+        ("--profile", "maze", "--port", "socket://192.168.1.20:7000"),  # a port over IP keeps the network
+        ("--profile", "goal", "--camera", "rtsp://10.0.0.5/stream"),
+    ],
+)
+def test_the_unit_is_hardened_to_at_most_3_0_exposed(tmp_path, args):
+    result = navrun("service", "unit", *args)
+    assert result.returncode == 0, result.stderr
+    unit = tmp_path / "navrun-x.service"
+    unit.write_text(result.stdout)
+    assert verify(unit).stderr == ""
+    assert exposure(unit) <= 3.0
+    lines = result.stdout.splitlines()
+    network = "socket://" in " ".join(args) or "rtsp://" in " ".join(args)
+    assert ("PrivateNetwork=yes" in lines) is not network
+    assert ("RestrictAddressFamilies=AF_UNIX AF_INET AF_INET6" in lines) is network
+
+
+@needs_analyze
+def test_the_installed_template_is_hardened_too(tmp_path):
+    assert navrun("service", "install", "--prefix", str(tmp_path)).returncode == 0
+    template = tmp_path / "etc/systemd/system/navrun@.service"
+    instance = template.with_name("navrun@scooter.service")
+    instance.write_text(template.read_text())
+    assert exposure(instance) <= 3.0
+    assert {"DeviceAllow=/dev/motorctl rw", "DeviceAllow=/dev/video0 rw"} <= set(template.read_text().splitlines())
+
+
+def test_a_port_that_is_a_url_gets_no_device_dependency():
+    result = navrun("service", "unit", "--profile", "spherical", "--port", "sim://")
+    assert result.returncode == 0, result.stderr
+    assert ".device" not in result.stdout  # was Wants=sim:.device, which waits for nothing
+    lines = result.stdout.splitlines()
+    assert "DeviceAllow=/dev/ptmx rw" in lines and "DeviceAllow=char-pts rw" in lines  # the simulator's pty
 
 
 @needs_analyze
