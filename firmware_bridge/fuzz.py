@@ -181,8 +181,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--runs must be positive, got {args.runs}")
     if args.duration is not None and args.duration < 1:
         raise ValueError(f"--duration must be at least 1 s, got {args.duration}")
-    if not args.artifacts.is_dir():
-        raise ValueError(f"--artifacts {args.artifacts}: not a folder")
+    try:
+        args.artifacts.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a file in its place, or no permission
+        raise ValueError(f"--artifacts {args.artifacts}: cannot make the folder: {exc.strerror or exc}") from None
     options = [f"-runs={args.runs}", f"-seed={args.seed}", "-print_final_stats=1"]
     if args.duration is not None:
         options.append(f"-max_total_time={args.duration}")

@@ -10,11 +10,16 @@ Frames are lossless by default (PNG), so that a replay with the same model makes
 commands; JPEG makes logs about a third the size, and a replay of them is no longer exact.
 Frames that are no image (an event camera's voxel grids, float32 depth) are recorded raw.
 Channels and fields: docs/record.md.
+
+A run may end by a kill or a power cut, not only by a stop. The metadata (profile, models,
+contracts) is on disk before the first tick, and the writer closes its chunk and syncs the file
+every SYNC_EVERY_S, so a cut loses at most that much of the end, and a reader takes the rest.
 """
 
 import base64
 import json
 import logging
+import os
 import queue
 import threading
 import time
@@ -37,6 +42,8 @@ from runtime.report import sha256_of
 QUEUE_BYTES = 64 * 1024 * 1024  # frames waiting to be written: 5.5 s of 202x202 colour at 100 fps
 JPEG_QUALITY = 90
 CLOSE_TIMEOUT_S = 10.0  # to write out a full queue: about 1.2 s of PNG encoding here
+SYNC_EVERY_S = 1.0  # the most of a recording a kill or a power cut can lose
+CHUNK_BYTES = 1024 * 1024  # a chunk is written out sooner once it holds this much
 
 
 @dataclass(frozen=True)
@@ -87,7 +94,7 @@ class Recorder:
         self._clock = clock
         self._offset_ns = time.time_ns() - clock()
         self._stream = path.open("wb")
-        self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
+        self._writer = Writer(self._stream, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="navrun")
         self._channels = {name: self._register(channel) for name, channel in CHANNELS.items()}
         self._writer.add_metadata(META_RUN, _run_metadata(profile, self._codec))
@@ -99,6 +106,8 @@ class Recorder:
         if goal_png is not None:
             now = time.time_ns()
             self._writer.add_attachment(now, now, GOAL_ATTACHMENT, "image/png", goal_png)
+        self._sync()  # what a replay needs is on disk before the first tick
+        self._synced_at = time.monotonic()
         c = profile.camera
         spec = FrameSpec.of(c.format, c.width, c.height, c.event_bins)
         frame_bytes = int(np.prod(spec.shape)) * spec.dtype.itemsize
@@ -193,16 +202,28 @@ class Recorder:
     # -- the writer thread -------------------------------------------------------------------------
     def _run(self) -> None:
         while True:
-            item = self._queue.get()
+            try:
+                item = self._queue.get(timeout=SYNC_EVERY_S)
+            except queue.Empty:
+                item = False  # nothing new: only the sync may be due
             if item is None:
                 return
             if self._error is not None:
                 continue  # the disk failed: the run goes on, and the report says why the log stops
             try:
-                self._write(item)
+                if item is not False:
+                    self._write(item)
+                if time.monotonic() - self._synced_at >= SYNC_EVERY_S:
+                    self._sync()
+                    self._synced_at = time.monotonic()
             except (OSError, cv2.error) as exc:
                 self._error = str(exc)
                 logging.getLogger("navrun").error("recording to %s stopped: %s", self.path, exc)
+
+    def _sync(self) -> None:
+        """The chunk in progress closed and written, and the file on the disk, not only in its cache."""
+        self._writer.flush()
+        os.fdatasync(self._stream.fileno())
 
     def _write(self, item: TickRecord | LogRecord) -> None:
         if isinstance(item, LogRecord):

@@ -2,25 +2,36 @@
 
 The recorder writes each tick's frame just before the tick, from one writer thread, so in file
 order a tick that inferred a frame comes right after that frame's message.
+
+A recording cut short (a kill, a power cut) has no index and no summary at its end. It is read
+record by record instead, up to the last complete one: its metadata comes first in the file, and
+each chunk of messages is either whole, with its CRC, or not read at all (docs/record.md).
 """
 
 import base64
 import json
-from collections.abc import Iterator
+import struct
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
+import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Message, Metadata
+from mcap.stream_reader import StreamReader
 
 from profiles import Profile, ProfileError
 from profiles.validate import build_dataclass
 from runtime.record_schema import CHANNELS, GOAL_ATTACHMENT, META_MODEL, META_RUN
 
 FRAME_TOPICS = [CHANNELS["camera"].topic, CHANNELS["raw_frame"].topic]
+# What reading the record a cut runs through raises: the end of the file, a length or CRC that
+# does not hold, compressed data that ends early.
+UNREADABLE = (McapError, EOFError, ValueError, RuntimeError, struct.error, zstandard.ZstdError)
 
 
 class RecordingError(ValueError):
@@ -35,6 +46,21 @@ class RecordedModel:
 
 
 @dataclass(frozen=True)
+class Cut:
+    """Where a recording cut short stops: the end of its last complete record."""
+
+    readable_bytes: int
+    file_bytes: int
+    ticks: int  # the ticks before it
+
+    def line(self, path: Path) -> str:
+        return (
+            f"{path} was cut short: read {self.ticks} ticks, up to its last complete record "
+            f"({self.readable_bytes:,} of {self.file_bytes:,} bytes)"
+        )
+
+
+@dataclass(frozen=True)
 class RecordedTick:
     fields: dict[str, Any]
     pixels: np.ndarray | None  # the frame this tick inferred, decoded; None if it inferred none
@@ -45,16 +71,14 @@ class Recording:
         if not path.is_file():
             raise RecordingError(f"{path}: no such recording")
         self.path = path
-        metadata: dict[str, dict[str, str]] = {}
+        self.cut: Cut | None = None  # set for a recording cut short
         try:
-            with path.open("rb") as stream:
-                reader = make_reader(stream)
-                for record in reader.iter_metadata():
-                    metadata[record.name] = dict(record.metadata)
-                goals = [a.data for a in reader.iter_attachments() if a.name == GOAL_ATTACHMENT]
-                summary = reader.get_summary()
-        except (McapError, OSError, ValueError) as exc:
-            raise RecordingError(f"{path}: not a readable MCAP file ({exc})") from exc
+            metadata, goals, self.tick_count = self._indexed()
+        except UNREADABLE as indexed_error:
+            metadata, goals, self.cut = self._scanned(indexed_error)
+            self.tick_count = self.cut.ticks
+        except OSError as exc:
+            raise RecordingError(f"{path}: cannot be read ({exc.strerror or exc})") from exc
         if META_RUN not in metadata:
             raise RecordingError(f"{path}: an MCAP file, but not a navrun recording (no {META_RUN!r} metadata)")
         run = metadata[META_RUN]
@@ -69,32 +93,88 @@ class Recording:
             for name, fields in metadata.items()
             if name.startswith(META_MODEL)
         ]
+
+    def _indexed(self) -> tuple[dict[str, dict[str, str]], list[bytes], int]:
+        """A whole file, by its index and summary: the metadata, the goal images, the tick count."""
+        with self.path.open("rb") as stream:
+            reader = make_reader(stream)
+            metadata = {record.name: dict(record.metadata) for record in reader.iter_metadata()}
+            goals = [a.data for a in reader.iter_attachments() if a.name == GOAL_ATTACHMENT]
+            summary = reader.get_summary()
         counts = {} if summary is None or summary.statistics is None else summary.statistics.channel_message_counts
         topics = {} if summary is None else {cid: ch.topic for cid, ch in summary.channels.items()}
-        self.tick_count = sum(n for cid, n in counts.items() if topics.get(cid) == CHANNELS["tick"].topic)
+        return metadata, goals, sum(n for cid, n in counts.items() if topics.get(cid) == CHANNELS["tick"].topic)
+
+    def _scanned(self, indexed_error: Exception) -> tuple[dict[str, dict[str, str]], list[bytes], Cut]:
+        """A file without a readable end, record by record up to the last complete one."""
+        metadata: dict[str, dict[str, str]] = {}
+        goals: list[bytes] = []
+        ticks = 0
+        records = RecordStream(self.path)
+        for record in records:
+            if isinstance(record, Metadata):
+                metadata[record.name] = dict(record.metadata)
+            elif isinstance(record, Attachment) and record.name == GOAL_ATTACHMENT:
+                goals.append(record.data)
+            elif isinstance(record, Message) and records.topics.get(record.channel_id) == CHANNELS["tick"].topic:
+                ticks += 1
+        if records.readable_bytes == 0:  # not even an MCAP header
+            raise RecordingError(f"{self.path}: not a readable MCAP file ({indexed_error})")
+        return metadata, goals, Cut(records.readable_bytes, self.path.stat().st_size, ticks)
 
     def ticks(self) -> Iterator[RecordedTick]:
         """Every recorded tick in order, with the frame it inferred."""
-        wanted = {*FRAME_TOPICS, CHANNELS["tick"].topic}
         frame: np.ndarray | None = None
-        with self.path.open("rb") as stream:
-            for _, channel, message in make_reader(stream).iter_messages(topics=wanted, log_time_order=False):
-                data = json.loads(message.data)
-                if channel.topic in FRAME_TOPICS:
-                    frame = _decode(channel.topic, data, self.path)
-                    continue
-                inferred = data["frame_seq"] is not None
-                if inferred and frame is None:
-                    raise RecordingError(f"{self.path}: tick {data['tick']} inferred a frame that is not recorded")
-                yield RecordedTick(data, frame if inferred else None)
-                frame = None
+        for topic, data in self._messages({*FRAME_TOPICS, CHANNELS["tick"].topic}):
+            if topic in FRAME_TOPICS:
+                frame = _decode(topic, data, self.path)
+                continue
+            inferred = data["frame_seq"] is not None
+            if inferred and frame is None:
+                raise RecordingError(f"{self.path}: tick {data['tick']} inferred a frame that is not recorded")
+            yield RecordedTick(data, frame if inferred else None)
+            frame = None
 
     def frames(self) -> Iterator[tuple[int, np.ndarray]]:
         """Every recorded frame in order, with its capture time on the recording's log clock."""
+        for topic, data in self._messages(set(FRAME_TOPICS)):
+            yield _stamp_ns(data), _decode(topic, data, self.path)
+
+    def _messages(self, topics: set[str]) -> Iterator[tuple[str, dict[str, Any]]]:
+        """The messages on these topics in file order (the order they were written), decoded,
+        up to the cut if there is one."""
+        records = RecordStream(self.path)
+        for record in records:
+            if isinstance(record, Message) and (topic := records.topics.get(record.channel_id)) in topics:
+                yield topic, json.loads(record.data)
+        if records.error is not None and self.cut is None:  # a whole file, damaged inside
+            raise RecordingError(f"{self.path}: unreadable after byte {records.readable_bytes:,} ({records.error})")
+
+
+class RecordStream(Iterable[object]):
+    """A file's records in order, chunks opened and their CRCs checked, up to the first that does
+    not read whole; readable_bytes is then where the last whole one ends."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.topics: dict[int, str] = {}
+        self.readable_bytes = 0
+        self.error: Exception | None = None  # what the first record not read whole raised
+
+    def __iter__(self) -> Iterator[object]:
+        size = self.path.stat().st_size
         with self.path.open("rb") as stream:
-            for _, channel, message in make_reader(stream).iter_messages(topics=FRAME_TOPICS):
-                data = json.loads(message.data)
-                yield _stamp_ns(data), _decode(channel.topic, data, self.path)
+            # No record of a cut file is longer than the file: a length read from garbage is refused.
+            reader = StreamReader(stream, validate_crcs=True, record_size_limit=size)
+            try:
+                for record in reader.records:
+                    if isinstance(record, Channel):
+                        self.topics[record.id] = record.topic
+                    # A chunk's records come out once the whole chunk is read, so this is past it.
+                    self.readable_bytes = stream.tell()
+                    yield record
+            except UNREADABLE as exc:
+                self.error = exc
 
 
 def _stamp_ns(message: dict[str, Any]) -> int:

@@ -43,6 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     check_writable_folder("--report", args.report)
     recording = Recording(args.recording)
+    if recording.cut is not None:  # a kill or a power cut ended the drive: replay what was written
+        log.warning("%s", recording.cut.line(recording.path))
     pipeline = _pipeline(recording, args.model)
     result = replay(recording, pipeline)
     print(_summary(result))

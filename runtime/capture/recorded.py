@@ -1,5 +1,6 @@
 """replay:FILE.mcap: a navrun recording's frames as a camera, at the rate they were recorded."""
 
+import logging
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -10,6 +11,7 @@ from runtime.capture.camera import GrabberCamera
 from runtime.recording import Recording, RecordingError
 
 SCHEME = "replay:"
+log = logging.getLogger("navrun")
 
 
 class RecordedCamera(GrabberCamera):
@@ -21,6 +23,8 @@ class RecordedCamera(GrabberCamera):
     ) -> None:
         super().__init__(f"{SCHEME}{path}", clock, replay)
         self.recording = Recording(path)
+        if self.recording.cut is not None:
+            log.warning("%s%s", SCHEME, self.recording.cut.line(path))
         recorded = self.recording.profile.camera.format
         if recorded != fmt:
             raise RecordingError(f"{SCHEME}{path}: its frames are {recorded}, and the profile's camera is {fmt}")
