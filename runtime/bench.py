@@ -10,6 +10,7 @@ A benchmark prints numbers and judges none: docs/latency.md says how to read the
 import argparse
 import csv
 import logging
+import math
 import os
 import resource
 import sys
@@ -30,6 +31,7 @@ from runtime.supervisor import Action
 HELP = "profile the loop's latency at the profile's rate: report, per-tick CSV, plot"
 DEFAULT_DURATION_S = 10.0
 MAX_RATE_TRIAL_S = 10.0
+MIN_TRIAL_S = 2.0  # start-up and arming (0.5 s of commands) take about a second of it
 MAX_RATE_RESOLUTION = 0.05  # bisect until the bounds are within 5% of each other
 BUDGETS = ("capture_ms", "preprocess_ms", "infer_ms", "filter_ms", "actuate_ms", "total_ms")
 ACTIONS = list(Action)
@@ -169,12 +171,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help=f"find the highest rate with no deadline miss over {MAX_RATE_TRIAL_S:g} s; writes max_rate_hz",
     )
+    parser.add_argument(
+        "--trial-duration",
+        type=float,
+        default=MAX_RATE_TRIAL_S,
+        help=f"with --max-rate: seconds each trial rate runs (default {MAX_RATE_TRIAL_S:g}); shorter finds less",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     for name, value in (("--frames", args.frames), ("--duration", args.duration), ("--rate", args.rate)):
         if value is not None and value <= 0:
             raise ValueError(f"{name} must be positive, got {value}")
+    if args.trial_duration < MIN_TRIAL_S:
+        raise ValueError(
+            f"--trial-duration must be at least {MIN_TRIAL_S:g} s, got {args.trial_duration:g}: "
+            "a shorter trial ends before the controller has armed and the loop drives"
+        )
     if args.plot is not None:
         _check_matplotlib()
     for option, path in (("--csv", args.csv), ("--plot", args.plot), ("--report", args.report)):
@@ -183,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
     rate = args.rate or base.rate_hz
     if args.compare:
         return _compare(args, base, rate)
-    max_rate = _max_rate(args.profile, base) if args.max_rate else None
+    max_rate = _max_rate(args.profile, base, args.trial_duration) if args.max_rate else None
     duration_s = None if args.frames else (args.duration or DEFAULT_DURATION_S)
     options = _bench_options(args.profile, base, rate, args.frames, duration_s, args.report, args.quiet)
     options.record, options.record_codec = args.record, args.record_codec
@@ -216,7 +229,9 @@ def rate_overrides(profile: Profile, rate_hz: float) -> list[str]:
     rate every budget shrinks in proportion, so that the deadline stays within the period."""
     factor = min(1.0, (1000.0 / rate_hz) / profile.budget.total_ms)
     sets = [f"rate_hz={rate_hz}", f"camera.fps={rate_hz}"]
-    return sets + [f"budget.{name}={getattr(profile.budget, name) * factor}" for name in BUDGETS]
+    # Rounded down to the nanosecond: a budget scaled to the period exactly can come out a hair above it.
+    scaled = {name: math.floor(getattr(profile.budget, name) * factor * 1e6) / 1e6 for name in BUDGETS}
+    return sets + [f"budget.{name}={value}" for name, value in scaled.items()]
 
 
 def _bench_options(
@@ -240,18 +255,18 @@ def _bench_options(
     )
 
 
-def _max_rate(profile_ref: str, profile: Profile) -> tuple[float, list[dict[str, float]]]:
+def _max_rate(profile_ref: str, profile: Profile, trial_s: float) -> tuple[float, list[dict[str, float]]]:
     """Double the rate from the profile's until a trial misses a deadline, then bisect. Returns
     the rate and every trial, since on a noisy machine one miss can end the search early."""
     trials: list[dict[str, float]] = []
 
     def sustains(rate_hz: float) -> bool:
         counter = MissCounter()
-        options = _bench_options(profile_ref, profile, rate_hz, None, MAX_RATE_TRIAL_S, None, True)
+        options = _bench_options(profile_ref, profile, rate_hz, None, trial_s, None, True)
         options.observer = counter
         drive(options)
         trials.append({"rate_hz": round(rate_hz, 1), "deadline_misses": counter.misses})
-        print(f"bench: {rate_hz:.0f} Hz: {counter.misses} deadline misses in {MAX_RATE_TRIAL_S:g} s", file=sys.stderr)
+        print(f"bench: {rate_hz:.0f} Hz: {counter.misses} deadline misses in {trial_s:g} s", file=sys.stderr)
         return counter.misses == 0
 
     good, bad = 0.0, profile.rate_hz
