@@ -38,7 +38,10 @@ from firmware_bridge.event_format import EVENT_DTYPE
 MAGIC = 0x4E41565246524D31  # "NAVRFRM1"
 HEADER_BYTES = 4096
 DTYPES = {1: np.dtype(np.uint8), 2: np.dtype(np.uint16), 3: np.dtype(np.float32), 4: EVENT_DTYPE}
-ADVANCE_TIMEOUT_S = 2.0  # a world that does not answer in this long has died or hung
+# A world that does not answer in this long has hung. A slow answer is only waited for: in lockstep
+# no world time passes meanwhile, and a run that gave up sooner would go on in real time and
+# drive another path (a cold start, a machine that stalls for seconds).
+ADVANCE_TIMEOUT_S = 60.0
 WORLD_CHECK_S = 0.05  # while waiting for the world, how often to check that it is still alive
 TORN_CHECK_NS = 1_000_000  # a clock write unfinished this long: check that its writer still lives
 
@@ -241,8 +244,9 @@ class FrameChannel:
         _wait(self._request, timeout_s)
 
     def advance(self, t_ns: int, world_alive: Callable[[], bool], timeout_s: float = ADVANCE_TIMEOUT_S) -> bool:
-        """navrun's side: ask the world to skip ahead to t_ns and wait until it has. If the world
-        dies or does not answer in timeout_s, take the clock back, running, and return False."""
+        """navrun's side: ask the world to skip ahead to t_ns and wait until it has, however long
+        it takes. If the world dies, or has hung (no answer in timeout_s), take the clock back,
+        running, and return False."""
         h = self._header
         h[Field.REQUEST_T] = t_ns
         request = int(h[Field.REQUEST_ID]) + 1

@@ -6,6 +6,7 @@ frame channel whose clock the whole run then reads, so that `--lockstep` can ski
 """
 
 import json
+import logging
 import shutil
 import sys
 import tempfile
@@ -14,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from firmware_bridge.faults import format_fault_spec
-from firmware_bridge.frame_channel import FrameChannel
+from firmware_bridge.frame_channel import ADVANCE_TIMEOUT_S, FrameChannel
 from firmware_bridge.hil_checks import SentCommand, audit_commands
 from firmware_bridge.link import DriveCommand, MotorLink
 from firmware_bridge.simulator.history import SimHistory
@@ -23,6 +24,7 @@ from profiles.schema import Camera as CameraConfig
 from runtime.capture.world_camera import WorldCamera
 from runtime.sim_port import is_sim_url, parse_sim_url
 
+log = logging.getLogger("navrun")
 SIM_URI = "sim://"
 # In lockstep, the world's time given to the controller after the run, to act on navrun's last
 # commands (its safe stop): the world's time passes only when navrun asks.
@@ -97,9 +99,13 @@ class SimWorld:
         return self.channel.now_ns()
 
     def sleep(self, seconds: float) -> None:
-        """In lockstep, the world lives through the time instead of navrun waiting for it."""
+        """In lockstep, the world lives through the time instead of navrun waiting for it. A world
+        that has hung is stopped, so the run ends on the camera's error rather than in real time."""
         assert self.channel is not None
-        self.channel.advance(self.channel.now_ns() + round(seconds * 1e9), lambda: self.process.alive)
+        target = self.channel.now_ns() + round(seconds * 1e9)
+        if not self.channel.advance(target, lambda: self.process.alive) and self.process.alive:
+            log.error("the simulated world has not answered for %g s: stopping it", ADVANCE_TIMEOUT_S)
+            self.process.stop()
 
     @property
     def progress(self) -> float:

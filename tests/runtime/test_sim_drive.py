@@ -143,3 +143,44 @@ def test_a_world_that_dies_is_a_camera_and_link_fault_not_a_hang(tmp_path, locks
     assert report["camera"]["ended"] is True
     assert report["supervisor"]["state"] == "STOPPED"
     assert report["sim"]["error"] == "the world process left no summary"
+
+
+def _world_of(pid: int) -> int:
+    """The simulated world's process, navrun's child."""
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            children = (task / "children").read_text().split()
+            if children:
+                return int(children[0])
+        time.sleep(0.05)
+    raise AssertionError("navrun started no world")
+
+
+def test_an_event_course_repeats_beside_a_busy_loop_and_a_world_that_stalls_for_seconds(tmp_path):
+    """A cold start (a first import, a cache being written) can hold the world for seconds. A
+    lockstep run waits for it, whatever the stall: it once gave up after 2 s, went on in real time,
+    and drove another path."""
+    args = ("--profile", "event", "--sim", "--lockstep", "--sim-seed", "0", "--quiet")
+    for run in ("alone", "stalled"):
+        (tmp_path / run).mkdir()
+    alone, alone_report = drive(tmp_path / "alone", *args)
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    report = tmp_path / "stalled" / "r.json"
+    try:
+        proc = subprocess.Popen(
+            [NAVRUN, *args, "--report", str(report)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        )
+        world = _world_of(proc.pid)
+        time.sleep(1.5)  # into the course
+        os.kill(world, signal.SIGSTOP)
+        time.sleep(3.0)
+        os.kill(world, signal.SIGCONT)
+        _, stderr = proc.communicate(timeout=300)
+    finally:
+        busy.kill()
+        busy.wait()
+    assert alone.returncode == proc.returncode == 0, alone.stderr + stderr
+    one, other = alone_report["sim"], json.loads(report.read_text())["sim"]
+    assert len(one["path"]) > 100 and one["path"] == other["path"]
+    assert (one["result"], one["time_s"], one["frames"]) == (other["result"], other["time_s"], other["frames"])
