@@ -34,6 +34,7 @@ NOT_RUN = {
     ". .venv/bin/activate": "the set-up of a fresh machine, which .ci/run does",
     "pip install": "the set-up of a fresh machine, which .ci/run does",
     "python -m pytest": "the tests themselves",
+    "sudo .venv/bin/python tools/systemd_boot_test.py": "boots systemd as root: .ci/run runs it after the tests",
     "sudo python3 -m venv": "the robot's own set-up, as root: tools/systemd_boot_test.sh does it in a booted root",
     "sudo /opt/navrun/bin/pip": "the robot's own set-up (a Jetson's wheel index), as root",
     "sudo useradd": "a system account on the robot: tools/systemd_boot_test.sh adds it in a booted root",
