@@ -60,8 +60,6 @@ SHORTER: list[tuple[str, str, str]] = [
     (r"^navrun fuzz", r"--runs \d+", "--runs 2000"),
     (r"^navrun fuzz", r" --duration \d+", ""),
 ]
-# What a command needs that this checkout may not have.
-NEEDS = {"navrun fuzz --target decoder": "atheris", "navrun fuzz --target profile": "atheris"}
 EXIT = {"navrun --profile spherical --set actuation.sped_mps=1": 2}  # a transcript of a refusal
 PRINTS = {"MotorLink(LinkConfig(": "ARMED "}  # what a Python snippet's text says it prints, by a part of it
 
@@ -161,18 +159,6 @@ def quoted_pattern(line: str) -> re.Pattern[str]:
     return re.compile(pattern)
 
 
-def _needs_missing(command: str) -> str | None:
-    for start, module in NEEDS.items():
-        if command.startswith(start) and not _importable(module):
-            return module
-    return None
-
-
-def _importable(module: str) -> bool:
-    result = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True)
-    return result.returncode == 0
-
-
 class Page:
     """One document worked through in its own folder; background commands live until its end."""
 
@@ -240,7 +226,7 @@ def test_the_commands_of_each_document_run_as_written(doc, tmp_path):
     ran = 0
     try:
         for step in steps_of(doc):
-            if step.kind == "shell" and (reason_not_run(step.text) or _needs_missing(step.text)):
+            if step.kind == "shell" and reason_not_run(step.text):
                 continue
             if step.kind == "python" and "navrun-sim-" not in step.text:
                 continue  # a fragment of an API, not a program

@@ -149,21 +149,21 @@ def _repeat_start(taught: tuple[float, float, float], seed: int) -> tuple[float,
     return x - lateral * math.sin(yaw), y + lateral * math.cos(yaw), yaw + yaw_off
 
 
-# The course lengths each world kind can build, in metres: a corridor has 1 to 6 corners, about
-# 10.5 m apart, and a maze 3 to 12 cells a side; a room's course is the way to its goal.
-LENGTHS_M = {"trail": (10.0, 2000.0), "corridor": (10.0, 84.0), "maze": (6.0, 156.0)}
+# The longest course each world kind builds, in metres: a corridor has at most 6 corners, about
+# 10.5 m apart, and a maze at most 12 cells a side. A length below a kind's smallest course gives
+# that course (1 corner, 3 cells a side); the report's course_length_m says how long it is.
+LONGEST_M = {"trail": 2000.0, "corridor": 84.0, "maze": 156.0}
 
 
 def check_length(kind: str, length_m: float) -> None:
     """Raises ValueError in one line for a length this kind of world cannot build, rather than
-    building another length than the one asked for."""
-    if kind not in LENGTHS_M:
+    building a shorter course than the one asked for."""
+    if kind not in LONGEST_M:
         raise ValueError(
             f"course length {length_m:g} m: a {kind} world's course has no length to set (its goal sets it)"
         )
-    low, high = LENGTHS_M[kind]
-    if not low <= length_m <= high:
-        raise ValueError(f"course length {length_m:g} m: a {kind} world builds courses of {low:g} to {high:g} m")
+    if length_m > LONGEST_M[kind]:
+        raise ValueError(f"course length {length_m:g} m: a {kind} world builds courses of up to {LONGEST_M[kind]:g} m")
 
 
 def _maze_side(length_m: float) -> int:

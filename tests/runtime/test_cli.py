@@ -161,7 +161,7 @@ def test_the_simulator_gets_the_profile_layers(tmp_path):
     [
         (
             ("--profile", "scooter", "--sim-length", "400"),
-            "course length 400 m: a corridor world builds courses of 10 to 84 m",
+            "course length 400 m: a corridor world builds courses of up to 84 m",
         ),
         (("--profile", "goal", "--sim-length", "30"), "course length 30 m: a room world's course has no length to set"),
         (
