@@ -84,7 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     preview = tool("preview", "write what the network sees: masked YUV, or clipped and scaled depth")
     preview.add_argument("--arch", choices=ARCHITECTURES, required=True)
     preview.add_argument("--limit", type=int, default=20, help="frames to write (default 20)")
-    balance = tool("balance", "discard excess small-angle frames (002_e03da93321323334.txt)")
+    balance = tool("balance", "discard excess small-angle frames (as in 'Self-Balancing Steering')")
     balance.add_argument("--arch", choices=ARCHITECTURES, default="scooter")
     balance.add_argument("--classes", type=int)
     balance.add_argument("--small-deg", type=float, default=1.0, help="|steering| counted as small (default 1)")

@@ -59,7 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         metavar="PX",
         help="radius of the fisheye input's sky disc, in pixels of the network's input (default: "
-        "floor(size/2)/2, as 000_f9af2950c2ee09f5.txt's code)",
+        "floor(size/2)/2, as the code of 'Uncalibrated Spherical Images')",
     )
     parser.add_argument(
         "--lens-radius",

@@ -29,14 +29,14 @@ PREVIOUS_NAME = "previous_command"
 DEPTH_NAME = "depth"  # the event pipeline's stage 1 output, stage 2's input
 GOAL_NAME = "goal_image"  # the goal profile's target view, beside the current one
 PATH_STATE = ("hidden", "cell")  # the LSTM's state, in PathNet's argument order: hidden_in, cell_in
-DEPTH_CLIP_M = 15.0  # 002_e03da93321323334.txt truncates depth at 15 m
+DEPTH_CLIP_M = 15.0  # "Self-Balancing Steering" truncates depth at 15 m
 SCOOTER_STEP_DEG = 1.0  # handlebar classes 1 degree apart
-SPHERICAL_MAX_DEG = 90.0  # Y_K = 90 degrees in 000_f9af2950c2ee09f5.txt
+SPHERICAL_MAX_DEG = 90.0  # Y_K = 90 degrees in "Uncalibrated Spherical Images"
 MAZE_TURN_DEG = 45.0  # left and right: a heading offset the maze profile's plant turns at 90 deg/s
 
 
 def sky_mask_radius(size: int) -> int:
-    """The public code of 000_f9af2950c2ee09f5.txt zeroes a disc of radius floor(size/2)/2."""
+    """The public code of "Uncalibrated Spherical Images" zeroes a disc of radius floor(size/2)/2."""
     return (size // 2) // 2
 
 

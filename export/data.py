@@ -148,7 +148,7 @@ def by_sequence(samples: Iterable[Sample]) -> dict[str, list[Sample]]:
     return groups
 
 
-# -- 000_f9af2950c2ee09f5.txt: blur rejection, subsampling, rotation labels, sky mask ------------
+# -- "Uncalibrated Spherical Images": blur rejection, subsampling, rotation labels, sky mask ------------
 def gradient_l1(gray: np.ndarray) -> np.ndarray:
     """|dJ/dx| + |dJ/dy| per pixel (the L1 norm of the gradient)."""
     image = gray.astype(np.float32)
@@ -264,7 +264,7 @@ def _weighted_sample(rng: random.Random, weights: dict[int, float], count: int) 
     return chosen
 
 
-# -- 002_e03da93321323334.txt: class balancing ------------------------------------------------------
+# -- "Self-Balancing Steering": class balancing ------------------------------------------------------
 def balance_small_angles(
     samples: Sequence[Sample], steering_deg: Sequence[float], small_deg: float, seed: int
 ) -> list[Sample]:

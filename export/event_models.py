@@ -1,4 +1,4 @@
-"""The two networks of 003_77cedada8b6b7b1d.txt's pipeline, as the `event` profile runs them.
+"""The pipeline of two networks of "Depth Estimation in Sparse Path Networks", as the `event` profile runs it.
 
 Stage 1, EventDepthNet: voxel grids to depth. The paper's network is E2Depth's recurrent UNet
 (its reference [47], Table 2: NE = 3 encoders, NR = 2 residual blocks, Nb = 32 base channels)

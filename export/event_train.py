@@ -1,4 +1,4 @@
-"""Training the event pipeline of 003_77cedada8b6b7b1d.txt from recorded drives of a taught route.
+"""Training the event pipeline of "Depth Estimation in Sparse Path Networks" from recorded drives of a taught route.
 
 A recorded tick is an event file (the events of the 50 ms before it) with the depth the camera saw
 beside it (export/sim_dataset.py). Both stages see their input as driving will give it:

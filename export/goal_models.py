@@ -1,4 +1,4 @@
-"""The network of the `goal` profile, after 004_928b8826d9ee4240.txt: the current view and the
+"""The network of the `goal` profile, after "Path Planning for Autonomous Mobile Robots": the current view and the
 target view, in greyscale, fused into one 2-channel 224x224 image, to six moves.
 
 The paper's network convolves the 2-channel image as one (64 maps of 75x75 after pooling, six

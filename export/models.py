@@ -1,13 +1,13 @@
 """Every seed network in one file, each with a config dataclass whose fields say why they are so.
 
-spherical (000_f9af2950c2ee09f5.txt, Table 1): four 4x4 convolutions with 32 filters, each followed
+spherical ("Uncalibrated Spherical Images", Table 1): four 4x4 convolutions with 32 filters, each followed
 by 2x2 max-pooling and then the activation, then FC 288 -> 200 -> 2K+1. The three variants differ
 only in that activation: Giusti baseline Tanh, Model 1 ReLU, Model 2 BatchNorm + PReLU (one shared
 parameter, as in the authors' Torch7 code).
 
-scooter (002_e03da93321323334.txt): the paper's figure of its net is not in its text, so this is a
+scooter ("Self-Balancing Steering"): the paper's figure of its net is not in its text, so this is a
 small depth ConvNet of our own: three conv-pool-ReLU blocks on 1x48x64 depth, then FC 128 -> 11.
-maze (001_7790bb135aec030c.txt): the paper's best networks are large pretrained ResNeXts; this is a
+maze ("Navigation in Simulation"): the paper's best networks are large pretrained ResNeXts; this is a
 small ConvNet of our own on 3x48x64 colour, in two forms the paper compares: image only, and
 Image+Command, where the previous command joins the flattened convolutional features.
 All output logits; the authors' LogSoftMax lives in the loss (cross-entropy) instead.

@@ -1,6 +1,6 @@
 """Training frames from the simulated world, driven by the expert with perturbations.
 
-001_7790bb135aec030c.txt found that data from a driver who wanders off the ideal path and
+"Navigation in Simulation" found that data from a driver who wanders off the ideal path and
 recovers beats clean expert data: a network trained only on the ideal path has never seen the
 views from which it must recover. So the recording driver follows the expert but now and then
 drives a wrong class for a moment; every frame is labelled with what the expert would do there.

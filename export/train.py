@@ -1,4 +1,4 @@
-"""Training loop. Defaults follow 000_f9af2950c2ee09f5.txt: Adagrad, learning rate 1e-4 (Model 1)
+"""Training loop. Defaults follow "Uncalibrated Spherical Images": Adagrad, learning rate 1e-4 (Model 1)
 or 1e-5 (Model 2) divided by 10 when the validation loss stops falling, mini-batches of 10
 shuffled every epoch, and a train/validation split by recording."""
 

@@ -27,11 +27,11 @@ class ImagePreprocess:
     mean: tuple[float, ...] = (0.0, 0.0, 0.0)
     std: tuple[float, ...] = (1.0, 1.0, 1.0)
     # centre: cut the middle of the frame to width:height first, so the resize keeps the aspect
-    # (004_928b8826d9ee4240.txt's centre crop at inference); none: resize the whole frame
+    # (the centre crop at inference of "Path Planning for Autonomous Mobile Robots"); none: resize the whole frame
     crop: Literal["none", "centre"] = "none"
     # frame: each channel is first standardised by its own frame's mean and std outside the mask,
     # so a site's overall colour cast, brightness and contrast do not reach the network
-    # (000_f9af2950c2ee09f5.txt: "normalized in the YUV color space to achieve zero mean and unit
+    # ("Uncalibrated Spherical Images": "normalized in the YUV color space to achieve zero mean and unit
     # variance"); contrast (yuv only): each pixel becomes its contrast with the frame's ground
     # outside the mask: luma less the mean luma, the distance of its chroma from the mean chroma,
     # and the distance of its luma from the mean luma, each then standardised as in frame, so which
@@ -116,8 +116,8 @@ class Camera:
     width: int = 640
     height: int = 480
     fps: float = 30.0
-    event_bins: int = 5  # 003_77cedada8b6b7b1d.txt: B = 5
-    event_window_ms: float = 50.0  # 003_77cedada8b6b7b1d.txt: ΔT = 50 ms
+    event_bins: int = 5  # "Depth Estimation in Sparse Path Networks": B = 5
+    event_window_ms: float = 50.0  # "Depth Estimation in Sparse Path Networks": ΔT = 50 ms
     # realsense:// only: the camera's inter_cam_sync_mode, 0 to free-run; a D4xx external trigger
     # mode makes each frame on the trigger, at the loop's rate (docs/deploy.md, docs/latency.md).
     realsense_sync_mode: int = 0
@@ -154,7 +154,7 @@ class Filter:
     # median: temporal median over class indices, for classes ordered by steering; mode: the most
     # frequent class, for classes with no order (the goal profile's actions)
     kind: Literal["median", "mode"] = "median"
-    window: int = 3  # 000_f9af2950c2ee09f5.txt: a window of 3 removes most spurious commands
+    window: int = 3  # "Uncalibrated Spherical Images": a window of 3 removes most spurious commands
 
 
 @dataclass(frozen=True)
@@ -200,7 +200,7 @@ class Link:
 
 @dataclass(frozen=True)
 class StepperHandlebarPlant:
-    """Ball-screw stepper on the handlebar of a self-balancing scooter (002_e03da93321323334.txt)."""
+    """Ball-screw stepper on the handlebar of a self-balancing scooter ("Self-Balancing Steering")."""
 
     kind: Literal["stepper_handlebar"]
     steps_per_deg: float  # stepper steps per degree of handlebar angle through the ball screw
@@ -220,7 +220,7 @@ class StepperHandlebarPlant:
 
 @dataclass(frozen=True)
 class UnicyclePlant:
-    """A wheeled robot that turns on the spot or while driving (000_f9af2950c2ee09f5.txt)."""
+    """A wheeled robot that turns on the spot or while driving ("Uncalibrated Spherical Images")."""
 
     kind: Literal["unicycle"]
     heading_gain_per_s: float  # yaw rate setpoint = gain * commanded heading offset
@@ -235,7 +235,7 @@ class UnicyclePlant:
 
 @dataclass(frozen=True)
 class HolonomicPlant(UnicyclePlant):
-    """A base that also strafes (mecanum or omni wheels, 004_928b8826d9ee4240.txt): DRIVE's
+    """A base that also strafes (mecanum or omni wheels, "Path Planning for Autonomous Mobile Robots"): DRIVE's
     lateral_mm_s sets its sideways speed, which follows the same acceleration and braking limits."""
 
     kind: Literal["holonomic"]  # type: ignore[assignment]

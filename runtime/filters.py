@@ -13,7 +13,7 @@ class ClassFilter(Protocol):
 
 
 class MedianFilter:
-    """Median of the last `window` class indices (000_f9af2950c2ee09f5.txt uses 3).
+    """Median of the last `window` class indices ("Uncalibrated Spherical Images" uses 3).
 
     While it fills, and for an even count, it returns the lower median, so the output is always a
     class that was actually predicted.

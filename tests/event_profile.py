@@ -1,5 +1,5 @@
 """The maze profile with an event camera, for tests: its world publishes event arrays, and with
-two models it runs the event pipeline (003_77cedada8b6b7b1d.txt)."""
+two models it runs the event pipeline ("Depth Estimation in Sparse Path Networks")."""
 
 from pathlib import Path
 

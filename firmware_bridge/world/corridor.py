@@ -1,4 +1,4 @@
-"""Indoor corridors for the scooter profile (002_e03da93321323334.txt): one path, about 3 m wide,
+"""Indoor corridors for the scooter profile ("Self-Balancing Steering"): one path, about 3 m wide,
 straight segments joined by left and right corners, no junctions.
 
 A course is its centreline, a polyline from the start to the finish with 90-degree corners, and

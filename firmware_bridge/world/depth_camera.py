@@ -1,5 +1,5 @@
 """A front-facing stereo depth camera like the RealSense D415, rendered by casting one ray per
-image column against the world's vertical walls (002_e03da93321323334.txt).
+image column against the world's vertical walls ("Self-Balancing Steering").
 
 The world is walls on a flat floor under a flat ceiling, so the depth of a pixel is the nearer of
 its column's wall and its row's floor or ceiling: one ray per column and one plane per row, both

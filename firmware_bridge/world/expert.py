@@ -4,7 +4,7 @@ Both experts aim at a point LOOKAHEAD_M ahead along the centreline (pure pursuit
 depends on where the robot stands relative to the course, which its camera sees. In a corridor
 the aim is the farthest centreline point within that distance that the robot can see past the
 walls (`Expert.aim_s_m`):
-- spherical: the class nearest the heading offset to that point, the quantity 000_f9af2950c2ee09f5.txt
+- spherical: the class nearest the heading offset to that point, the quantity "Uncalibrated Spherical Images"
   labels, which is why rotating the image by k classes shifts the label by k;
 - scooter: the handlebar angle whose yaw rate, through the plant's measured shape, follows the
   pure-pursuit arc to that point, as the class nearest it.

@@ -1,5 +1,5 @@
 """The spherical profile's camera: an upward-facing 360-degree fisheye, 1.9 m up
-(000_f9af2950c2ee09f5.txt), rendered from a trail world.
+("Uncalibrated Spherical Images"), rendered from a trail world.
 
 Projection: equidistant, r = f * theta with theta the angle from the zenith, over a 250-degree
 field of view, so the outer ring of the image sees the ground from 2.7 m out to the horizon. A

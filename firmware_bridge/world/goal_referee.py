@@ -1,5 +1,5 @@
 """The referee of a room: the run is won when the robot stands at the goal's view, within a
-distance and a heading of the pose the target view was taken from (004_928b8826d9ee4240.txt).
+distance and a heading of the pose the target view was taken from ("Path Planning for Autonomous Mobile Robots").
 It ends lost on a collision or at the time limit; there is no course to leave. The course it
 draws and measures progress along is the straight way from the start to the goal."""
 

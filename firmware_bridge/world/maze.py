@@ -1,4 +1,4 @@
-"""Mazes for the maze profile (001_7790bb135aec030c.txt): corridors one cell wide carved by the
+"""Mazes for the maze profile ("Navigation in Simulation"): corridors one cell wide carved by the
 growing-tree algorithm, a route from a start cell to the goal cell furthest from it, and an arrow
 on the wall ahead at each of the route's turns, pointing the way.
 

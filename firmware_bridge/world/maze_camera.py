@@ -1,5 +1,5 @@
 """A first-person pinhole camera among walls (a maze's, a room's), ray cast one image column at a
-time, as the simulator of 001_7790bb135aec030c.txt does: each column's ray finds its nearest
+time, as the simulator of "Navigation in Simulation" does: each column's ray finds its nearest
 wall, which spans the rows its distance gives; the rows above are ceiling and below are floor.
 
 Walls are textured along their length, and an arrow wall shows its arrow; the light falls off with

@@ -1,4 +1,4 @@
-"""Rooms for the goal profile (004_928b8826d9ee4240.txt): an indoor scene the robot must find a
+"""Rooms for the goal profile ("Path Planning for Autonomous Mobile Robots"): an indoor scene the robot must find a
 view in, and one episode of it, a goal pose whose view is the target and a start near it.
 
 A room is a rectangle whose walls are cut into panels, each drawn with one pattern of a bank

@@ -1,7 +1,7 @@
 """Visual styles of the worlds: `default`, which training randomises within, `varied`, which
 randomises far wider, and `alt`, never trained on.
 
-001_7790bb135aec030c.txt found that a model trained on one look fails on another, so a model's
+"Navigation in Simulation" found that a model trained on one look fails on another, so a model's
 closed-loop score in `alt` is its test of generalisation. Within `default`, each course seed draws
 its own lighting and shifts every colour a little (domain randomisation); `alt` is one fixed look.
 `varied` is `default` with half its courses given a random look: every surface of the fisheye world

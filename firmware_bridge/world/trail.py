@@ -1,4 +1,4 @@
-"""Open-field trails for the spherical profile (000_f9af2950c2ee09f5.txt): a trail with bends
+"""Open-field trails for the spherical profile ("Uncalibrated Spherical Images"): a trail with bends
 through grass, with trees and poles beside it and buildings further off.
 
 The centreline is sampled every SAMPLE_M metres: straights and arcs of random length, with turn

@@ -1,4 +1,4 @@
-"""Events to a voxel grid, as 003_77cedada8b6b7b1d.txt feeds its depth network (after its [47]).
+"""Events to a voxel grid, as "Depth Estimation in Sparse Path Networks" feeds its depth network (after its [47]).
 
 Each event's time is scaled onto B bins over the window, t* = (B - 1)(t - t0) / ΔT, and its polarity
 is shared between the two bins around t* in proportion to how near it is (the paper's

@@ -1,4 +1,4 @@
-"""The event pipeline's networks (003_77cedada8b6b7b1d.txt): shapes, the LSTM's step against its
+"""The event pipeline's networks ("Depth Estimation in Sparse Path Networks"): shapes, the LSTM's step against its
 sequence, and export with the recurrent state the runtime carries."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Architectures against Table 1 of 000_f9af2950c2ee09f5.txt, in PyTorch and in the exported ONNX."""
+"""Architectures against Table 1 of "Uncalibrated Spherical Images", in PyTorch and in the exported ONNX."""
 
 import subprocess
 import sys

@@ -1,4 +1,5 @@
-"""Events binned into voxel grids: the bilinear time kernel of 003_77cedada8b6b7b1d.txt, then normalising."""
+"""Events binned into voxel grids: the bilinear time kernel of "Depth Estimation in Sparse Path
+Networks", then normalising."""
 
 import numpy as np
 

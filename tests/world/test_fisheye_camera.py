@@ -21,7 +21,7 @@ def _mismatch(a: np.ndarray, b: np.ndarray) -> float:
 
 @pytest.mark.parametrize("turns", [1, 2, 3])
 def test_a_yaw_only_rotates_the_image_about_its_centre(renderer, turns):
-    """000_f9af2950c2ee09f5.txt's label synthesis rests on this. Quarter turns map pixels onto pixels,
+    """The label synthesis of "Uncalibrated Spherical Images" rests on this. Quarter turns map pixels onto pixels,
     so the rotated image must match the rendered one almost everywhere; what differs is texels and
     silhouette edges that fall on a rounding boundary."""
     x, y = TRAIL.centreline[40]
