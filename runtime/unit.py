@@ -61,10 +61,13 @@ def device_rules(camera: str, port: str) -> list[str]:
     allowed = [f"DeviceAllow={port} rw"] if port.startswith("/dev/") else []
     if port.startswith("sim://"):  # the simulated controller's pseudo-terminal
         allowed += ["DeviceAllow=/dev/ptmx rw", "DeviceAllow=char-pts rw"]
+    if camera.isdigit():  # OpenCV's camera index: the V4L2 node of that number
+        camera = f"/dev/video{camera}"
     nodes = re.findall(r"device=(/dev/\S+)", camera) if camera.startswith("gst:") else [camera]
     allowed += [f"DeviceAllow={node} rw" for node in nodes if node.startswith("/dev/")]
-    if camera.startswith("realsense://"):  # librealsense talks to the camera through libusb
-        allowed.append("DeviceAllow=char-usb_device rw")
+    if camera.startswith("realsense://"):
+        # librealsense opens the camera's several V4L2 nodes, or its USB device, by its own choice.
+        allowed += ["DeviceAllow=char-video4linux rw", "DeviceAllow=char-usb_device rw"]
     return allowed
 
 

@@ -103,6 +103,22 @@ def test_the_installed_template_is_hardened_too(tmp_path):
     assert {"DeviceAllow=/dev/motorctl rw", "DeviceAllow=/dev/video0 rw"} <= set(template.read_text().splitlines())
 
 
+@pytest.mark.parametrize(
+    ("camera", "allowed"),
+    [
+        ("0", {"DeviceAllow=/dev/video0 rw"}),
+        ("gst:v4l2src device=/dev/video2 ! videoconvert ! appsink", {"DeviceAllow=/dev/video2 rw"}),
+        ("realsense://", {"DeviceAllow=char-video4linux rw", "DeviceAllow=char-usb_device rw"}),
+        ("synthetic://", set()),
+    ],
+)
+def test_the_unit_allows_exactly_the_camera_it_opens(camera, allowed):
+    result = navrun("service", "unit", "--profile", "scooter", "--camera", camera)
+    assert result.returncode == 0, result.stderr
+    rules = {line for line in result.stdout.splitlines() if line.startswith("DeviceAllow=")}
+    assert rules == {"DeviceAllow=/dev/motorctl rw", *allowed}
+
+
 def test_a_port_that_is_a_url_gets_no_device_dependency():
     result = navrun("service", "unit", "--profile", "spherical", "--port", "sim://")
     assert result.returncode == 0, result.stderr
