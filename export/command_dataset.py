@@ -23,11 +23,11 @@ from export.data import (
 )
 from export.models import ARCHITECTURES, config_for
 from export.sim_dataset import make_sim_dataset
-from firmware_bridge.world.seeds import parse_seeds
-from firmware_bridge.world.style import STYLE_CHOICES, load_style
 from profiles import load_profile
 from runtime.contract import ImagePreprocess
 from runtime.preprocess import preprocessor_for
+from sim.seeds import parse_seeds
+from sim.style import STYLE_CHOICES, load_style
 
 SIM_HELP = "record training frames in the simulated world: the expert, with perturbations (docs/sim.md)"
 

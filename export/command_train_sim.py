@@ -31,10 +31,10 @@ from export.goal_train import GoalTrainOptions, train_goal_model
 from export.models import ARCHITECTURES, SphericalConfig, config_for, takes_previous_command
 from export.sim_dataset import make_sim_dataset, read_provenance
 from export.train import TrainOptions, train
-from firmware_bridge.world.seeds import parse_seeds
-from firmware_bridge.world.style import STYLE_CHOICES, Style, load_style
 from profiles import Profile, load_profile
 from profiles.schema import ImagePreprocess, Standardise
+from sim.seeds import parse_seeds
+from sim.style import STYLE_CHOICES, Style, load_style
 
 HELP = "rebuild a profile's model from its simulated world: data, a first model, DAgger data, the final model"
 

@@ -29,9 +29,9 @@ from export.data import Sample, by_sequence, dataset_sha256, load_depth, read_da
 from export.event_models import EventDepthConfig, EventDepthNet, PathConfig, PathNet
 from export.onnx_export import ParityResult, export_checked
 from export.sim_dataset import depth_path, read_provenance, tick_of, tick_time_ns
-from firmware_bridge.event_format import read_event_file
 from profiles import Profile
 from profiles.schema import VoxelPreprocess
+from runtime.capture.event_format import read_event_file
 from runtime.capture.voxel import grid_before
 from runtime.preprocess import VoxelPreprocessor
 

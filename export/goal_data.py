@@ -1,5 +1,5 @@
 """Training pairs for the goal profile: views near a goal pose, each with the goal's view and the
-move the expert would make there (firmware_bridge/world/expert.py's GoalExpert).
+move the expert would make there (sim/expert.py's GoalExpert).
 
 Two sources, as the other profiles' recipes have:
 - sampled poses around goals drawn in the training rooms, spread wider than the evaluation's
@@ -21,13 +21,6 @@ import numpy as np
 from tqdm import tqdm
 
 from firmware_bridge.simulator.plants import plant_for
-from firmware_bridge.world.body import Body
-from firmware_bridge.world.course import Result, wrap_rad
-from firmware_bridge.world.expert import GoalExpert, view_centre
-from firmware_bridge.world.rays import clearance
-from firmware_bridge.world.room import free_pose
-from firmware_bridge.world.scene import Scene, referee_for, scene_for
-from firmware_bridge.world.style import Style
 from profiles import Profile
 from profiles.schema import ImagePreprocess
 from runtime.actuate import Actuator
@@ -35,10 +28,17 @@ from runtime.filters import filter_for
 from runtime.infer import decide
 from runtime.pipeline import pipeline_of
 from runtime.preprocess import ImagePreprocessor, preprocessor_for
+from sim.body import Body
+from sim.course import Result, wrap_rad
+from sim.expert import GoalExpert, view_centre
+from sim.rays import clearance
+from sim.room import free_pose
+from sim.scene import Scene, referee_for, scene_for
+from sim.style import Style
 
 SUBSTEPS = 10  # plant steps per decision period
 # Sampled poses: up to this far from the goal, and turned up to this far from facing the point its
-# view is centred on (firmware_bridge/world/expert.py's view_centre), wider than the starts
+# view is centred on (sim/expert.py's view_centre), wider than the starts
 # (0.5..1.5 m; that point is up to 60 degrees off in 95 of 100 starts) so that a start's
 # neighbourhood is all inside. Most are turned only a little: that is where every move but
 # turning is made, and where the expert stops turning (GoalExpert.TURN_DEG, 10 degrees). The

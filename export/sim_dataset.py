@@ -33,20 +33,20 @@ from tqdm import tqdm
 from export.contracts import steering_table
 from export.data import Sample, balance_small_angles, synthesize_rotations, write_dataset
 from export.models import config_for
-from firmware_bridge.event_format import write_event_file
 from firmware_bridge.simulator.plants import plant_for
-from firmware_bridge.world.body import Body
-from firmware_bridge.world.course import Result
-from firmware_bridge.world.event_sensor import EventSensor
-from firmware_bridge.world.expert import Expert
-from firmware_bridge.world.scene import Scene, referee_for, scene_for
-from firmware_bridge.world.style import Style
 from profiles import Profile
+from runtime.capture.event_format import write_event_file
 from runtime.capture.voxel import grid_before
 from runtime.drive import DEPTH_UNIT
 from runtime.infer import decide
 from runtime.pipeline import pipeline_of
 from runtime.preprocess import preprocessor_for
+from sim.body import Body
+from sim.course import Result
+from sim.event_sensor import EventSensor
+from sim.expert import Expert
+from sim.scene import Scene, referee_for, scene_for
+from sim.style import Style
 
 SUBSTEPS = 10  # plant steps per decision period
 PROVENANCE = "dataset.json"

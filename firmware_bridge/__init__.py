@@ -1,1 +1,2 @@
-"""Everything on the serial wire between navrun and the motor controller, and the controller side of it."""
+"""Everything on the serial wire: the protocol, MotorLink, the simulated controller (the serial
+simulator of hardware-in-the-loop), the HIL harness, and the controller's C firmware."""

@@ -35,6 +35,7 @@ from runtime.loop import SERIES, ControlLoop
 from runtime.onnxruntime_log import onnxruntime
 from runtime.pipeline import load_pipeline
 from runtime.preprocess import preprocessor_for
+from runtime.processes import TORCH_BASELINE
 from runtime.realtime import apply_realtime
 from runtime.timing import LatencyRecord, Ratekeeper
 
@@ -223,7 +224,7 @@ def _timed(call: Callable[[], object], period_ns: int | None = None) -> Callable
 
 def _torch_eager(runner: ModelRunner, profile: Profile) -> Callable[[int], list[int]]:
     """In a child process (export.torch_baseline): the runtime itself never loads torch."""
-    command = [sys.executable, "-m", "export.torch_baseline", "--arch", runner.contract.arch]
+    command = [sys.executable, "-m", TORCH_BASELINE, "--arch", runner.contract.arch]
     command += ["--classes", str(len(profile.steering.classes_deg)), "--threads", str(profile.model.intra_op_threads)]
 
     def timed(n: int) -> list[int]:

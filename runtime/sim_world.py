@@ -1,6 +1,6 @@
 """--sim: the simulated world as a child process, which is both the camera and the controller.
 
-It is started as `python -m firmware_bridge.world` (the runtime never imports the world itself). Its
+It is started as `python -m sim` (the runtime never imports the world itself). Its
 controller is reached over its pty like any serial port, and its frames through a shared-memory
 frame channel whose clock the whole run then reads, so that `--lockstep` can skip idle time.
 """
@@ -15,13 +15,14 @@ from pathlib import Path
 from typing import Any
 
 from firmware_bridge.faults import format_fault_spec
-from firmware_bridge.frame_channel import ADVANCE_TIMEOUT_S, FrameChannel
 from firmware_bridge.hil_checks import SentCommand, audit_commands
 from firmware_bridge.link import DriveCommand, MotorLink
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import GOAL_IMAGE, HISTORY, SimulatorProcess
 from profiles.schema import Camera as CameraConfig
+from runtime.capture.frame_channel import ADVANCE_TIMEOUT_S, FrameChannel
 from runtime.capture.world_camera import WorldCamera
+from runtime.processes import WORLD
 from runtime.sim_port import is_sim_url, parse_sim_url
 
 log = logging.getLogger("navrun")
@@ -60,7 +61,7 @@ class SimWorld:
         self.options = options
         self.workdir = Path(tempfile.mkdtemp(prefix="navrun-world-"))
         command = [
-            sys.executable, "-m", "firmware_bridge.world",
+            sys.executable, "-m", WORLD,
             "--profile", profile_ref, "--dir", str(self.workdir),
             "--seed", str(options.seed), "--style", options.style,
             "--fault", format_fault_spec(faults), "--fault-seed", str(fault_seed),

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware_bridge.event_format import EventFormatError, read_event_file
 from runtime.capture.camera import GrabberCamera
+from runtime.capture.event_format import EventFormatError, read_event_file
 from runtime.capture.voxel import voxel_grid
 from runtime.errors import CameraError
 

@@ -10,8 +10,8 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from firmware_bridge.event_format import EVENT_DTYPE
 from runtime.capture.camera import Camera, Frame
+from runtime.capture.event_format import EVENT_DTYPE
 from runtime.capture.voxel import voxel_grid
 
 VARIANTS = 8  # distinct frames, cycled

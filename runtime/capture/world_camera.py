@@ -4,9 +4,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from firmware_bridge.frame_channel import FrameChannel
 from profiles.schema import Camera as CameraConfig
 from runtime.capture.camera import Camera, Frame
+from runtime.capture.frame_channel import FrameChannel
 from runtime.capture.voxel import grid_before
 
 

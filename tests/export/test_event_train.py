@@ -9,10 +9,10 @@ import pytest
 from export.event_models import EventDepthConfig
 from export.event_train import EventTrainOptions, load_drives, train_event_pipeline
 from export.sim_dataset import make_sim_dataset, tick_of
-from firmware_bridge.world.style import load_style
 from profiles import load_profile
 from runtime.infer import ModelRunner
 from runtime.pipeline import Pipeline
+from sim.style import load_style
 
 TINY = EventTrainOptions(depth_epochs=1, path_epochs=2, depth_every=4, batch_size=16, window=8)
 

@@ -6,11 +6,11 @@ import pytest
 
 from export.goal_data import GreyViews, Pairs, roll_out, sample_pairs
 from export.goal_train import GoalTrainOptions, mirrored_moves, train_goal_model
-from firmware_bridge.world.expert import GoalExpert
-from firmware_bridge.world.scene import scene_for
-from firmware_bridge.world.style import load_style
 from profiles import load_profile
 from runtime.infer import ModelRunner
+from sim.expert import GoalExpert
+from sim.scene import scene_for
+from sim.style import load_style
 
 PROFILE = load_profile("goal")
 STYLE = load_style("default")

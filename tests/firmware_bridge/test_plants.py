@@ -3,8 +3,8 @@ import math
 import pytest
 
 from firmware_bridge.simulator.plants import Holonomic, StepperHandlebar, Unicycle, plant_for
-from firmware_bridge.world.body import Body
 from profiles import load_profile
+from sim.body import Body
 
 
 @pytest.fixture

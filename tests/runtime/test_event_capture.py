@@ -6,11 +6,11 @@ import time
 import numpy as np
 import pytest
 
-from firmware_bridge.event_format import EVENT_DTYPE, write_event_file
 from profiles.schema import Camera as CameraConfig
 from profiles.schema import VoxelPreprocess
 from runtime.capture.camera import FrameSpec
 from runtime.capture.event_file import EventFileCamera
+from runtime.capture.event_format import EVENT_DTYPE, write_event_file
 from runtime.capture.factory import open_camera
 from runtime.capture.synthetic import SyntheticCamera
 from runtime.capture.voxel import voxel_grid

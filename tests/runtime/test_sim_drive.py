@@ -110,7 +110,7 @@ def _world_pid(navrun_pid: int, deadline_s: float) -> int:
         out = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(navrun_pid)], capture_output=True, text=True)
         for line in out.stdout.splitlines():
             pid, _, args = line.strip().partition(" ")
-            if "firmware_bridge.world" in args:
+            if "sim" in args:
                 return int(pid)
         time.sleep(0.1)
     raise AssertionError("no world process")

@@ -3,7 +3,7 @@ Networks", then normalising."""
 
 import numpy as np
 
-from firmware_bridge.event_format import EVENT_DTYPE
+from runtime.capture.event_format import EVENT_DTYPE
 from runtime.capture.voxel import bin_events, normalise, voxel_grid
 
 WINDOW = 50_000_000  # 50 ms
