@@ -25,7 +25,7 @@ from profiles import Profile
 from profiles.schema import ImagePreprocess
 from runtime.actuate import Actuator
 from runtime.filters import filter_for
-from runtime.infer import decide
+from runtime.infer import decode
 from runtime.pipeline import pipeline_of
 from runtime.preprocess import ImagePreprocessor, preprocessor_for
 from sim.body import Body
@@ -154,7 +154,7 @@ def roll_out(profile: Profile, style: Style, rooms: list[int], model: Path, ever
             if tick % every == 0:
                 views.append(grey(frame))
                 labels.append(expert.class_at(pose, scene.goal, scene.obstacles))
-            decision = decide(runner.run(preprocess(frame)))
+            decision = decode(runner.run(preprocess(frame)))
             if decision.finite:
                 command = actuator.command(class_filter.update(decision.class_index))
             else:  # as the loop refuses a non-finite output: stop for this tick

@@ -38,7 +38,7 @@ from profiles import Profile
 from runtime.capture.event_format import write_event_file
 from runtime.capture.voxel import grid_before
 from runtime.drive import DEPTH_UNIT
-from runtime.infer import decide
+from runtime.infer import decode
 from runtime.pipeline import pipeline_of
 from runtime.preprocess import preprocessor_for
 from sim.body import Body
@@ -75,7 +75,7 @@ class Policy:
         the output is not finite, as the loop would refuse it."""
         if self._camera.format == "events":
             pixels = grid_before(pixels, self._camera, t_ns)
-        decision = decide(self.runner.run(self.preprocess(pixels)))
+        decision = decode(self.runner.run(self.preprocess(pixels)))
         if not decision.finite:
             self.runner.reset_state()
         return decision.class_index if decision.finite else None

@@ -6,8 +6,8 @@ from typing import Any
 
 from firmware_bridge.faults import FaultSpec, format_fault_spec
 from firmware_bridge.link import DriveCommand
-from firmware_bridge.simulator.firmware import TELEMETRY_PERIOD_NS, WATCHDOG_NS
 from firmware_bridge.simulator.history import SimHistory
+from firmware_bridge.simulator.reference_firmware import TELEMETRY_PERIOD_NS, WATCHDOG_NS
 from profiles import Profile
 
 MS = 1_000_000

@@ -18,7 +18,7 @@ from profiles import available_profiles, load_profile
 from runtime.drive import DriveOptions, drive
 from runtime.logs import configure_logging
 from runtime.options import add_profile_arguments, add_record_arguments
-from runtime.sim_world import WorldOptions
+from runtime.sources.sim_world import WorldOptions
 
 log = logging.getLogger("navrun")
 EXTRA_FOR_MODULE = {"torch": "export", "onnx": "export"}
@@ -41,7 +41,7 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, help="stop after this many seconds")
     parser.add_argument("--report", type=Path, help="write the JSON run report here")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
-    parser.add_argument("--loop", action="store_true", help="replay a video file or image folder round and round")
+    parser.add_argument("--loop", action="store_true", help="play a video file or image folder round and round")
     add_record_arguments(parser)
     world = parser.add_argument_group("simulated world (the default of the bundled profiles; docs/sim.md)")
     world.add_argument("--sim", action="store_true", help="drive the simulated world: --camera sim:// --port sim://")
@@ -98,7 +98,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         duration_s=options.duration,
         report=options.report,
         quiet=options.quiet,
-        replay=options.loop,
+        loop=options.loop,
         sim=options.sim,
         world=WorldOptions(options.sim_seed or 0, options.sim_style or "default", options.lockstep, options.sim_length),
         world_flags=tuple(

@@ -14,7 +14,7 @@ import numpy as np
 from firmware_bridge.link import DriveCommand
 from runtime.actuate import Actuator
 from runtime.filters import ClassFilter
-from runtime.infer import Decision, decide
+from runtime.infer import Decision, decode
 from runtime.supervisor import Action
 
 
@@ -61,7 +61,7 @@ class Decider:
         preprocessed = now()
         logits = self.runner.run(tensor)
         inferred = now()
-        decision = decide(logits)
+        decision = decode(logits)
         if decision.finite:
             self.filtered = self.class_filter.update(decision.class_index)
             self.runner.feed_back(self.filtered)

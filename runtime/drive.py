@@ -25,16 +25,16 @@ from runtime.faults.inject import Injection
 from runtime.filters import filter_for
 from runtime.goal import set_goal_from_profile
 from runtime.loop import ControlLoop
-from runtime.notify import Notifier, Watchdog, watchdog_interval_ns
 from runtime.pipeline import Pipeline, load_pipeline
 from runtime.preprocess import preprocessor_for
 from runtime.realtime import apply_realtime
-from runtime.record import Recorder
+from runtime.recording.writer import Recorder
 from runtime.report import StatusLine, build_report, service_status, sha256_of, summary_line, write_report
 from runtime.report_publisher import ReportPublisher
-from runtime.sim_port import is_sim_url
-from runtime.sim_world import SIM_URI, WorldOptions
-from runtime.sources import Sources, camera_report, open_sources, port_report
+from runtime.service.notify import Notifier, Watchdog, watchdog_interval_ns
+from runtime.sources.selection import Sources, camera_report, open_sources, port_report
+from runtime.sources.sim_port import is_sim_url
+from runtime.sources.sim_world import SIM_URI, WorldOptions
 from runtime.supervisor import Supervisor
 from runtime.timing import Ratekeeper
 
@@ -56,12 +56,12 @@ class DriveOptions:
     duration_s: float | None = None
     report: Path | None = None
     quiet: bool = False
-    replay: bool = False  # start a file or folder camera again at its end
+    loop: bool = False  # start a file or folder camera again at its end
     sim: bool = False  # shorthand for --camera sim:// --port sim://: drive the simulated world
     world: WorldOptions = field(default_factory=WorldOptions)
     world_flags: tuple[str, ...] = ()  # the world's options given on the command line, refused without a world
     observer: "TickObserver | None" = None  # navrun bench's per-tick record
-    record: Path | None = None  # --record FILE.mcap (runtime/record.py)
+    record: Path | None = None  # --record FILE.mcap (runtime/recording/writer.py)
     record_codec: str = "png"
     inject: Injection | None = None  # navrun faults' camera and model faults; never from the command line
 
@@ -118,7 +118,7 @@ def drive(options: DriveOptions) -> int:
     watchdog = Watchdog(notifier, watchdog_interval_ns())
     with contextlib.ExitStack() as stack:
         stack.callback(notifier.close)
-        sources = open_sources(stack, profile, options.world, options.configs, options.sets, options.replay)
+        sources = open_sources(stack, profile, options.world, options.configs, options.sets, options.loop)
         goal = _aim_and_warm_up(runner, profile, preprocess, sources.goal_image)
         loop_runner: Runner = runner
         if options.inject is not None:  # navrun faults: a faulty camera driver or model, on purpose

@@ -209,7 +209,7 @@ def _static(shape: tuple[int | str, ...]) -> tuple[int, ...]:
     return tuple(d if isinstance(d, int) else 1 for d in shape)
 
 
-def decide(logits: np.ndarray) -> Decision:
+def decode(logits: np.ndarray) -> Decision:
     """Argmax and softmax confidence; a non-finite output is flagged, never turned into a class.
 
     In plain Python: on a handful of scores, right after inference and a sleep, numpy's calls

@@ -4,7 +4,7 @@ import argparse
 from pathlib import Path
 
 from profiles import available_profiles
-from runtime.record_schema import FRAME_CODECS
+from runtime.recording.schema import FRAME_CODECS
 
 
 def add_profile_arguments(parser: argparse.ArgumentParser, required: bool) -> None:

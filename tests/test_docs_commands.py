@@ -26,6 +26,7 @@ DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
 PROGRAMS = ("navrun", "sudo", "python", "python3", "pip", "apt-get", "journalctl", "systemctl", ".", "/opt/navrun/")
 
+NOISY_HIL = "a noisy line's own trips make its host-stall check a matter of chance"
 # Commands not run here, by how they begin, and why.
 NOT_RUN = {
     "sudo apt-get": "the set-up of a fresh machine, which .ci/run does",
@@ -43,6 +44,10 @@ NOT_RUN = {
     "journalctl": "needs systemd as PID 1: tools/systemd_boot_test.sh runs it in a booted root",
     "sudo -u navrun strace": "finds a Jetson's GPU devices, on the Jetson",
     "navrun train-sim": "trains for tens of minutes (the model cards give each rebuild's time)",
+    # The README says why these can fail by chance; tests/firmware_bridge/test_hil.py runs the same
+    # faults at rates that keep a run decidable.
+    "navrun hil --profile scooter --fault 'flip=0.01": NOISY_HIL,
+    "navrun hil --firmware c --profile scooter --fault 'flip=0.01": NOISY_HIL,
     "navrun train --data DATASET": "needs a dataset of your own; tests/export trains on small ones",
     "navrun export --checkpoint": "needs a training run's checkpoint; tests/export exports them",
 }

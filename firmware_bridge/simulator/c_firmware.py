@@ -17,9 +17,9 @@ from firmware_bridge.protocol import (
     StopReason,
     Telemetry,
 )
-from firmware_bridge.simulator.firmware import MS, measurements
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import Plant
+from firmware_bridge.simulator.reference_firmware import MS, measurements
 
 US = 1_000
 TRACE_BOOT, TRACE_APPLY, TRACE_REJECT, TRACE_STOP, TRACE_STATE = 1, 2, 3, 4, 5

@@ -7,11 +7,11 @@ from pathlib import Path
 
 from firmware_bridge.faults import ByteCorruptor, DelayLine, FaultSpec, Window
 from firmware_bridge.protocol import PROTOCOL_VERSION
-from firmware_bridge.simulator.firmware import MS, ControllerFirmware
 from firmware_bridge.simulator.firmwares import Firmware, FirmwareFactory
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import Plant, plant_for
 from firmware_bridge.simulator.pty_port import PtyPort
+from firmware_bridge.simulator.reference_firmware import MS, ControllerFirmware
 from profiles.schema import Profile
 
 TICK_NS = 1 * MS

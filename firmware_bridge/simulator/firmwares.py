@@ -1,13 +1,13 @@
 """The controller firmwares the simulator can run, chosen with `--firmware`: the Python reference
-(simulator/firmware.py) or the C library (firmware/), both behind one interface."""
+(simulator/reference_firmware.py) or the C library (firmware/), both behind one interface."""
 
 from typing import Protocol
 
 from firmware_bridge.protocol import ControllerState
 from firmware_bridge.simulator.c_firmware import CFirmware
-from firmware_bridge.simulator.firmware import ControllerFirmware
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import Plant
+from firmware_bridge.simulator.reference_firmware import ControllerFirmware
 
 
 class Firmware(Protocol):

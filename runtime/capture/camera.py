@@ -101,7 +101,7 @@ class GrabberCamera(Camera):
     Subclasses connect() to the device, grab() from it, and disconnect(). grab() blocks in the driver
     (which releases the GIL) and returns the pixels, or None when the stream ends; the control thread
     never waits on the device. A live source (a camera) that fails is reopened with backoff, like the
-    serial link; a finite one (a file, a folder) ends, or starts again from the top when `replay`.
+    serial link; a finite one (a file, a folder) ends, or starts again from the top when `loop`.
     """
 
     live = False  # a device that may come back, rather than a recording that has an end
@@ -110,11 +110,11 @@ class GrabberCamera(Camera):
         self,
         name: str,
         clock: Callable[[], int] = time.monotonic_ns,
-        replay: bool = False,
+        loop: bool = False,
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         self.name = name
-        self.replay = replay
+        self.loop = loop
         self._clock = clock
         self._sleep = sleep
         self._lock = threading.Lock()
@@ -161,7 +161,7 @@ class GrabberCamera(Camera):
         while self._running:
             try:
                 pixels = self.grab()
-                if pixels is None and self.replay and not self.live:
+                if pixels is None and self.loop and not self.live:
                     self.disconnect()
                     self.connect()
                     continue

@@ -28,9 +28,9 @@ class EventFileCamera(GrabberCamera):
         window_ms: float,
         fps: float,
         clock: Callable[[], int] = time.monotonic_ns,
-        replay: bool = False,
+        loop: bool = False,
     ) -> None:
-        super().__init__(str(path), clock, replay)
+        super().__init__(str(path), clock, loop)
         try:
             self.events = read_event_file(path, width, height)
         except EventFormatError as exc:

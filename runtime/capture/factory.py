@@ -14,34 +14,34 @@ from runtime.capture.gstreamer import GstCamera, has_bindings
 from runtime.capture.opencv_source import OpenCVCamera, has_gstreamer
 from runtime.capture.realsense import SCHEME as REALSENSE_SCHEME
 from runtime.capture.realsense import RealSenseCamera, parse_uri
-from runtime.capture.recorded import SCHEME as RECORDING_SCHEME
-from runtime.capture.recorded import RecordedCamera
 from runtime.capture.synthetic import SyntheticCamera
 from runtime.errors import CameraError
+from runtime.recording.camera import SCHEME as RECORDING_SCHEME
+from runtime.recording.camera import RecordedCamera
 
 
-def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_ns, replay: bool = False) -> Camera:
-    """Build (not open) the source for config.uri; replay starts a file or folder again at its end."""
+def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_ns, loop: bool = False) -> Camera:
+    """Build (not open) the source for config.uri; loop: a file or folder starts again at its end."""
     uri = config.uri
     if uri.startswith("synthetic://"):
         return SyntheticCamera(
             config.format, config.width, config.height, config.fps, clock, config.event_bins, config.event_window_ms
         )
     if uri.startswith(GST_SCHEME) and (has_bindings() or not has_gstreamer()):
-        return GstCamera(uri, config.format, clock, replay)  # without either, it says how to install them
+        return GstCamera(uri, config.format, clock, loop)  # without either, it says how to install them
     if uri.startswith(REALSENSE_SCHEME):
         mode = parse_uri(uri, config.width, config.height, config.fps)
         return RealSenseCamera(uri, config.format, mode, clock, sync_mode=config.realsense_sync_mode)
     if uri.startswith(RECORDING_SCHEME):
-        return RecordedCamera(Path(uri.removeprefix(RECORDING_SCHEME)), config.format, clock, replay)
+        return RecordedCamera(Path(uri.removeprefix(RECORDING_SCHEME)), config.format, clock, loop)
     if config.format == "events":
         if not uri.endswith(EVENT_FILE_SUFFIX):
             raise CameraError(
                 f"camera {uri!r}: an event camera reads an event file ({EVENT_FILE_SUFFIX}, docs/events.md)"
             )
         return EventFileCamera(
-            Path(uri), config.width, config.height, config.event_bins, config.event_window_ms, config.fps, clock, replay
+            Path(uri), config.width, config.height, config.event_bins, config.event_window_ms, config.fps, clock, loop
         )
     if Path(uri).is_dir():
-        return FolderCamera(Path(uri), config.format, config.fps, clock, replay)
-    return OpenCVCamera(uri, config.format, config.width, config.height, config.fps, clock, replay)
+        return FolderCamera(Path(uri), config.format, config.fps, clock, loop)
+    return OpenCVCamera(uri, config.format, config.width, config.height, config.fps, clock, loop)

@@ -15,9 +15,9 @@ SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".npy")
 
 class FolderCamera(GrabberCamera):
     def __init__(
-        self, folder: Path, fmt: str, fps: float, clock: Callable[[], int] = time.monotonic_ns, replay: bool = False
+        self, folder: Path, fmt: str, fps: float, clock: Callable[[], int] = time.monotonic_ns, loop: bool = False
     ) -> None:
-        super().__init__(str(folder), clock, replay)
+        super().__init__(str(folder), clock, loop)
         self.files = sorted(p for p in folder.iterdir() if p.suffix.lower() in SUFFIXES)
         if not self.files:
             raise CameraError(f"{folder}: no images ({', '.join(SUFFIXES)})")

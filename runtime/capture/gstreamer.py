@@ -59,8 +59,8 @@ class GstCamera(GrabberCamera):
     live = True
     timestamps = "sensor"
 
-    def __init__(self, uri: str, fmt: str, clock: Callable[[], int] = time.monotonic_ns, replay: bool = False) -> None:
-        super().__init__(uri, clock, replay)
+    def __init__(self, uri: str, fmt: str, clock: Callable[[], int] = time.monotonic_ns, loop: bool = False) -> None:
+        super().__init__(uri, clock, loop)
         if fmt not in FORMATS:
             raise CameraError(f"{uri!r}: a GStreamer camera gives {', '.join(FORMATS)} frames, not {fmt}")
         self._Gst, self._GstVideo = _gst()

@@ -34,9 +34,9 @@ class OpenCVCamera(GrabberCamera):
         height: int,
         fps: float,
         clock: Callable[[], int] = time.monotonic_ns,
-        replay: bool = False,
+        loop: bool = False,
     ) -> None:
-        super().__init__(uri, clock, replay)
+        super().__init__(uri, clock, loop)
         self.uri = uri
         self.fmt = fmt
         self.size = (width, height)

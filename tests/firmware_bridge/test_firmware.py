@@ -16,7 +16,7 @@ from firmware_bridge.protocol import (
     Telemetry,
     encode_frame,
 )
-from firmware_bridge.simulator.firmware import TELEMETRY_PERIOD_NS
+from firmware_bridge.simulator.reference_firmware import TELEMETRY_PERIOD_NS
 
 from .conftest import MS, FirmwareHarness
 

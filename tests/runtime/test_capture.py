@@ -155,7 +155,7 @@ def test_a_folder_replays_from_the_top_when_asked(tmp_path):
     for i in range(3):
         cv2.imwrite(str(tmp_path / f"{i:03d}.png"), np.full((4, 4, 3), i * 40, np.uint8))
     seen = []
-    with FolderCamera(tmp_path, "bgr8", fps=200, replay=True) as camera:
+    with FolderCamera(tmp_path, "bgr8", fps=200, loop=True) as camera:
         deadline = time.monotonic() + 5
         while len(seen) < 8 and time.monotonic() < deadline:
             if (frame := camera.read_latest()) is not None:

@@ -8,7 +8,7 @@ from profiles import load_profile
 from profiles.loader import PROFILE_DIR
 from runtime.contract import CONTRACT_KEY, ExtraInputSpec, StateSpec
 from runtime.errors import ContractError, ModelError
-from runtime.infer import ModelRunner, check_contract, decide, model_path
+from runtime.infer import ModelRunner, check_contract, decode, model_path
 
 
 def test_the_bundled_models_fit_their_profiles_and_run():
@@ -75,17 +75,17 @@ def test_missing_or_broken_model_files(tmp_path):
 
 
 def test_decide_takes_argmax_and_flags_non_finite_outputs():
-    decision = decide(np.array([[0.0, 3.0, 1.0]], np.float32))
+    decision = decode(np.array([[0.0, 3.0, 1.0]], np.float32))
     assert decision.class_index == 1 and decision.finite and 0.5 < decision.confidence < 1.0
-    assert not decide(np.array([[0.0, np.nan, 1.0]], np.float32)).finite
-    assert not decide(np.array([[0.0, np.inf, 1.0]], np.float32)).finite
-    assert not decide(np.array([[0.0, -np.inf, 1.0]], np.float32)).finite
+    assert not decode(np.array([[0.0, np.nan, 1.0]], np.float32)).finite
+    assert not decode(np.array([[0.0, np.inf, 1.0]], np.float32)).finite
+    assert not decode(np.array([[0.0, -np.inf, 1.0]], np.float32)).finite
 
 
 def test_decide_agrees_with_numpy_argmax_and_softmax():
     rng = np.random.default_rng(3)
     for logits in [*rng.normal(0, 4, (200, 1, 7)).astype(np.float32), np.array([[2.0, 5.0, 5.0, 1.0]], np.float32)]:
-        decision = decide(logits)
+        decision = decode(logits)
         softmax = np.exp(logits[0] - logits[0].max()) / np.exp(logits[0] - logits[0].max()).sum()
         assert decision.class_index == int(logits[0].argmax())  # the first of equal maxima too
         assert decision.confidence == pytest.approx(float(softmax.max()), rel=1e-6)

@@ -8,8 +8,8 @@ import pytest
 
 from runtime.drive import DriveOptions, RunHooks, _run
 from runtime.events import EventLog
-from runtime.notify import Notifier, Watchdog, watchdog_interval_ns
-from runtime.sources import Sources
+from runtime.service.notify import Notifier, Watchdog, watchdog_interval_ns
+from runtime.sources.selection import Sources
 
 from .fakes import FakeCamera, FakeClock, FakeLink, FakeRunner, fake_loop
 

@@ -14,10 +14,10 @@ import pytest
 from mcap.records import Channel, Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from runtime.commands.replay import replay
 from runtime.pipeline import pipeline_of
-from runtime.record_schema import CHANNELS
-from runtime.recording import Recording, RecordingError
-from runtime.replay import replay
+from runtime.recording.reader import Recording, RecordingError
+from runtime.recording.schema import CHANNELS
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
 TICKS = 300

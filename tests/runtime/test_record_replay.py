@@ -13,10 +13,10 @@ import pytest
 from mcap.reader import make_reader
 from onnx import numpy_helper
 
-from runtime import record
 from runtime.pipeline import load_pipeline
-from runtime.record import Recorder
-from runtime.record_schema import CHANNELS, META_MODEL, META_RUN
+from runtime.recording import writer
+from runtime.recording.schema import CHANNELS, META_MODEL, META_RUN
+from runtime.recording.writer import Recorder
 
 from .fakes import PROFILE, FakeCamera, FakeClock, FakeLink, FakeRunner, arm, fake_loop
 
@@ -194,7 +194,7 @@ def test_a_full_queue_drops_and_counts_ticks_and_never_waits(tmp_path):
 
 
 def test_a_writer_stuck_on_a_hung_disk_does_not_hold_up_the_exit(tmp_path, monkeypatch):
-    monkeypatch.setattr(record, "CLOSE_TIMEOUT_S", 0.2)
+    monkeypatch.setattr(writer, "CLOSE_TIMEOUT_S", 0.2)
     clock = FakeClock()
     loop = fake_loop(clock, FakeCamera(clock), FakeRunner(clock), FakeLink())
     recorder = Recorder(tmp_path / "r.mcap", PROFILE, load_pipeline(PROFILE), "png", lambda: clock.now)

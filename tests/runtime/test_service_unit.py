@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from profiles import load_profile
-from runtime.unit import EVENT_FILE, device_unit, udev_rule
+from runtime.service.unit import EVENT_FILE, device_unit, udev_rule
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
 ANALYZE = shutil.which("systemd-analyze")

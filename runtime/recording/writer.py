@@ -36,7 +36,15 @@ from profiles import Profile
 from runtime.capture.camera import FrameSpec
 from runtime.loop import ControlLoop
 from runtime.pipeline import Pipeline
-from runtime.record_schema import CHANNELS, FRAME_CODECS, GOAL_ATTACHMENT, IMAGE_FORMATS, META_MODEL, META_RUN, Channel
+from runtime.recording.schema import (
+    CHANNELS,
+    FRAME_CODECS,
+    GOAL_ATTACHMENT,
+    IMAGE_FORMATS,
+    META_MODEL,
+    META_RUN,
+    Channel,
+)
 from runtime.report import sha256_of
 
 QUEUE_BYTES = 64 * 1024 * 1024  # frames waiting to be written: 5.5 s of 202x202 colour at 100 fps

@@ -11,8 +11,8 @@ from typing import Any
 from profiles import Profile
 from runtime.capture.camera import Camera
 from runtime.capture.factory import open_camera
-from runtime.sim_port import SimPort, is_sim_url
-from runtime.sim_world import SimWorld, WorldOptions, uses_world
+from runtime.sources.sim_port import SimPort, is_sim_url
+from runtime.sources.sim_world import SimWorld, WorldOptions, uses_world
 
 
 @dataclass
@@ -38,7 +38,7 @@ def open_sources(
     world_options: WorldOptions,
     configs: list[Path],
     sets: list[str],
-    replay: bool,
+    loop: bool,
 ) -> Sources:
     """The simulated world (camera and controller), or a camera and a port, `sim://` or real."""
     url = profile.link.url
@@ -55,7 +55,7 @@ def open_sources(
         # world's history then holds the whole run.
         stack.callback(lambda: sources.sim_section.update(world.stop()))
         return sources
-    camera = open_camera(profile.camera, replay=replay)
+    camera = open_camera(profile.camera, loop=loop)
     if not is_sim_url(url):
         return Sources(camera, url)
     sim_port = SimPort(url, profile.source, configs, sets)

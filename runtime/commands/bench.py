@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from profiles import Profile, load_profile
-from runtime.bench_compare import compare, format_table
+from runtime.commands.bench_compare import compare, format_table
 from runtime.drive import DriveOptions, check_writable_folder, drive
 from runtime.loop import SERIES, ControlLoop
 from runtime.options import add_record_arguments

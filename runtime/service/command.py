@@ -12,7 +12,7 @@ from pathlib import Path
 
 from profiles import available_profiles, load_profile
 from runtime.onnxruntime_log import onnxruntime
-from runtime.unit import UnitOptions, parse_usb_id, robot_config, udev_rule, unit_text
+from runtime.service.unit import UnitOptions, parse_usb_id, robot_config, udev_rule, unit_text
 
 HELP = "systemd: print the unit for a profile, or install the template unit, udev rule and /etc config"
 TEMPLATE = Path("etc/systemd/system/navrun@.service")

@@ -24,8 +24,8 @@ from runtime.filters import filter_for
 from runtime.goal import set_goal_from_profile
 from runtime.pipeline import Pipeline, pipeline_of
 from runtime.preprocess import preprocessor_for
-from runtime.record_schema import GOAL_ATTACHMENT
-from runtime.recording import Recording
+from runtime.recording.reader import Recording
+from runtime.recording.schema import GOAL_ATTACHMENT
 from runtime.report import sha256_of, write_report
 from runtime.supervisor import Action
 

@@ -26,7 +26,7 @@ from mcap.stream_reader import StreamReader
 
 from profiles import Profile, ProfileError
 from profiles.validate import build_dataclass
-from runtime.record_schema import CHANNELS, GOAL_ATTACHMENT, META_MODEL, META_RUN
+from runtime.recording.schema import CHANNELS, GOAL_ATTACHMENT, META_MODEL, META_RUN
 
 FRAME_TOPICS = [CHANNELS["camera"].topic, CHANNELS["raw_frame"].topic]
 # What reading the record a cut runs through raises: the end of the file, a length or CRC that

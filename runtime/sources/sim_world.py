@@ -23,7 +23,7 @@ from profiles.schema import Camera as CameraConfig
 from runtime.capture.frame_channel import ADVANCE_TIMEOUT_S, FrameChannel
 from runtime.capture.world_camera import WorldCamera
 from runtime.processes import WORLD
-from runtime.sim_port import is_sim_url, parse_sim_url
+from runtime.sources.sim_port import is_sim_url, parse_sim_url
 
 log = logging.getLogger("navrun")
 SIM_URI = "sim://"

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from runtime.capture.camera import GrabberCamera
-from runtime.recording import Recording, RecordingError
+from runtime.recording.reader import Recording, RecordingError
 
 SCHEME = "replay:"
 log = logging.getLogger("navrun")
@@ -18,10 +18,8 @@ class RecordedCamera(GrabberCamera):
     """Each frame is handed out as far after the first as it was captured after the recording's
     first, and stamped with the time it is handed out, as a live camera's would be."""
 
-    def __init__(
-        self, path: Path, fmt: str, clock: Callable[[], int] = time.monotonic_ns, replay: bool = False
-    ) -> None:
-        super().__init__(f"{SCHEME}{path}", clock, replay)
+    def __init__(self, path: Path, fmt: str, clock: Callable[[], int] = time.monotonic_ns, loop: bool = False) -> None:
+        super().__init__(f"{SCHEME}{path}", clock, loop)
         self.recording = Recording(path)
         if self.recording.cut is not None:
             log.warning("%s%s", SCHEME, self.recording.cut.line(path))

@@ -16,8 +16,8 @@ from runtime.infer import ModelRunner
 from runtime.options import add_profile_arguments
 from runtime.pipeline import load_pipeline
 from runtime.preprocess import preprocessor_for
-from runtime.sim_port import SimPort, is_sim_url
-from runtime.sim_world import SIM_URI, SimWorld, WorldOptions, uses_world
+from runtime.sources.sim_port import SimPort, is_sim_url
+from runtime.sources.sim_world import SIM_URI, SimWorld, WorldOptions, uses_world
 
 HELP = "check the profile, model, camera and port without driving; exits 2 with the reasons"
 
