@@ -7,7 +7,7 @@ device is gone, but FIONREAD on a hung-up tty (USB unplug, pty closed) fails wit
 whatever is there, not only what FIONREAD counted: FIONREAD counts the tty's read queue, and bytes
 the driver has handed to the tty but the kernel's worker has not yet moved there are not in it.
 Right after the other end of a pty wrote, that was about half the time here; a read that finds the
-queue short waits for that worker, so it returns them.
+queue empty waits for that worker, so reading until a read finds nothing returns them all.
 Other URL handlers (loop://, socket://) go through pyserial.
 """
 
@@ -24,6 +24,7 @@ import serial
 
 _FIONREAD_ARG = struct.pack("I", 0)
 READ_CHUNK = 4096
+READS_PER_POLL = 4
 
 
 class PortIO:
@@ -38,10 +39,20 @@ class PortIO:
         if self._fd is None:
             return self.port.read(4096)
         waiting = struct.unpack("I", fcntl.ioctl(self._fd, termios.FIONREAD, _FIONREAD_ARG))[0]
-        try:
-            return os.read(self._fd, max(waiting, READ_CHUNK))
-        except BlockingIOError:
-            return b""
+        chunks = []
+        # Until a read finds nothing: only a read that finds the queue empty waits for the kernel's
+        # worker, so one that found part of what had arrived would leave the rest for the next poll.
+        # Bounded, so a device that streams without pause cannot hold the poll.
+        for _ in range(READS_PER_POLL):
+            try:
+                chunk = os.read(self._fd, max(waiting, READ_CHUNK))
+            except BlockingIOError:
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+            waiting = 0
+        return b"".join(chunks)
 
     def write(self, frame: bytes) -> None:
         """Write all of frame within write_timeout_s, or raise SerialTimeoutException."""
