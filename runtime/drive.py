@@ -293,7 +293,7 @@ def _control_loop(
             clock=sources.clock,
             sleep=sources.sleep,
             # In lockstep the world lives through the wait, so there is nothing to spin for.
-            spin_ns=0 if sources.sleep is not time.sleep else SPIN_NS,
+            spin_ns=0 if sources.lockstep else SPIN_NS,
             phase_ns=camera_phase_ns(sources.camera, STARTUP_TIMEOUT_S),
         ),
         clock=sources.clock,

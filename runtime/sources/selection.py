@@ -31,6 +31,11 @@ class Sources:
     sim_section: dict[str, Any] = field(default_factory=dict)  # the world's part of the report
     goal_image: Path | None = None  # the world's target view, which replaces the profile's
 
+    @property
+    def lockstep(self) -> bool:
+        """The world's time passes only when navrun sleeps: its clock is held while a tick computes."""
+        return self.tick_clock is not None
+
 
 def open_sources(
     stack: contextlib.ExitStack,
