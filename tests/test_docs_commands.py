@@ -145,7 +145,7 @@ def shortened(command: str) -> str:
     if re.match(r"navrun --profile \S+", command) and not re.search(r"--frames|--duration|--set", command):
         command += " --frames 40"  # a drive of the simulated world runs to the end of its course
     if re.match(r"navrun faults( --fast)?$", command):
-        command += " --only link-version --only camera-frozen"  # the matrix runs in full in test_faults
+        command += " --only link-version"  # test_faults_command.py runs the fast subset in full
     if "--max-rate" in command:
         command += " --trial-duration 2 --duration 1"
     if command.startswith("navrun service install"):
