@@ -51,10 +51,11 @@ def routed_native_log() -> Iterator[None]:
             os.dup2(saved, 2)
             os.close(saved)
             held.seek(0)
-            replay(held.read().decode(errors="replace"))
+            relog(held.read().decode(errors="replace"))
 
 
-def replay(text: str) -> None:
+def relog(text: str) -> None:
+    """Each of ONNX Runtime's lines logged at its severity; any other line written back to fd 2."""
     for line in text.splitlines():
         match = ORT_LINE.fullmatch(line)
         if match is None:
