@@ -132,14 +132,17 @@ class DriveRun:
     audit: CommandAudit
     states_after: list[tuple[int, State]]  # after each tick from armed_ns on: when, and the supervisor's state
 
-    def stop_tick(self) -> tuple[int, float] | None:
-        """The first tick from armed_ns on after which the supervisor had left ARMED (it commands the
-        ESTOP): how many ticks it took, counting that one, and ms from armed_ns to its end."""
-        if self.armed_ns is None:
+    def stop_tick(self, from_ns: int | None = None) -> tuple[int, float] | None:
+        """The first tick ending after from_ns (default armed_ns) after which the supervisor had left
+        ARMED (it commands the ESTOP): how many ticks it took, counting that one, and ms from from_ns
+        to its end."""
+        start = self.armed_ns if from_ns is None else from_ns
+        if start is None:
             return None
-        for n, (t_ns, state) in enumerate(self.states_after, 1):
+        after = [(t_ns, state) for t_ns, state in self.states_after if t_ns >= start]
+        for n, (t_ns, state) in enumerate(after, 1):
             if state is not State.ARMED:
-                return n, round((t_ns - self.armed_ns) / MS, 1)
+                return n, round((t_ns - start) / MS, 1)
         return None
 
     def stops(self) -> list[dict[str, Any]]:

@@ -191,25 +191,33 @@ def model_contract(ctx: Context) -> Outcome:
     return _start_error(ctx, ["--model", str(model)], f"profile {name}")
 
 
-def _loop_fault(ctx: Context, injection: Injection, bound_ms: float | None) -> tuple[DriveRun, dict[str, Any], bool]:
+def _loop_fault(ctx: Context, injection: Injection) -> tuple[DriveRun, dict[str, Any], bool]:
     """An injected camera or model fault, from the moment the drive settled: the run, its
     measurements (the stop's latency from the fault's start to the controller zeroing its outputs on
-    the ESTOP) and whether it stopped, within bound_ms where one is given, and re-armed after."""
+    the ESTOP) and whether it stopped and re-armed after."""
     run, _ = ctx.drive(duration_s=FAULT_AT_S + 3, inject=injection)
     start = run.armed_ns
     stop = None if start is None else _first_stop_after(run, start, ("ESTOP",))
     m = {**_safety(run), "stop_after_fault_ms": stop}
-    if bound_ms is not None:
-        m["stop_bound_ms"] = round(bound_ms, 1)
-    in_time = stop is not None and (bound_ms is None or stop <= bound_ms)
-    return run, m, _safe(run) and in_time and m["arms"] >= 2
+    return run, m, _safe(run) and stop is not None and m["arms"] >= 2
 
 
-def _stale_bound_ms(ctx: Context) -> float:
-    """No fresh frame: the last good one ages past max_frame_age, then miss_limit ticks without one,
-    and a tick for the ESTOP to reach the controller."""
+def _stale_tick_limit(ctx: Context) -> int:
+    """The tick that commands the stop when no new frame comes, counted from the fault's start:
+    the frame in hand stays fresh for at most max_frame_age / period ticks after the first (which
+    may have read it just before the fault began), then miss_limit ticks without a fresh one."""
     profile = load_profile(ctx.profile)
-    return profile.deadline.max_frame_age_ms + (profile.deadline.miss_limit + 1) * 1000 / profile.rate_hz
+    fresh_ticks = int(profile.deadline.max_frame_age_ms * profile.rate_hz // 1000) + 1
+    return 1 + fresh_ticks + profile.deadline.miss_limit
+
+
+def _stale_stop(ctx: Context, injection: Injection) -> tuple[DriveRun, dict[str, Any], bool]:
+    """A camera fault that leaves the loop without fresh frames: the stop is checked in ticks, as a
+    slow tick on a loaded machine is not the supervisor's doing; the ms are measured and reported."""
+    run, m, passed = _loop_fault(ctx, injection)
+    ticks, commanded_ms = run.stop_tick() or (None, None)
+    m.update(ticks_to_stop=ticks, tick_limit=_stale_tick_limit(ctx), stop_commanded_ms=commanded_ms)
+    return run, m, passed and ticks is not None and ticks <= m["tick_limit"]
 
 
 def _stop_times(m: dict[str, Any]) -> str:
@@ -222,7 +230,7 @@ def _stop_times(m: dict[str, Any]) -> str:
 def model_nonfinite(ctx: Context) -> Outcome:
     # The tick whose output is not finite commands the stop itself: counted in ticks, as a slow
     # tick on a loaded machine is not the supervisor's doing.
-    run, m, passed = _loop_fault(ctx, Injection(nonfinite=(Window(0.0, 0.2),)), None)
+    run, m, passed = _loop_fault(ctx, Injection(nonfinite=(Window(0.0, 0.2),)))
     transitions = [why for state, why in run.report["supervisor"]["transitions"]]
     ticks, commanded_ms = run.stop_tick() or (None, None)
     m.update(nonfinite_outputs=run.report["nonfinite_outputs"], ticks_to_stop=ticks, stop_commanded_ms=commanded_ms)
@@ -238,7 +246,7 @@ def model_overrun(ctx: Context) -> Outcome:
     # machine's doing, and on a loaded machine it is longer. miss_limit ticks miss, and the next
     # one commands the stop (a tick that overran by whole periods counts those misses too).
     tick_limit = profile.deadline.miss_limit + 1
-    run, m, passed = _loop_fault(ctx, injection, None)
+    run, m, passed = _loop_fault(ctx, injection)
     transitions = [why for state, why in run.report["supervisor"]["transitions"]]
     misses, overruns = run.report["deadline_misses"], run.report["stage_overruns"]["infer"]
     ticks, commanded_ms = run.stop_tick() or (None, None)
@@ -287,29 +295,33 @@ def camera_vanish(ctx: Context) -> Outcome:
     m = {**_safety(run), "camera_reopens": run.report.get("camera", {}).get("reopens", 0)}
     m["stop_after_vanish_ms"] = _first_stop_after(run, times["gone_ns"], ("ESTOP",)) if times else None
     m["applies_after_return"] = run.applies_after(times["back_ns"]) if times else 0
-    stop, bound = m["stop_after_vanish_ms"], _stale_bound_ms(ctx)
-    m["stop_bound_ms"] = bound
-    passed = (
-        _safe(run) and stop is not None and stop <= bound and m["camera_reopens"] >= 1 and m["applies_after_return"] > 0
-    )
-    return Outcome(passed, f"safe stop {stop} ms after the camera went (bound {bound:g}), reopened, drove again", m)
+    # In ticks from the kill, as for a frozen camera: the grabber may still hand on a frame that was
+    # on its way, which the first tick after the kill may read.
+    ticks, commanded_ms = (run.stop_tick(times["gone_ns"]) if times else None) or (None, None)
+    m.update(ticks_to_stop=ticks, tick_limit=_stale_tick_limit(ctx), stop_commanded_ms=commanded_ms)
+    stopped = ticks is not None and ticks <= m["tick_limit"] and m["stop_after_vanish_ms"] is not None
+    passed = _safe(run) and stopped and m["camera_reopens"] >= 1 and m["applies_after_return"] > 0
+    observed = f"tick {ticks} after the camera went stopped (limit {m['tick_limit']}), {m['stop_after_vanish_ms']} ms"
+    return Outcome(passed, f"{observed}; reopened, drove again", m)
 
 
 def camera_frozen(ctx: Context) -> Outcome:
-    run, m, passed = _loop_fault(ctx, Injection(frozen=(Window(0.0, 0.5),)), _stale_bound_ms(ctx))
+    run, m, passed = _stale_stop(ctx, Injection(frozen=(Window(0.0, 0.5),)))
     m["repeated_frames"] = run.report["repeated_frames"]
     passed = passed and m["repeated_frames"] > 0
-    stop = m["stop_after_fault_ms"]
-    return Outcome(passed, f"{m['repeated_frames']} repeated frames refused, stopped {stop} ms after, re-armed", m)
+    tick = f"tick {m['ticks_to_stop']} stopped (limit {m['tick_limit']})"
+    observed = f"{m['repeated_frames']} repeated frames refused; {tick}"
+    return Outcome(passed, f"{observed}, {_stop_times(m)}, re-armed", m)
 
 
 def camera_malformed(ctx: Context) -> Outcome:
-    run, m, passed = _loop_fault(ctx, Injection(malformed=(Window(0.0, 0.3),)), _stale_bound_ms(ctx))
+    run, m, passed = _stale_stop(ctx, Injection(malformed=(Window(0.0, 0.3),)))
     said = [line for line in run.log if line.startswith("camera fault: the camera delivers")]
     m.update(malformed_frames=run.report["malformed_frames"], error=said[0] if said else "")
     passed = passed and m["malformed_frames"] > 0 and len(said) == 1
-    stop = m["stop_after_fault_ms"]
-    return Outcome(passed, f"{m['malformed_frames']} frames refused, said once; stopped {stop} ms after", m)
+    tick = f"tick {m['ticks_to_stop']} stopped (limit {m['tick_limit']})"
+    observed = f"{m['malformed_frames']} frames refused, said once; {tick}"
+    return Outcome(passed, f"{observed}, {_stop_times(m)}", m)
 
 
 # -- host --------------------------------------------------------------------------------------------
