@@ -12,7 +12,7 @@ from export.data import (
     Sample,
     balance_small_angles,
     channel_stats,
-    depth_unit,
+    frame_format,
     load_depth,
     load_image,
     read_dataset,
@@ -145,7 +145,7 @@ def _written(out: Path, samples: list[Sample], total: int) -> int:
 def _preview(args: argparse.Namespace, samples: list[Sample]) -> int:
     spec = default_preprocess(config_for(args.arch))
     depth = not isinstance(spec, ImagePreprocess)
-    preprocessor = preprocessor_for(spec, depth_unit(samples[0].frame))
+    preprocessor = preprocessor_for(spec, frame_format(samples[0].frame))
     args.out.mkdir(parents=True, exist_ok=True)
     for index, sample in enumerate(samples[: args.limit]):
         tensor = preprocessor(load_depth(sample.frame) if depth else load_image(sample.frame))[0]

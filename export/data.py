@@ -19,6 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from profiles.camera_format import FORMATS, CameraFormat
 from runtime.contract import ImagePreprocess
 from runtime.preprocess import ImagePreprocessor, blanked_pixels
 
@@ -119,8 +120,9 @@ def load_depth(path: Path) -> np.ndarray:
     return depth
 
 
-def depth_unit(path: Path) -> str:
-    return "m" if path.suffix == ".npy" else "mm"
+def frame_format(path: Path) -> CameraFormat:
+    """A depth frame's format, by how it is stored: float metres in .npy, 16-bit mm in PNG."""
+    return FORMATS["depth32f_m" if path.suffix == ".npy" else "depth16_mm"]
 
 
 def split_by_sequence(samples: Sequence[Sample], val_fraction: float, seed: int) -> tuple[list[Sample], list[Sample]]:

@@ -23,11 +23,10 @@ from tqdm import tqdm
 from firmware_bridge.simulator.plants import plant_for
 from profiles import Profile
 from profiles.schema import ImagePreprocess
-from runtime.actuate import Actuator
-from runtime.filters import filter_for
-from runtime.infer import decode
+from runtime.build import Models, decider_for
 from runtime.pipeline import pipeline_of
-from runtime.preprocess import ImagePreprocessor, preprocessor_for
+from runtime.preprocess import ImagePreprocessor
+from runtime.supervisor import Action
 from sim.body import Body
 from sim.course import Result, wrap_rad
 from sim.expert import GoalExpert, view_centre
@@ -129,13 +128,18 @@ class Rollouts:
     results: list[str]  # each room's result: finished, collision or timeout
 
 
+def _untimed() -> int:
+    """A rollout times nothing."""
+    return 0
+
+
 def roll_out(profile: Profile, style: Style, rooms: list[int], model: Path, every: int) -> Rollouts:
     """The model drives from each room's start to its goal, as navrun does: one decision per
-    period through the profile's filter and actuator into the plant; every `every`th view is kept,
-    labelled by the expert."""
+    period through the loop's decision step (runtime/build.py) into the plant; every `every`th
+    view is kept, labelled by the expert."""
     expert, grey = GoalExpert(profile), GreyViews(profile)
-    runner = pipeline_of([("model", model)], profile)
-    preprocess = preprocessor_for(runner.first.contract.preprocess)
+    models = Models.of(pipeline_of([("model", model)], profile), profile)
+    runner, preprocess = models.pipeline, models.preprocess
     period = 1.0 / profile.rate_hz
     parts, results = [], []
     for room_seed in tqdm(rooms, desc="rollouts", unit="room", file=sys.stderr, disable=None):
@@ -145,7 +149,8 @@ def roll_out(profile: Profile, style: Style, rooms: list[int], model: Path, ever
         runner.first.set_goal(preprocess(goal_frame).copy())
         body = Body(plant_for(profile.plant), *scene.start)
         referee = referee_for(profile, scene)
-        class_filter, actuator = filter_for(profile.filter), Actuator(profile.steering, profile.actuation, period)
+        runner.reset_state()
+        decider = decider_for(profile, runner, preprocess)  # a filter and an actuator of its own per room
         views, labels = [], []
         tick = 0
         while referee.result is Result.RUNNING:
@@ -154,11 +159,10 @@ def roll_out(profile: Profile, style: Style, rooms: list[int], model: Path, ever
             if tick % every == 0:
                 views.append(grey(frame))
                 labels.append(expert.class_at(pose, scene.goal, scene.obstacles))
-            decision = decode(runner.run(preprocess(frame)))
-            if decision.finite:
-                command = actuator.command(class_filter.update(decision.class_index))
-            else:  # as the loop refuses a non-finite output: stop for this tick
-                command = actuator.hold()
+            # A non-finite output clears the filter and the state, and the tick holds, as in the loop.
+            decider.infer(frame, _untimed)
+            command = decider.command_for(Action.DRIVE)
+            assert command is not None  # only a safe stop has none
             for _ in range(SUBSTEPS):
                 body.step(command.steer_deg, command.speed_mps, period / SUBSTEPS, command.lateral_mps)
             tick += 1

@@ -35,12 +35,11 @@ from export.data import Sample, balance_small_angles, synthesize_rotations, writ
 from export.models import config_for
 from firmware_bridge.simulator.plants import plant_for
 from profiles import Profile
+from runtime.build import Models
 from runtime.capture.event_format import write_event_file
 from runtime.capture.voxel import grid_before
-from runtime.drive import DEPTH_UNIT
 from runtime.infer import decode
 from runtime.pipeline import pipeline_of
-from runtime.preprocess import preprocessor_for
 from sim.body import Body
 from sim.course import Result
 from sim.event_sensor import EventSensor
@@ -65,15 +64,15 @@ class Policy:
             given, runs = len(models), " then ".join(names)
             raise ValueError(f"profile {profile.name} runs {runs}: it takes {len(names)} driver models, not {given}")
         self.models = tuple(models)
-        self.runner = pipeline_of(list(zip(names, models, strict=True)), profile)
-        self.preprocess = preprocessor_for(self.runner.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+        loaded = Models.of(pipeline_of(list(zip(names, models, strict=True)), profile), profile)
+        self.runner, self.preprocess = loaded.pipeline, loaded.preprocess
         self.name = " and ".join(model.name for model in models)
         self._camera = profile.camera
 
     def class_of(self, pixels: np.ndarray, t_ns: int) -> int | None:
         """A frame, or an event camera's events before t_ns, binned as capture bins them. None when
         the output is not finite, as the loop would refuse it."""
-        if self._camera.format == "events":
+        if self._camera.frame_format.events:
             pixels = grid_before(pixels, self._camera, t_ns)
         decision = decode(self.runner.run(self.preprocess(pixels)))
         if not decision.finite:

@@ -23,7 +23,7 @@ from export.data import (
     Sample,
     channel_stats,
     dataset_sha256,
-    depth_unit,
+    frame_format,
     load_depth,
     load_image,
     split_by_sequence,
@@ -105,7 +105,7 @@ class TrainResult:
 def preprocess_all(samples: list[Sample], spec: ImagePreprocess | DepthPreprocess) -> np.ndarray:
     """Every frame through the runtime's own preprocessing, so training sees what driving will. A
     thread per CPU, each with a preprocessor of its own: decoding and OpenCV's calls release the GIL."""
-    unit = depth_unit(samples[0].frame)
+    stored = frame_format(samples[0].frame)
     load = load_depth if isinstance(spec, DepthPreprocess) else load_image
     workers = min(len(os.sched_getaffinity(0)), len(samples))
     bounds = np.linspace(0, len(samples), workers + 1).astype(int)
@@ -114,7 +114,7 @@ def preprocess_all(samples: list[Sample], spec: ImagePreprocess | DepthPreproces
     ) as bar:
 
         def run(part: list[Sample]) -> list[np.ndarray]:
-            preprocessor = preprocessor_for(spec, unit)
+            preprocessor = preprocessor_for(spec, stored)
             frames = []
             for sample in part:
                 frames.append(preprocessor(load(sample.frame)).copy())

@@ -21,8 +21,6 @@ from profiles.validate import build_dataclass
 PROFILE_DIR = Path(__file__).resolve().parent
 SYSTEM_DIR = Path("/etc/navrun")
 MAX_TTL_MS = 200  # the wire protocol's cap on one DRIVE's lifetime
-# The preprocessing each camera format's frames take.
-PREPROCESS_OF_FORMAT = {"bgr8": "image", "depth16_mm": "depth", "depth32f_m": "depth", "events": "voxel"}
 
 
 class ProfileError(ValueError):
@@ -168,7 +166,7 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         if deadline.max_rearms < 0 or deadline.rearm_window_s <= 0
         else None,
         f"preprocess.kind {preprocess.kind!r} does not fit camera.format {camera.format!r}"
-        if PREPROCESS_OF_FORMAT[camera.format] != preprocess.kind
+        if camera.frame_format.preprocess != preprocess.kind
         else None,
         f"preprocess.standardise {preprocess.standardise!r} needs preprocess.color 'yuv', got {preprocess.color!r}"
         if isinstance(preprocess, ImagePreprocess)

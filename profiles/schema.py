@@ -6,6 +6,8 @@ Steering follows ROS REP 103: positive is counter-clockwise (a left turn), in de
 from dataclasses import dataclass
 from typing import Literal
 
+from profiles.camera_format import CameraFormat, camera_format
+
 Standardise = Literal["dataset", "frame", "contrast", "chroma_axes"]  # ImagePreprocess.standardise
 CHROMA_STANDARDISE: tuple[Standardise, ...] = ("contrast", "chroma_axes")  # these work on YUV's chroma plane
 
@@ -121,6 +123,11 @@ class Camera:
     # realsense:// only: the camera's inter_cam_sync_mode, 0 to free-run; a D4xx external trigger
     # mode makes each frame on the trigger, at the loop's rate (docs/deploy.md, docs/latency.md).
     realsense_sync_mode: int = 0
+
+    @property
+    def frame_format(self) -> CameraFormat:
+        """What format means: dtype, channels, depth unit, preprocessing, and who can carry it."""
+        return camera_format(self.format)
 
 
 @dataclass(frozen=True)

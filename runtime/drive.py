@@ -11,22 +11,15 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, Protocol
 
-import numpy as np
-
 from firmware_bridge.link import LinkConfig, MotorLink
 from firmware_bridge.protocol import EstopReason
 from profiles import Profile, load_profile
-from runtime.actuate import Actuator
-from runtime.capture.camera import Camera, FrameSpec, first_frame
+from runtime.build import aim, control_loop, decider_for, load_models, refuse_untrained, warm_up
+from runtime.capture.camera import Camera, first_frame
 from runtime.decider import Runner
-from runtime.errors import ContractError
 from runtime.events import EventLog
-from runtime.faults.inject import Injection
-from runtime.filters import filter_for
-from runtime.goal import set_goal_from_profile
 from runtime.loop import ControlLoop
-from runtime.pipeline import Pipeline, load_pipeline
-from runtime.preprocess import preprocessor_for
+from runtime.pipeline import Pipeline
 from runtime.realtime import apply_realtime
 from runtime.recording.writer import Recorder
 from runtime.report import StatusLine, build_report, service_status, sha256_of, summary_line, write_report
@@ -35,12 +28,8 @@ from runtime.service.notify import Notifier, Watchdog, watchdog_interval_ns
 from runtime.sources.selection import Sources, camera_report, open_sources, port_report
 from runtime.sources.sim_port import is_sim_url
 from runtime.sources.sim_world import SIM_URI, WorldOptions
-from runtime.supervisor import Supervisor
-from runtime.timing import Ratekeeper
 
 log = logging.getLogger("navrun")
-DEPTH_UNIT = {"bgr8": "mm", "depth16_mm": "mm", "depth32f_m": "m", "events": "mm"}  # used by depth only
-SPIN_NS = 200_000  # busy-wait the last 0.2 ms before each release (see Ratekeeper)
 STARTUP_TIMEOUT_S = 3.0  # how long start-up, and `navrun check`, wait for the first frame and telemetry
 
 
@@ -63,7 +52,9 @@ class DriveOptions:
     observer: "TickObserver | None" = None  # navrun bench's per-tick record
     record: Path | None = None  # --record FILE.mcap (runtime/recording/writer.py)
     record_codec: str = "png"
-    inject: Injection | None = None  # navrun faults' camera and model faults; never from the command line
+    # The camera and models as the loop gets them, wrapped: navrun faults' faulty driver or model,
+    # on purpose. Never from the command line.
+    wrap: Callable[[Camera, Runner], tuple[Camera, Runner]] | None = None
 
 
 class TickObserver(Protocol):
@@ -84,11 +75,6 @@ def resolve_profile(options: DriveOptions) -> Profile:
     if options.port:
         sets.append(f'link.url="{options.port}"')
     return load_profile(options.profile, options.configs, sets)
-
-
-def frame_spec(profile: Profile) -> FrameSpec:
-    camera = profile.camera
-    return FrameSpec.of(camera.format, camera.width, camera.height, camera.event_bins)
 
 
 def camera_phase_ns(camera: Camera, timeout_s: float) -> int:
@@ -112,36 +98,39 @@ def drive(options: DriveOptions) -> int:
         )
     check_writable_folder("--report", options.report)
     check_writable_folder("--record", options.record)
-    runner, preprocess = _load_model(profile, options)
+    models = load_models(profile, options.model)
+    refuse_untrained(models, profile, simulated=is_sim_url(profile.link.url))
     # Read before any child process starts, so the world and controller never inherit them.
     notifier = Notifier.from_environment()
     watchdog = Watchdog(notifier, watchdog_interval_ns())
     with contextlib.ExitStack() as stack:
         stack.callback(notifier.close)
         sources = open_sources(stack, profile, options.world, options.configs, options.sets, options.loop)
-        goal = _aim_and_warm_up(runner, profile, preprocess, sources.goal_image)
-        loop_runner: Runner = runner
-        if options.inject is not None:  # navrun faults: a faulty camera driver or model, on purpose
-            sources.camera, loop_runner = options.inject.wrap(sources.camera, runner)
-        camera, clock = sources.camera, sources.clock
-        link = MotorLink(LinkConfig.from_profile(profile, sources.url), clock=clock)
+        goal = aim(models, profile, sources.goal_image)
+        warm_up(models, profile)
+        camera, runner = sources.camera, models.pipeline
+        if options.wrap is not None:
+            camera, runner = options.wrap(camera, runner)
+        clock = sources.clock
+        link = MotorLink(LinkConfig.from_profile(profile, sources.url), clock=clock.now_ns)
         link.open()
         stack.callback(link.close)
-        link.wait_for_controller(STARTUP_TIMEOUT_S, sources.sleep)
+        link.wait_for_controller(STARTUP_TIMEOUT_S, clock.sleep)
         camera.open()
         stack.callback(camera.close)
         observers = [observer for observer in (options.observer,) if observer is not None]
         if options.record is not None:
             # Closed after the shutdown's safe stop below: writing out the queue never delays it.
-            recorder = Recorder(options.record, profile, runner, options.record_codec, clock, goal)
+            recorder = Recorder(options.record, profile, models.pipeline, options.record_codec, clock.now_ns, goal)
             stack.callback(recorder.close)
             recorder.start()  # before realtime: a thread started after would inherit SCHED_FIFO
             observers.append(recorder)
-        loop = _control_loop(profile, options, sources, loop_runner, preprocess, link)
+        phase_ns = camera_phase_ns(camera, STARTUP_TIMEOUT_S)
+        loop = control_loop(profile, camera, phase_ns, clock, link, decider_for(profile, runner, models.preprocess))
         # On SIGINT, SIGTERM or SIGHUP the next tick commands the safe stop; the loop ends after it.
         stack.callback(link.safe_stop, EstopReason.SHUTDOWN)
         realtime: dict[str, str] = {}  # what apply_realtime did, for the report
-        make_report = _report_builder(loop, profile, runner, sources, Service(notifier, watchdog), realtime)
+        make_report = _report_builder(loop, profile, models.pipeline, sources, Service(notifier, watchdog), realtime)
         publisher = ReportPublisher(make_report, options.report)
         stack.callback(publisher.close)
         publisher.start()  # before realtime too
@@ -242,65 +231,6 @@ def check_writable_folder(option: str, path: Path | None) -> None:
         raise ValueError(f"{option} {path}: folder {path.parent} does not exist or is not writable")
 
 
-def _load_model(profile: Profile, options: DriveOptions) -> tuple[Pipeline, Callable[[np.ndarray], np.ndarray]]:
-    """The models, each checked against the profile and its place, and the preprocessing."""
-    pipeline = load_pipeline(profile, options.model)
-    for _, runner in pipeline.models:
-        if runner.contract.provenance.trained:
-            continue
-        if not is_sim_url(profile.link.url) and not profile.model.allow_untrained:
-            raise ContractError(
-                f"{runner.path} is untrained (its contract says so); refusing to drive {profile.link.url}. "
-                "Set model.allow_untrained=true to do it anyway"
-            )
-        log.warning("model %s is UNTRAINED (its contract says so): its steering means nothing", runner.path.name)
-    return pipeline, preprocessor_for(pipeline.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
-
-
-def _aim_and_warm_up(
-    pipeline: Pipeline, profile: Profile, preprocess: Callable[[np.ndarray], np.ndarray], goal: Path | None
-) -> Path | None:
-    """A model that steers towards a goal view gets it (the world's, else the profile's); then
-    every model runs its warm-up. Returns the goal view's file, if a model took one."""
-    used = set_goal_from_profile(pipeline, profile, preprocess, goal)
-    spec = frame_spec(profile)
-    pipeline.warm_up(preprocess(np.zeros(spec.shape, spec.dtype)).copy(), profile.model.warmup_runs)
-    return used
-
-
-def _control_loop(
-    profile: Profile,
-    options: DriveOptions,
-    sources: Sources,
-    runner: Runner,
-    preprocess: Callable[[np.ndarray], np.ndarray],
-    link: MotorLink,
-) -> ControlLoop:
-    return ControlLoop(
-        camera=sources.camera,
-        preprocess=preprocess,
-        runner=runner,
-        class_filter=filter_for(profile.filter),
-        actuator=Actuator(profile.steering, profile.actuation, 1.0 / profile.rate_hz),
-        link=link,
-        supervisor=Supervisor(profile.deadline),
-        budget=profile.budget,
-        deadline=profile.deadline,
-        frame_spec=frame_spec(profile),
-        model_budget_ms={stage.name: stage.budget_ms for stage in profile.model.stages},
-        ratekeeper=Ratekeeper(
-            profile.period_ns,
-            clock=sources.clock,
-            sleep=sources.sleep,
-            # In lockstep the world lives through the wait, so there is nothing to spin for.
-            spin_ns=0 if sources.lockstep else SPIN_NS,
-            phase_ns=camera_phase_ns(sources.camera, STARTUP_TIMEOUT_S),
-        ),
-        clock=sources.clock,
-        tick_clock=sources.tick_clock,
-    )
-
-
 @dataclass
 class RunHooks:
     """What the control thread does between ticks, besides the status line."""
@@ -312,7 +242,7 @@ class RunHooks:
 
 
 def _run(loop: ControlLoop, options: DriveOptions, sources: Sources, hooks: RunHooks) -> None:
-    world, sim_port = sources.world, sources.sim_port
+    world = sources.world
     status = StatusLine(not options.quiet)
     start = time.monotonic_ns()
     end = None if options.duration_s is None else start + round(options.duration_s * 1e9)
@@ -327,16 +257,13 @@ def _run(loop: ControlLoop, options: DriveOptions, sources: Sources, hooks: RunH
             for observer in hooks.observers:
                 observer.after_tick(loop)
             now = time.monotonic_ns()
-            if world is not None and loop.last_command is not None:
-                world.record_sent(loop.link, loop.last_command)
+            sources.after_tick(loop.link, loop.last_command, now)
             if loop.supervisor.finished:
                 break
             if options.frames is not None and loop.counters.ticks >= options.frames:
                 break
             if end is not None and now >= end:
                 break
-            if sim_port is not None:
-                sim_port.supervise(now)
             if now >= next_status:
                 fps, ticks_then = float(loop.counters.ticks - ticks_then), loop.counters.ticks
                 status.show(loop, (now - start) / 1e9, fps, None if world is None else world.progress)

@@ -34,7 +34,7 @@ def set_goal_from_profile(
         raise ModelError(f"model.goal_image {path} does not exist")
     try:
         # The preprocessing buffer is reused on the next frame, so the goal keeps its own copy.
-        goal = preprocess(read_image(path, profile.camera.format)).copy()
+        goal = preprocess(read_image(path, profile.camera.frame_format)).copy()
         for runner in runners:
             runner.set_goal(goal)
     except (CameraError, ValueError) as exc:

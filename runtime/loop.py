@@ -1,6 +1,6 @@
 """The tick: capture -> preprocess -> infer -> temporal filter -> actuate, on absolute deadlines.
 
-It knows interfaces only; cli.py builds the concrete objects. Every stage is timed in monotonic ns.
+It knows interfaces only; build.py builds the concrete objects. Every stage is timed in monotonic ns.
 The budget policy lives here and in supervisor.py: a stage over its budget is counted, a tick whose
 command goes out after release + budget.total_ms is a deadline miss, and the supervisor turns runs
 of misses, stale frames, non-finite outputs and link faults into safe stops.
@@ -10,15 +10,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from firmware_bridge.link import DriveCommand, MotorLink
 from firmware_bridge.protocol import ControllerState, StopReason
 from profiles.schema import Budget, Deadline
-from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, Frame, FrameSpec
 from runtime.decider import Decider, Inference, Runner
-from runtime.filters import ClassFilter
 from runtime.supervisor import Action, Supervisor, TickStatus
 from runtime.timing import LatencyRecord, Ratekeeper
 
@@ -50,10 +46,7 @@ class ControlLoop:
         self,
         *,
         camera: Camera,
-        preprocess: Callable[[np.ndarray], np.ndarray],
-        runner: Runner,
-        class_filter: ClassFilter,
-        actuator: Actuator,
+        decider: Decider,
         link: MotorLink,
         supervisor: Supervisor,
         budget: Budget,
@@ -71,7 +64,7 @@ class ControlLoop:
         the tick decides (a frame's age, a miss the supervisor acts on) is judged on the world's
         clock, so that a run repeats whatever the machine's load."""
         self.camera = camera
-        self.decider = Decider(preprocess, runner, class_filter, actuator)
+        self.decider = decider
         self.link = link
         self.supervisor = supervisor
         self.ratekeeper = ratekeeper
@@ -80,6 +73,7 @@ class ControlLoop:
         self._woke_ns = self._woke_tick_ns = 0  # the clock and the tick clock at this tick's wake-up
         self.frame_spec = frame_spec
         self.frame_fault = ""  # why the latest rejected frame was rejected ('' if none was)
+        runner = decider.runner
         self.model_lines = tuple(f"infer.{name}" for name in runner.stage_names)
         self.stage_lines = (*STAGES, *self.model_lines)
         self.series = (*SERIES, *self.model_lines)

@@ -6,6 +6,7 @@ Export uses these same functions for training, so training and driving cannot pr
 import cv2
 import numpy as np
 
+from profiles.camera_format import CameraFormat
 from profiles.schema import CHROMA_STANDARDISE
 from runtime.contract import DepthPreprocess, ImagePreprocess, VoxelPreprocess
 
@@ -225,10 +226,13 @@ FramePreprocessor = ImagePreprocessor | DepthPreprocessor | VoxelPreprocessor
 
 
 def preprocessor_for(
-    spec: ImagePreprocess | DepthPreprocess | VoxelPreprocess, depth_unit: str = "mm"
+    spec: ImagePreprocess | DepthPreprocess | VoxelPreprocess, frames: CameraFormat | None = None
 ) -> FramePreprocessor:
+    """frames: the camera format of the frames it is given; depth needs it, for the depth unit."""
     if isinstance(spec, ImagePreprocess):
         return ImagePreprocessor(spec)
     if isinstance(spec, VoxelPreprocess):
         return VoxelPreprocessor(spec)
-    return DepthPreprocessor(spec, depth_unit)
+    if frames is None or frames.depth_unit is None:
+        raise ValueError(f"depth preprocessing needs depth frames, not {'none' if frames is None else frames.name}")
+    return DepthPreprocessor(spec, frames.depth_unit)

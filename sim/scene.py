@@ -75,7 +75,7 @@ def scene_for(profile: Profile, seed: int, style: Style, length_m: float | None 
     """The profile's world for one seed: its kind, its camera's size and format, and its taught site."""
     w = profile.world
     camera_px = (profile.camera.width, profile.camera.height)
-    return build_scene(w.kind, seed, style, length_m, camera_px, profile.camera.format == "events", w.site)
+    return build_scene(w.kind, seed, style, length_m, camera_px, profile.camera.frame_format.events, w.site)
 
 
 def build_scene(

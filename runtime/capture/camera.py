@@ -9,6 +9,7 @@ from types import TracebackType
 
 import numpy as np
 
+from profiles.schema import Camera as CameraConfig
 from runtime.errors import CameraError
 
 REOPEN_MIN_S = 0.05
@@ -32,12 +33,10 @@ class FrameSpec:
     layout: str = "height x width x channels"
 
     @classmethod
-    def of(cls, fmt: str, width: int, height: int, event_bins: int) -> "FrameSpec":
-        if fmt == "bgr8":
-            return cls((height, width, 3), np.dtype(np.uint8))
-        if fmt == "events":
-            return cls((event_bins, height, width), np.dtype(np.float32), "camera.event_bins x height x width")
-        return cls((height, width), np.dtype(np.uint16 if fmt == "depth16_mm" else np.float32), "height x width")
+    def of(cls, camera: CameraConfig) -> "FrameSpec":
+        """What the profile's camera section says its frames are."""
+        fmt = camera.frame_format
+        return cls(fmt.frame_shape(camera.width, camera.height, camera.event_bins), np.dtype(fmt.dtype), fmt.layout)
 
     def mismatch(self, pixels: np.ndarray) -> str:
         """'' if pixels fit, else one line on how they differ."""

@@ -22,19 +22,19 @@ from runtime.recording.camera import RecordedCamera
 
 def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_ns, loop: bool = False) -> Camera:
     """Build (not open) the source for config.uri; loop: a file or folder starts again at its end."""
-    uri = config.uri
+    uri, fmt = config.uri, config.frame_format
     if uri.startswith("synthetic://"):
         return SyntheticCamera(
-            config.format, config.width, config.height, config.fps, clock, config.event_bins, config.event_window_ms
+            fmt, config.width, config.height, config.fps, clock, config.event_bins, config.event_window_ms
         )
     if uri.startswith(GST_SCHEME) and (has_bindings() or not has_gstreamer()):
-        return GstCamera(uri, config.format, clock, loop)  # without either, it says how to install them
+        return GstCamera(uri, fmt, clock, loop)  # without either, it says how to install them
     if uri.startswith(REALSENSE_SCHEME):
         mode = parse_uri(uri, config.width, config.height, config.fps)
-        return RealSenseCamera(uri, config.format, mode, clock, sync_mode=config.realsense_sync_mode)
+        return RealSenseCamera(uri, fmt, mode, clock, sync_mode=config.realsense_sync_mode)
     if uri.startswith(RECORDING_SCHEME):
-        return RecordedCamera(Path(uri.removeprefix(RECORDING_SCHEME)), config.format, clock, loop)
-    if config.format == "events":
+        return RecordedCamera(Path(uri.removeprefix(RECORDING_SCHEME)), fmt, clock, loop)
+    if fmt.events:
         if not uri.endswith(EVENT_FILE_SUFFIX):
             raise CameraError(
                 f"camera {uri!r}: an event camera reads an event file ({EVENT_FILE_SUFFIX}, docs/events.md)"
@@ -43,5 +43,5 @@ def open_camera(config: CameraConfig, clock: Callable[[], int] = time.monotonic_
             Path(uri), config.width, config.height, config.event_bins, config.event_window_ms, config.fps, clock, loop
         )
     if Path(uri).is_dir():
-        return FolderCamera(Path(uri), config.format, config.fps, clock, loop)
-    return OpenCVCamera(uri, config.format, config.width, config.height, config.fps, clock, loop)
+        return FolderCamera(Path(uri), fmt, config.fps, clock, loop)
+    return OpenCVCamera(uri, fmt, config.width, config.height, config.fps, clock, loop)

@@ -7,6 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from profiles.camera_format import CameraFormat
 from runtime.capture.camera import GrabberCamera
 from runtime.errors import CameraError
 
@@ -15,7 +16,12 @@ SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".npy")
 
 class FolderCamera(GrabberCamera):
     def __init__(
-        self, folder: Path, fmt: str, fps: float, clock: Callable[[], int] = time.monotonic_ns, loop: bool = False
+        self,
+        folder: Path,
+        fmt: CameraFormat,
+        fps: float,
+        clock: Callable[[], int] = time.monotonic_ns,
+        loop: bool = False,
     ) -> None:
         super().__init__(str(folder), clock, loop)
         self.files = sorted(p for p in folder.iterdir() if p.suffix.lower() in SUFFIXES)
@@ -45,11 +51,11 @@ class FolderCamera(GrabberCamera):
         pass
 
 
-def read_image(path: Path, fmt: str) -> np.ndarray:
-    """One image file as a camera of format fmt would give it: BGR for bgr8, as stored for depth."""
+def read_image(path: Path, fmt: CameraFormat) -> np.ndarray:
+    """One image file as a camera of format fmt would give it: BGR for colour, as stored for depth."""
     if path.suffix == ".npy":
         return np.load(path)
-    flag = cv2.IMREAD_COLOR if fmt == "bgr8" else cv2.IMREAD_UNCHANGED
+    flag = cv2.IMREAD_COLOR if fmt.colour else cv2.IMREAD_UNCHANGED
     pixels = cv2.imread(str(path), flag)
     if pixels is None:
         raise CameraError(f"{path}: OpenCV cannot read this image")

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from profiles.camera_format import FORMATS, CameraFormat
 from runtime.capture.camera import GrabberCamera
 from runtime.errors import CameraError
 
@@ -24,7 +25,6 @@ SCHEME = "gst:"
 SINK_NAME = "navrun"
 PULL_TIMEOUT_S = 1.0  # a live source silent this long is a failed camera, reopened with backoff
 PIXELS = {"BGR": (np.uint8, 3), "GRAY16_LE": (np.uint16, 1)}
-FORMATS = {"bgr8": "BGR", "depth16_mm": "GRAY16_LE"}
 
 
 def _gst() -> tuple[Any, Any]:
@@ -59,12 +59,15 @@ class GstCamera(GrabberCamera):
     live = True
     timestamps = "sensor"
 
-    def __init__(self, uri: str, fmt: str, clock: Callable[[], int] = time.monotonic_ns, loop: bool = False) -> None:
+    def __init__(
+        self, uri: str, fmt: CameraFormat, clock: Callable[[], int] = time.monotonic_ns, loop: bool = False
+    ) -> None:
         super().__init__(uri, clock, loop)
-        if fmt not in FORMATS:
-            raise CameraError(f"{uri!r}: a GStreamer camera gives {', '.join(FORMATS)} frames, not {fmt}")
+        if fmt.gstreamer is None:
+            carried = ", ".join(name for name, f in FORMATS.items() if f.gstreamer)
+            raise CameraError(f"{uri!r}: a GStreamer camera gives {carried} frames, not {fmt.name}")
         self._Gst, self._GstVideo = _gst()
-        self._wanted = FORMATS[fmt]
+        self._wanted = fmt.gstreamer
         self._pipeline: Any = None
         self._sink: Any = None
         self._capture_ns = 0

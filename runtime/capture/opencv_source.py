@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from profiles.camera_format import CameraFormat
 from runtime.capture.camera import GrabberCamera
 from runtime.errors import CameraError
 
@@ -29,7 +30,7 @@ class OpenCVCamera(GrabberCamera):
     def __init__(
         self,
         uri: str,
-        fmt: str,
+        fmt: CameraFormat,
         width: int,
         height: int,
         fps: float,
@@ -64,7 +65,7 @@ class OpenCVCamera(GrabberCamera):
             capture.set(cv2.CAP_PROP_FRAME_WIDTH, self.size[0])
             capture.set(cv2.CAP_PROP_FRAME_HEIGHT, self.size[1])
             capture.set(cv2.CAP_PROP_FPS, self.fps)
-            if self.fmt != "bgr8":
+            if not self.fmt.colour:
                 capture.set(cv2.CAP_PROP_CONVERT_RGB, 0)  # depth nodes deliver 16-bit values, not colour
         self._capture = capture
         self._next_ns = self._clock()
@@ -80,8 +81,8 @@ class OpenCVCamera(GrabberCamera):
         ok, pixels = self._capture.read()
         if not ok:
             return None
-        if self.fmt == "depth16_mm" and pixels.dtype != np.uint16:
-            raise CameraError(f"{self.uri!r} delivered {pixels.dtype} frames, not 16-bit depth")
+        if not self.fmt.colour and pixels.dtype != self.fmt.dtype:
+            raise CameraError(f"{self.uri!r} delivered {pixels.dtype} frames, not {self.fmt.name}'s {self.fmt.dtype}")
         return pixels
 
     def capture_ns(self) -> int:

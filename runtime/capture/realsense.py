@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from profiles.camera_format import FORMATS, CameraFormat
 from runtime.capture.camera import GrabberCamera
 from runtime.errors import CameraError
 
@@ -82,7 +83,7 @@ class RealSenseCamera(GrabberCamera):
     def __init__(
         self,
         uri: str,
-        fmt: str,
+        fmt: CameraFormat,
         mode: RealSenseMode,
         clock: Callable[[], int] = time.monotonic_ns,
         device: Any = None,
@@ -91,8 +92,11 @@ class RealSenseCamera(GrabberCamera):
         """device: the camera to read; None finds it by the URI's serial when opened.
         sync_mode: the profile's camera.realsense_sync_mode, set before streaming unless 0."""
         super().__init__(uri, clock)
-        if fmt != "depth16_mm":
-            raise CameraError(f"{uri!r}: navrun reads a RealSense camera's depth, as depth16_mm, not {fmt}")
+        if not fmt.realsense:
+            given = [name for name, f in FORMATS.items() if f.realsense]
+            raise CameraError(
+                f"{uri!r}: navrun reads a RealSense camera's depth, as {', '.join(given)}, not {fmt.name}"
+            )
         self._rs = _rs()
         self.mode = mode
         self._device = device
@@ -132,12 +136,14 @@ class RealSenseCamera(GrabberCamera):
         self._sensor = sensor
 
     def grab(self) -> np.ndarray | None:
-        try:
-            frame = self._queue.wait_for_frame(WAIT_MS)
-        except RuntimeError as exc:  # the SDK's timeout
+        # try_wait, not wait_for_frame: a timeout is then a return value rather than a C++ exception.
+        # An exception unwinding through the SDK crashes a process that has loaded GStreamer, whose
+        # libunwind takes over the unwinder's symbols.
+        arrived, frame = self._queue.try_wait_for_frame(WAIT_MS)
+        if not arrived:
             if not self._running:
                 return None  # closing: the wait outlived the stream, and that is no fault
-            raise CameraError(f"{self.name!r}: no frame in {WAIT_MS} ms ({exc})") from exc
+            raise CameraError(f"{self.name!r}: no frame in {WAIT_MS} ms")
         depth = np.asanyarray(frame.get_data())
         if self._units == MM:
             pixels = depth.copy()

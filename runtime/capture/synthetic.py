@@ -10,6 +10,7 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+from profiles.camera_format import CameraFormat
 from runtime.capture.camera import Camera, Frame
 from runtime.capture.event_format import EVENT_DTYPE
 from runtime.capture.voxel import voxel_grid
@@ -57,7 +58,7 @@ class SyntheticCamera(Camera):
 
     def __init__(
         self,
-        fmt: str,
+        fmt: CameraFormat,
         width: int,
         height: int,
         fps: float,
@@ -71,18 +72,17 @@ class SyntheticCamera(Camera):
         self._last_index = -1
         rng = np.random.default_rng(0)
         sweep = np.linspace(-1, 1, VARIANTS)
-        if fmt == "events":
+        if fmt.events:
             if event_bins < 2 or event_window_ms <= 0:
                 raise ValueError("synthetic events need event_bins >= 2 and a positive event_window_ms")
             window_ns = round(event_window_ms * 1e6)
             events = [_edge_events(rng, width, height, s, window_ns) for s in sweep]
             self._frame = lambda i: voxel_grid(events[i], event_bins, width, height, 0, window_ns)
             return
-        if fmt == "bgr8":
+        if fmt.depth_unit is None:
             frames = [_fisheye(rng, width, height, 60 * s) for s in sweep]
         else:
-            unit = "mm" if fmt == "depth16_mm" else "m"
-            frames = [_corridor(rng, width, height, s, unit) for s in sweep]
+            frames = [_corridor(rng, width, height, s, fmt.depth_unit) for s in sweep]
         self._frame = frames.__getitem__
 
     def open(self) -> None:

@@ -25,7 +25,7 @@ class WorldCamera(Camera):
         self._world_alive = world_alive
         self._last_seq = -1
         self._to_frame: Callable[[np.ndarray, int], np.ndarray] | None = None
-        if config.format == "events":
+        if config.frame_format.events:
             self._to_frame = lambda events, t: grid_before(events, config, t)
 
     @property

@@ -28,8 +28,9 @@ from typing import Any
 import numpy as np
 
 from profiles import Profile
+from runtime.build import SPIN_NS
 from runtime.capture.synthetic import SyntheticCamera
-from runtime.drive import DEPTH_UNIT, SPIN_NS, DriveOptions, drive
+from runtime.drive import DriveOptions, drive
 from runtime.infer import ModelRunner
 from runtime.loop import SERIES, ControlLoop
 from runtime.onnxruntime_log import onnxruntime
@@ -183,7 +184,7 @@ def format_table(result: dict[str, Any]) -> str:
 def _frame(profile: Profile) -> np.ndarray:
     config = profile.camera
     camera = SyntheticCamera(
-        config.format,
+        config.frame_format,
         config.width,
         config.height,
         config.fps,
@@ -200,7 +201,7 @@ def _bare_session(
     runner: ModelRunner, frame: np.ndarray, profile: Profile, period_ns: int | None
 ) -> Callable[[int], list[int]]:
     """session.run on a preprocessed frame, and nothing else: the session navrun itself made."""
-    preprocess = preprocessor_for(runner.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+    preprocess = preprocessor_for(runner.contract.preprocess, profile.camera.frame_format)
     feed = {runner.contract.input.name: preprocess(frame).copy()}
     return _timed(lambda: runner.session.run(None, feed), period_ns)
 
@@ -238,5 +239,5 @@ def _preprocess_alone(
     profile: Profile, runner: ModelRunner, frame: np.ndarray, interpolation: str
 ) -> Callable[[int], list[int]]:
     spec = replace(runner.contract.preprocess, interpolation=interpolation)
-    preprocess = preprocessor_for(spec, DEPTH_UNIT[profile.camera.format])
+    preprocess = preprocessor_for(spec, profile.camera.frame_format)
     return _timed(lambda: preprocess(frame))

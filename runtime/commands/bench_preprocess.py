@@ -12,8 +12,8 @@ from dataclasses import replace
 import numpy as np
 
 from profiles import load_profile
+from profiles.camera_format import CameraFormat
 from profiles.schema import CHROMA_STANDARDISE, ImagePreprocess, Standardise
-from runtime.drive import DEPTH_UNIT
 from runtime.preprocess import INTERPOLATION, FramePreprocessor, ImagePreprocessor, preprocessor_for
 
 HELP = "benchmark preprocessing per interpolation and camera size, and per standardisation (prints p50/p99 in ms)"
@@ -33,18 +33,23 @@ def run(args: argparse.Namespace) -> int:
     print(f"{args.profile}: preprocessing to {profile.preprocess.width}x{profile.preprocess.height}, ms (p50 / p99)")
     print(f"{'camera':>10s} " + " ".join(f"{name:>15s}" for name in INTERPOLATION))
     for width, height in SIZES:
-        if profile.camera.format == "bgr8":
-            frame = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
-        else:
-            frame = rng.integers(0, 20000, (height, width)).astype(np.uint16)
+        frame = _frame(rng, profile.camera.frame_format, width, height)
         cells = []
         for name in INTERPOLATION:
             spec = replace(profile.preprocess, interpolation=name)
-            cells.append(_time(preprocessor_for(spec, DEPTH_UNIT[profile.camera.format]), frame, args.iterations))
+            cells.append(_time(preprocessor_for(spec, profile.camera.frame_format), frame, args.iterations))
         print(f"{width:>5d}x{height:<4d} " + " ".join(f"{cell:>15s}" for cell in cells))
     if isinstance(profile.preprocess, ImagePreprocess):
         _standardisations(profile.preprocess, profile.camera.width, profile.camera.height, rng, args.iterations)
     return 0
+
+
+def _frame(rng: np.random.Generator, fmt: CameraFormat, width: int, height: int) -> np.ndarray:
+    """Random pixels of the camera's format: colour, or depth up to 20 m in the format's unit."""
+    if fmt.colour:
+        return rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
+    depth_m = rng.uniform(0.0, 20.0, (height, width))
+    return (depth_m * 1000).astype(fmt.dtype) if fmt.depth_unit == "mm" else depth_m.astype(fmt.dtype)
 
 
 def _standardisations(

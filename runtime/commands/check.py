@@ -7,14 +7,13 @@ from firmware_bridge.errors import SimulatorError
 from firmware_bridge.link import LinkConfig, MotorLink
 from firmware_bridge.protocol import ControllerState
 from profiles import Profile
-from runtime.capture.camera import first_frame
+from runtime.build import aim, load_models
+from runtime.capture.camera import FrameSpec, first_frame
 from runtime.capture.factory import open_camera
-from runtime.drive import DEPTH_UNIT, STARTUP_TIMEOUT_S, DriveOptions, frame_spec, resolve_profile
+from runtime.drive import STARTUP_TIMEOUT_S, DriveOptions, resolve_profile
 from runtime.errors import CameraError
-from runtime.goal import set_goal_from_profile
 from runtime.infer import ModelRunner
 from runtime.options import add_profile_arguments
-from runtime.pipeline import load_pipeline
 from runtime.preprocess import preprocessor_for
 from runtime.sources.sim_port import SimPort, is_sim_url
 from runtime.sources.sim_world import SIM_URI, SimWorld, WorldOptions, uses_world
@@ -51,13 +50,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _check_model(profile: Profile, options: DriveOptions) -> str:
-    pipeline = load_pipeline(profile, options.model)
-    preprocess = preprocessor_for(pipeline.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
-    goal = set_goal_from_profile(pipeline, profile, preprocess)
+    models = load_models(profile, options.model)
+    goal = aim(models, profile)
     towards = f", goal {goal.name}" if goal else ""
-    models = ", then ".join(_describe(runner) for _, runner in pipeline.models)
+    pipeline = models.pipeline
+    described = ", then ".join(_describe(runner) for _, runner in pipeline.models)
     matches = "contract matches" if len(pipeline.models) == 1 else "contracts match"
-    return f"{models}; {matches}{towards}, on {pipeline.last.providers[0]}"
+    return f"{described}; {matches}{towards}, on {pipeline.last.providers[0]}"
 
 
 def _describe(runner: ModelRunner) -> str:
@@ -68,10 +67,10 @@ def _describe(runner: ModelRunner) -> str:
 def _check_camera(profile: Profile) -> str:
     with open_camera(profile.camera) as camera:
         frame = first_frame(camera, STARTUP_TIMEOUT_S)
-    mismatch = frame_spec(profile).mismatch(frame.pixels)
+    mismatch = FrameSpec.of(profile.camera).mismatch(frame.pixels)
     if mismatch:
         raise CameraError(f"{profile.camera.uri}: {mismatch}")
-    preprocessor_for(profile.preprocess, DEPTH_UNIT[profile.camera.format])(frame.pixels)
+    preprocessor_for(profile.preprocess, profile.camera.frame_format)(frame.pixels)
     return f"{profile.camera.uri}: frame {frame.pixels.shape} {frame.pixels.dtype}, preprocesses"
 
 

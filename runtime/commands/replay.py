@@ -16,14 +16,11 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from runtime.actuate import Actuator
-from runtime.decider import Decider, Inference
-from runtime.drive import DEPTH_UNIT, check_writable_folder
+from runtime.build import Models, aim, decider_for
+from runtime.decider import Inference
+from runtime.drive import check_writable_folder
 from runtime.errors import ModelError
-from runtime.filters import filter_for
-from runtime.goal import set_goal_from_profile
 from runtime.pipeline import Pipeline, pipeline_of
-from runtime.preprocess import preprocessor_for
 from runtime.recording.reader import Recording
 from runtime.recording.schema import GOAL_ATTACHMENT
 from runtime.report import sha256_of, write_report
@@ -55,19 +52,14 @@ def run(args: argparse.Namespace) -> int:
 
 def replay(recording: Recording, pipeline: Pipeline) -> dict[str, Any]:
     profile = recording.profile
-    preprocess = preprocessor_for(pipeline.first.contract.preprocess, DEPTH_UNIT[profile.camera.format])
+    models = Models.of(pipeline, profile)
     with tempfile.TemporaryDirectory() as folder:
         goal = None
         if recording.goal_png is not None:  # the view the drive steered towards: the world's, say
             goal = Path(folder) / GOAL_ATTACHMENT
             goal.write_bytes(recording.goal_png)
-        set_goal_from_profile(pipeline, profile, preprocess, goal)
-    decider = Decider(
-        preprocess,
-        pipeline,
-        filter_for(profile.filter),
-        Actuator(profile.steering, profile.actuation, 1.0 / profile.rate_hz),
-    )
+        aim(models, profile, goal)
+    decider = decider_for(profile, pipeline, models.preprocess)
     classes = len(profile.steering.classes_deg)
     confusion = [[0] * (classes + 1) for _ in range(classes + 1)]  # the last row and column: no class
     compared = {"ticks": 0, "inferred": 0, "changed_commands": 0, "changed_classes": 0, "identical_logits": 0}

@@ -215,7 +215,7 @@ class Context:
                 report=report_path,
                 quiet=True,
                 observer=watch,
-                inject=None if inject is None else dataclasses.replace(inject, clock=watch.clock),
+                wrap=None if inject is None else dataclasses.replace(inject, clock=watch.clock).wrap,
             )
             error = ""
             helper = threading.Thread(target=during or (lambda *_: None), args=(controller, watch.armed), daemon=True)

@@ -14,13 +14,14 @@ import time
 
 import cv2
 
+from profiles.camera_format import FORMATS
 from runtime.capture.synthetic import SyntheticCamera
 
 BOUNDARY = b"frame"
 
 
 def serve(port: int, width: int, height: int, fps: float) -> None:
-    camera = SyntheticCamera("bgr8", width, height, fps)
+    camera = SyntheticCamera(FORMATS["bgr8"], width, height, fps)
     camera.open()
     period_s = 1.0 / fps
 

@@ -266,7 +266,7 @@ def model_overrun(ctx: Context) -> Outcome:
 # -- camera ------------------------------------------------------------------------------------------
 def camera_vanish(ctx: Context) -> Outcome:
     profile = load_profile(ctx.profile)
-    if profile.camera.format != "bgr8":
+    if not profile.camera.frame_format.colour:
         return Outcome.not_applicable(f"an MJPEG network camera carries colour, not {profile.camera.format}")
     port = _free_port()
     command = [

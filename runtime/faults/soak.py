@@ -173,7 +173,7 @@ def soak(profile_ref: str, duration_s: float, seed: int, every_s: float) -> Soak
                 report=workdir / "report.json",
                 quiet=True,
                 observer=watch,
-                inject=replace(injection(faults, 1000 / profile.rate_hz), clock=Clock(controller.epoch_ns)),
+                wrap=replace(injection(faults, 1000 / profile.rate_hz), clock=Clock(controller.epoch_ns)).wrap,
             )
             drive(options)
             peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

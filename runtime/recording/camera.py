@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from profiles.camera_format import CameraFormat
 from runtime.capture.camera import GrabberCamera
 from runtime.recording.reader import Recording, RecordingError
 
@@ -18,14 +19,16 @@ class RecordedCamera(GrabberCamera):
     """Each frame is handed out as far after the first as it was captured after the recording's
     first, and stamped with the time it is handed out, as a live camera's would be."""
 
-    def __init__(self, path: Path, fmt: str, clock: Callable[[], int] = time.monotonic_ns, loop: bool = False) -> None:
+    def __init__(
+        self, path: Path, fmt: CameraFormat, clock: Callable[[], int] = time.monotonic_ns, loop: bool = False
+    ) -> None:
         super().__init__(f"{SCHEME}{path}", clock, loop)
         self.recording = Recording(path)
         if self.recording.cut is not None:
             log.warning("%s%s", SCHEME, self.recording.cut.line(path))
         recorded = self.recording.profile.camera.format
-        if recorded != fmt:
-            raise RecordingError(f"{SCHEME}{path}: its frames are {recorded}, and the profile's camera is {fmt}")
+        if recorded != fmt.name:
+            raise RecordingError(f"{SCHEME}{path}: its frames are {recorded}, and the profile's camera is {fmt.name}")
         self._frames: Iterator[tuple[int, np.ndarray]] = iter(())
         self._start_ns = self._first_ns = 0
 

@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from typing import Any
 
 FRAME_CODECS = ("png", "jpeg")  # for colour; depth is PNG, and other frames are raw
-IMAGE_FORMATS = ("bgr8", "depth16_mm")  # the camera formats recorded as images, on /camera
 META_RUN = "navrun"  # the profile and how frames were encoded
 META_MODEL = "navrun.model."  # one per model of the pipeline: path, sha256 and contract
 GOAL_ATTACHMENT = "goal_image.png"  # the target view a goal model steered towards

@@ -40,7 +40,6 @@ from runtime.recording.schema import (
     CHANNELS,
     FRAME_CODECS,
     GOAL_ATTACHMENT,
-    IMAGE_FORMATS,
     META_MODEL,
     META_RUN,
     Channel,
@@ -93,11 +92,12 @@ class Recorder:
         queue_bytes: how many frames' worth may wait for the writer."""
         if codec not in FRAME_CODECS:
             raise ValueError(f"--record-codec {codec}: choose one of {', '.join(FRAME_CODECS)}")
-        if codec == "jpeg" and profile.camera.format != "bgr8":
+        frames = profile.camera.frame_format
+        if codec == "jpeg" and not frames.colour:
             raise ValueError("--record-codec jpeg: only colour frames can be JPEG; depth is kept as 16-bit PNG")
         goal_png = None if goal_image is None else _as_png(goal_image)
         self.path = path
-        self._image = profile.camera.format in IMAGE_FORMATS
+        self._image = frames.recorded_as_image
         self._codec = codec if self._image else "raw"
         self._clock = clock
         self._offset_ns = time.time_ns() - clock()
@@ -116,8 +116,7 @@ class Recorder:
             self._writer.add_attachment(now, now, GOAL_ATTACHMENT, "image/png", goal_png)
         self._sync()  # what a replay needs is on disk before the first tick
         self._synced_at = time.monotonic()
-        c = profile.camera
-        spec = FrameSpec.of(c.format, c.width, c.height, c.event_bins)
+        spec = FrameSpec.of(profile.camera)
         frame_bytes = int(np.prod(spec.shape)) * spec.dtype.itemsize
         capacity = max(8, queue_bytes // frame_bytes)
         self._queue: queue.Queue[TickRecord | LogRecord | None] = queue.Queue(maxsize=capacity)

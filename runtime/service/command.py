@@ -56,7 +56,9 @@ def run(args: argparse.Namespace) -> int:
     _write(prefix / TEMPLATE, unit_text(UnitOptions(executable, user=args.user, gpu=_gpu_provider_installed())))
     _write(prefix / UDEV_RULE, udev_rule(usb_id))
     for name in available_profiles():
-        _write(prefix / CONFIG_DIR / f"{name}.toml", robot_config(name, load_profile(name).camera.format), keep=True)
+        _write(
+            prefix / CONFIG_DIR / f"{name}.toml", robot_config(name, load_profile(name).camera.frame_format), keep=True
+        )
     if usb_id is None:
         print(f"edit {prefix / UDEV_RULE}, or rerun with --usb-id VENDOR:PRODUCT (lsusb shows it)", file=sys.stderr)
     print(

@@ -9,6 +9,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from profiles.camera_format import CameraFormat
+
 MOTOR_LINK = "/dev/motorctl"  # the udev rule's stable name for the motor controller's serial port
 CAMERA = "/dev/video0"  # the camera of /etc/navrun/<profile>.toml as installed
 STATE_DIR = "/var/lib/navrun"  # StateDirectory=navrun
@@ -202,12 +204,12 @@ def parse_usb_id(text: str) -> str:
     return text.lower()
 
 
-def robot_config(profile: str, camera_format: str) -> str:
+def robot_config(profile: str, camera: CameraFormat) -> str:
     """/etc/navrun/<profile>.toml as installed: the robot's own camera and port over the bundled
     profile, whose defaults are the simulated world (docs/profiles.md, layer 2)."""
     camera = (
         f'uri = "{EVENT_FILE}"  # events in the layout of docs/events.md: no live event camera driver yet'
-        if camera_format == "events"
+        if camera.events
         else 'uri = "/dev/video0"  # a V4L2 node, gst:... for a CSI camera (docs/deploy.md), or a folder'
     )
     return "\n".join(

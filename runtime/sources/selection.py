@@ -3,14 +3,15 @@
 import contextlib
 import dataclasses
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from firmware_bridge.link import DriveCommand, MotorLink
 from profiles import Profile
 from runtime.capture.camera import Camera
 from runtime.capture.factory import open_camera
+from runtime.run_clock import REAL_TIME, RunClock
 from runtime.sources.sim_port import SimPort, is_sim_url
 from runtime.sources.sim_world import SimWorld, WorldOptions, uses_world
 
@@ -21,20 +22,20 @@ class Sources:
 
     camera: Camera
     url: str  # the controller's port
-    clock: Callable[[], int] = time.monotonic_ns
-    sleep: Callable[[float], None] = time.sleep
-    # What the loop measures time within a tick on, if not the clock: a lockstep world's clock
-    # stands still while navrun computes.
-    tick_clock: Callable[[], int] | None = None
+    clock: RunClock = REAL_TIME
     world: SimWorld | None = None
     sim_port: SimPort | None = None
     sim_section: dict[str, Any] = field(default_factory=dict)  # the world's part of the report
     goal_image: Path | None = None  # the world's target view, which replaces the profile's
 
-    @property
-    def lockstep(self) -> bool:
-        """The world's time passes only when navrun sleeps: its clock is held while a tick computes."""
-        return self.tick_clock is not None
+    def after_tick(self, link: MotorLink, sent: DriveCommand | None, now_ns: int) -> None:
+        """What a simulated source does between ticks: the world notes each DRIVE sent, to check
+        that its controller applied nothing else; a simulated port comes back some time after it
+        died. A real camera and port do nothing."""
+        if self.world is not None and sent is not None:
+            self.world.record_sent(link, sent)
+        if self.sim_port is not None:
+            self.sim_port.supervise(now_ns)
 
 
 def open_sources(
@@ -52,10 +53,11 @@ def open_sources(
         world = SimWorld(profile.source, url, dataclasses.replace(world_options, lockstep=lockstep), configs, sets)
         stack.callback(world.close)
         world.start()
-        sources = Sources(
-            world.camera(profile.camera), world.port, world.now_ns, world.sleep if lockstep else time.sleep,
-            time.monotonic_ns if lockstep else None, world, goal_image=world.goal_image,
-        )  # fmt: skip
+        # The world's clock either way; in lockstep its time passes only as navrun sleeps.
+        clock = (
+            RunClock(world.now_ns, world.sleep, time.monotonic_ns) if lockstep else RunClock(world.now_ns, time.sleep)
+        )
+        sources = Sources(world.camera(profile.camera), world.port, clock, world, goal_image=world.goal_image)
         # Runs after the link's safe stop and close (registered later, so unwound first): the
         # world's history then holds the whole run.
         stack.callback(lambda: sources.sim_section.update(world.stop()))

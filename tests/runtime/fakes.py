@@ -10,6 +10,7 @@ from firmware_bridge.protocol import NO_AGE, ControllerState, DecodeStats, StopR
 from profiles import load_profile
 from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, Frame, FrameSpec
+from runtime.decider import Decider
 from runtime.filters import MedianFilter
 from runtime.loop import ControlLoop
 from runtime.supervisor import State, Supervisor
@@ -171,10 +172,7 @@ def fake_loop(
     """The real loop and supervisor over fakes, with a short policy: 3 misses, 5 ticks to recover."""
     return ControlLoop(
         camera=camera,
-        preprocess=preprocess,
-        runner=runner,
-        class_filter=MedianFilter(3),
-        actuator=Actuator(PROFILE.steering, PROFILE.actuation, 0.01),
+        decider=Decider(preprocess, runner, MedianFilter(3), Actuator(PROFILE.steering, PROFILE.actuation, 0.01)),
         link=link,  # type: ignore[arg-type]
         supervisor=Supervisor(
             replace(PROFILE.deadline, miss_limit=3, recover_ticks=5, max_rearms=2, rearm_window_s=10)

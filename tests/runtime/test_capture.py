@@ -7,6 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
+from profiles.camera_format import FORMATS
 from profiles.schema import Camera as CameraConfig
 from runtime.capture.camera import GrabberCamera
 from runtime.capture.factory import open_camera
@@ -28,7 +29,7 @@ def _wait_frame(camera, timeout=5.0):
 
 def test_synthetic_camera_is_a_virtual_camera_on_the_clock():
     clock = FakeClock()
-    camera = SyntheticCamera("bgr8", 64, 48, fps=100, clock=clock)
+    camera = SyntheticCamera(FORMATS["bgr8"], 64, 48, fps=100, clock=clock)
     camera.open()
     first = camera.read_latest()
     assert first.pixels.shape == (48, 64, 3) and first.t_capture_ns == clock.now
@@ -41,7 +42,7 @@ def test_synthetic_camera_is_a_virtual_camera_on_the_clock():
 
 @pytest.mark.parametrize(("fmt", "dtype"), [("depth16_mm", np.uint16), ("depth32f_m", np.float32)])
 def test_synthetic_depth_has_the_declared_unit(fmt, dtype):
-    camera = SyntheticCamera(fmt, 64, 48, fps=16, clock=FakeClock())
+    camera = SyntheticCamera(FORMATS[fmt], 64, 48, fps=16, clock=FakeClock())
     camera.open()
     pixels = camera.read_latest().pixels
     assert pixels.dtype == dtype and pixels.shape == (48, 64)
@@ -51,7 +52,7 @@ def test_synthetic_depth_has_the_declared_unit(fmt, dtype):
 def test_an_image_folder_is_replayed_in_order_newest_first(tmp_path):
     for i in range(5):
         cv2.imwrite(str(tmp_path / f"{i:03d}.png"), np.full((20, 30, 3), i * 40, np.uint8))
-    camera = FolderCamera(tmp_path, "bgr8", fps=200)
+    camera = FolderCamera(tmp_path, FORMATS["bgr8"], fps=200)
     with camera:
         deadline = time.monotonic() + 5  # the five frames take 25 ms at 200 fps: 200x margin for a loaded CI
         while not camera.ended and time.monotonic() < deadline:
@@ -63,14 +64,14 @@ def test_an_image_folder_is_replayed_in_order_newest_first(tmp_path):
 
 def test_a_folder_of_16_bit_depth_pngs_keeps_millimetres(tmp_path):
     cv2.imwrite(str(tmp_path / "a.png"), np.full((10, 10), 4321, np.uint16))
-    with FolderCamera(tmp_path, "depth16_mm", fps=50) as camera:
+    with FolderCamera(tmp_path, FORMATS["depth16_mm"], fps=50) as camera:
         frame = _wait_frame(camera)
     assert frame.pixels.dtype == np.uint16 and frame.pixels[0, 0] == 4321
 
 
 def test_an_empty_folder_is_an_error(tmp_path):
     with pytest.raises(CameraError, match="no images"):
-        FolderCamera(tmp_path, "bgr8", fps=10)
+        FolderCamera(tmp_path, FORMATS["bgr8"], fps=10)
 
 
 def test_a_video_file_is_replayed_at_the_profile_fps(tmp_path):
@@ -155,7 +156,7 @@ def test_a_folder_replays_from_the_top_when_asked(tmp_path):
     for i in range(3):
         cv2.imwrite(str(tmp_path / f"{i:03d}.png"), np.full((4, 4, 3), i * 40, np.uint8))
     seen = []
-    with FolderCamera(tmp_path, "bgr8", fps=200, loop=True) as camera:
+    with FolderCamera(tmp_path, FORMATS["bgr8"], fps=200, loop=True) as camera:
         deadline = time.monotonic() + 5
         while len(seen) < 8 and time.monotonic() < deadline:
             if (frame := camera.read_latest()) is not None:
@@ -202,7 +203,7 @@ def test_a_v4l2_frame_is_stamped_with_its_buffer_time_where_that_is_monotonic(mo
         stamp_ms = 1.8e12  # an epoch time in ms: a driver on the wall clock
     monkeypatch.setattr(cv2, "VideoCapture", _StampingV4L2)
     monkeypatch.setattr(_StampingV4L2, "stamp_ms", stamp_ms)
-    camera = OpenCVCamera("/dev/video9", "bgr8", 4, 4, 30, clock=lambda: clock.now)
+    camera = OpenCVCamera("/dev/video9", FORMATS["bgr8"], 4, 4, 30, clock=lambda: clock.now)
     camera.connect()
     camera.grab()
     captured = camera.capture_ns()

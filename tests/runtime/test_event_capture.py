@@ -6,6 +6,7 @@ import time
 import numpy as np
 import pytest
 
+from profiles.camera_format import FORMATS
 from profiles.schema import Camera as CameraConfig
 from profiles.schema import VoxelPreprocess
 from runtime.capture.camera import FrameSpec
@@ -58,7 +59,7 @@ def test_an_event_file_plays_one_voxel_grid_per_window_in_order(tmp_path):
     start = int(events["t"][0])
     for seq, grid in got:
         expected = voxel_grid(events, BINS, W, H, start + seq * WINDOW_NS, WINDOW_NS)
-        assert grid.shape == FrameSpec.of("events", W, H, BINS).shape
+        assert grid.shape == FrameSpec.of(CameraConfig(format="events", width=W, height=H, event_bins=BINS)).shape
         np.testing.assert_array_equal(grid, expected)
 
 
@@ -97,10 +98,12 @@ def test_the_factory_opens_an_event_file_and_refuses_other_sources_for_events(tm
 
 
 def test_synthetic_events_are_normalised_voxel_grids_of_the_declared_shape():
-    camera = SyntheticCamera("events", W, H, fps=20, clock=FakeClock(), event_bins=BINS, event_window_ms=WINDOW_MS)
+    camera = SyntheticCamera(
+        FORMATS["events"], W, H, fps=20, clock=FakeClock(), event_bins=BINS, event_window_ms=WINDOW_MS
+    )
     camera.open()
     grid = camera.read_latest().pixels
-    assert FrameSpec.of("events", W, H, BINS).mismatch(grid) == ""
+    assert FrameSpec.of(CameraConfig(format="events", width=W, height=H, event_bins=BINS)).mismatch(grid) == ""
     filled = grid[grid != 0]
     assert len(filled) > 100 and abs(filled.mean()) < 1e-4 and abs(filled.std() - 1) < 1e-3
 

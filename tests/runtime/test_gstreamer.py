@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from profiles.camera_format import FORMATS
 from runtime.capture.camera import Camera, Frame
 from runtime.capture.gstreamer import GstCamera, has_bindings
 from runtime.errors import CameraError
@@ -34,7 +35,7 @@ def frames(camera: Camera, count: int, timeout_s: float = 10.0) -> list[Frame]:
 
 
 def test_colour_frames_come_out_whole_from_padded_rows_with_their_buffer_times():
-    with GstCamera(f"gst:{COLOUR}", "bgr8") as camera:
+    with GstCamera(f"gst:{COLOUR}", FORMATS["bgr8"]) as camera:
         got = frames(camera, 5)
     assert len(got) == 5 and camera.error is None
     for frame in got:
@@ -49,7 +50,7 @@ def test_colour_frames_come_out_whole_from_padded_rows_with_their_buffer_times()
 
 def test_depth_frames_are_16_bit_and_a_stream_that_ends_ends_the_camera():
     caps = "video/x-raw,format=GRAY16_LE,width=64,height=48,framerate=100/1"
-    with GstCamera(f"gst:videotestsrc is-live=true num-buffers=20 ! {caps} ! appsink", "depth16_mm") as camera:
+    with GstCamera(f"gst:videotestsrc is-live=true num-buffers=20 ! {caps} ! appsink", FORMATS["depth16_mm"]) as camera:
         got = frames(camera, 20)
         deadline = time.monotonic() + 10
         while not camera.ended and time.monotonic() < deadline:
@@ -68,13 +69,13 @@ def test_depth_frames_are_16_bit_and_a_stream_that_ends_ends_the_camera():
 )
 def test_a_pipeline_that_cannot_work_says_why_in_one_line(pipeline, fmt, expected):
     with pytest.raises(CameraError, match=expected) as raised:
-        GstCamera(f"gst:{pipeline}", fmt).open()
+        GstCamera(f"gst:{pipeline}", FORMATS[fmt]).open()
     assert "\n" not in str(raised.value)
 
 
 def test_frames_in_another_format_are_a_camera_fault_that_names_the_caps_to_ask_for():
     pipeline = "videotestsrc is-live=true ! video/x-raw,format=GRAY8,width=64,height=48,framerate=100/1 ! appsink"
-    camera = GstCamera(f"gst:{pipeline}", "bgr8")
+    camera = GstCamera(f"gst:{pipeline}", FORMATS["bgr8"])
     camera.open()
     try:
         deadline = time.monotonic() + 10

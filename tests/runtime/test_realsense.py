@@ -1,12 +1,15 @@
 """realsense:// without hardware: depth frames injected through the SDK's own software_device into
 a real librealsense sensor and frame_queue, read back by the camera as the loop would."""
 
+import subprocess
+import sys
 import threading
 import time
 
 import numpy as np
 import pytest
 
+from profiles.camera_format import FORMATS
 from profiles.schema import Camera as CameraConfig
 from runtime.capture.factory import open_camera
 from runtime.capture.realsense import RealSenseCamera, RealSenseMode, parse_uri, wall_minus_monotonic_ns
@@ -56,7 +59,7 @@ def read(camera, timeout_s: float = 10.0):
 
 def test_a_depth_frame_comes_back_in_mm_with_the_device_time_on_the_monotonic_clock():
     device, sensor, profile = software_camera(0.001)
-    camera = RealSenseCamera(URI, "depth16_mm", RealSenseMode("", W, H, FPS), device=device)
+    camera = RealSenseCamera(URI, FORMATS["depth16_mm"], RealSenseMode("", W, H, FPS), device=device)
     pixels = np.arange(W * H, dtype=np.uint16).reshape(H, W)
     with camera:
         # A stamp 5 ms in the past on the host's wall clock, as the SDK's global time gives it.
@@ -73,7 +76,7 @@ def test_a_depth_frame_comes_back_in_mm_with_the_device_time_on_the_monotonic_cl
 
 def test_finer_depth_units_are_converted_to_mm_and_a_hardware_clock_stamp_keeps_the_arrival_time():
     device, sensor, profile = software_camera(0.0001)  # a D405's 0.1 mm
-    camera = RealSenseCamera(URI, "depth16_mm", RealSenseMode("", W, H, FPS), device=device)
+    camera = RealSenseCamera(URI, FORMATS["depth16_mm"], RealSenseMode("", W, H, FPS), device=device)
     with camera:
         before = time.monotonic_ns()
         inject(sensor, profile, np.full((H, W), 12345, np.uint16), 1, 17.0, rs.timestamp_domain.hardware_clock)
@@ -85,9 +88,9 @@ def test_finer_depth_units_are_converted_to_mm_and_a_hardware_clock_stamp_keeps_
 def test_a_mode_the_camera_lacks_and_a_colour_profile_are_refused_in_one_line():
     device, _, _ = software_camera(0.001)
     with pytest.raises(CameraError, match="no 640x480 z16 depth mode at 30 fps"):
-        RealSenseCamera(URI, "depth16_mm", RealSenseMode("", 640, 480, 30), device=device).open()
+        RealSenseCamera(URI, FORMATS["depth16_mm"], RealSenseMode("", 640, 480, 30), device=device).open()
     with pytest.raises(CameraError, match="reads a RealSense camera's depth, as depth16_mm, not bgr8"):
-        RealSenseCamera(URI, "bgr8", RealSenseMode("", W, H, FPS), device=device)
+        RealSenseCamera(URI, FORMATS["bgr8"], RealSenseMode("", W, H, FPS), device=device)
 
 
 def test_the_uri_gives_the_serial_and_mode_and_the_profile_the_rest():
@@ -109,7 +112,7 @@ def test_no_camera_connected_is_a_camera_fault_that_says_so():
 
 def test_the_grabber_keeps_reading_while_frames_stream():
     device, sensor, profile = software_camera(0.001)
-    camera = RealSenseCamera(URI, "depth16_mm", RealSenseMode("", W, H, FPS), device=device)
+    camera = RealSenseCamera(URI, FORMATS["depth16_mm"], RealSenseMode("", W, H, FPS), device=device)
     stop = threading.Event()
 
     def stream() -> None:
@@ -133,13 +136,45 @@ def test_the_grabber_keeps_reading_while_frames_stream():
 
 def test_the_profile_s_sync_mode_is_set_before_streaming_and_a_camera_without_one_is_refused():
     device, sensor, _ = software_camera(0.001, sync=True)
-    camera = RealSenseCamera(URI, "depth16_mm", RealSenseMode("", W, H, FPS), device=device, sync_mode=4)
+    camera = RealSenseCamera(URI, FORMATS["depth16_mm"], RealSenseMode("", W, H, FPS), device=device, sync_mode=4)
     with camera:
         assert sensor.get_option(rs.option.inter_cam_sync_mode) == 4
-    too_far = RealSenseCamera(URI, "depth16_mm", RealSenseMode("", W, H, FPS), device=device, sync_mode=300)
+    too_far = RealSenseCamera(URI, FORMATS["depth16_mm"], RealSenseMode("", W, H, FPS), device=device, sync_mode=300)
     with pytest.raises(CameraError, match=r"camera\.realsense_sync_mode 300: this camera takes 0 to 260"):
         too_far.open()
     plain, _, _ = software_camera(0.001)
-    without = RealSenseCamera(URI, "depth16_mm", RealSenseMode("", W, H, FPS), device=plain, sync_mode=4)
+    without = RealSenseCamera(URI, FORMATS["depth16_mm"], RealSenseMode("", W, H, FPS), device=plain, sync_mode=4)
     with pytest.raises(CameraError, match=r"camera\.realsense_sync_mode 4: the camera has no sync mode"):
         without.open()
+
+
+GSTREAMER_FIRST = """
+import sys, time
+from runtime.capture.gstreamer import GstCamera, has_bindings
+if not has_bindings():
+    sys.exit(3)
+from profiles.camera_format import FORMATS
+def first(camera):
+    while (frame := camera.read_latest()) is None:
+        time.sleep(0.001)
+    return frame
+colour = "videotestsrc is-live=true ! video/x-raw,format=BGR,width=64,height=48 ! appsink"
+with GstCamera(f"gst:{colour}", FORMATS["bgr8"]) as camera:
+    first(camera)
+import numpy as np
+from tests.runtime.test_realsense import FPS, H, URI, W, RealSenseCamera, RealSenseMode, inject, rs, software_camera
+device, sensor, profile = software_camera(0.001)
+with RealSenseCamera(URI, FORMATS["depth16_mm"], RealSenseMode("", W, H, FPS), device=device) as depth:
+    inject(sensor, profile, np.full((H, W), 1000, np.uint16), 1, 17.0, rs.timestamp_domain.hardware_clock)
+    assert first(depth).pixels[0, 0] == 1000
+"""
+
+
+def test_a_camera_reads_and_closes_in_a_process_that_loaded_gstreamer_first():
+    # GStreamer brings libunwind, and a library loaded after it unwinds C++ exceptions through
+    # libunwind's symbols: the SDK's wait_for_frame timeout, as the camera closed, crashed the process.
+    # Its own process, since what counts is the order in which the two libraries load.
+    result = subprocess.run([sys.executable, "-c", GSTREAMER_FIRST], capture_output=True, text=True, timeout=60)
+    if result.returncode == 3:
+        pytest.skip("GStreamer's Python bindings are not installed: pip install 'navrun[gstreamer]'")
+    assert result.returncode == 0, f"exit {result.returncode}: {result.stderr[-2000:]}"
