@@ -24,7 +24,7 @@ import serial
 
 _FIONREAD_ARG = struct.pack("I", 0)
 READ_CHUNK = 4096
-READS_PER_POLL = 4
+MAX_POLL_BYTES = 65536  # at most this much per poll: 0.7 s of a 921600-baud line
 
 
 class PortIO:
@@ -37,13 +37,15 @@ class PortIO:
     def read_available(self) -> bytes:
         """What has arrived, without waiting. Raises SerialException or OSError if the device is gone."""
         if self._fd is None:
-            return self.port.read(4096)
+            return self.port.read(READ_CHUNK)
         waiting = struct.unpack("I", fcntl.ioctl(self._fd, termios.FIONREAD, _FIONREAD_ARG))[0]
         chunks = []
+        total = 0
         # Until a read finds nothing: only a read that finds the queue empty waits for the kernel's
-        # worker, so one that found part of what had arrived would leave the rest for the next poll.
-        # Bounded, so a device that streams without pause cannot hold the poll.
-        for _ in range(READS_PER_POLL):
+        # worker, and a read that finds part of what had arrived (the worker moving the rest as it
+        # reads) would leave the rest for the next poll. Bounded in bytes, not reads, so that a
+        # device streaming without pause cannot hold the poll.
+        while total < MAX_POLL_BYTES:
             try:
                 chunk = os.read(self._fd, max(waiting, READ_CHUNK))
             except BlockingIOError:
@@ -51,6 +53,7 @@ class PortIO:
             if not chunk:
                 break
             chunks.append(chunk)
+            total += len(chunk)
             waiting = 0
         return b"".join(chunks)
 
