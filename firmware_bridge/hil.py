@@ -17,6 +17,7 @@ from firmware_bridge.hil_checks import HostRecord, SentCommand, evaluate
 from firmware_bridge.host_stalls import HostStalls
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
 from firmware_bridge.protocol import ControllerState, EstopReason
+from firmware_bridge.ratekeeper import Overrun, Ratekeeper
 from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import HISTORY, simulator_command, spawn_simulator
@@ -57,7 +58,10 @@ class HostScript:
         end_ns = self.epoch_ns + round(duration_s * 1e9)
         act = self.profile.actuation
         stalls = HostStalls(self.host_stall)
-        release = time.monotonic_ns()
+        # Rebased when it fell behind, as a host that stalled sends its next command at once
+        # rather than a burst of them.
+        keeper = Ratekeeper(period, overrun=Overrun.REBASE)
+        release, _ = keeper.wait()
         tick = 0
         next_progress = self.epoch_ns + 1_000_000_000
         while release < end_ns:
@@ -75,12 +79,7 @@ class HostScript:
                 next_progress += 1_000_000_000
                 self.progress(self._status(t_s))
             tick += 1
-            release += period
-            delay = release - time.monotonic_ns()
-            if delay > 0:
-                time.sleep(delay / 1e9)
-            else:
-                release = time.monotonic_ns()  # fell behind: rebase instead of bursting
+            release, _ = keeper.wait()
         stalls.finish(time.monotonic_ns())
         self.record.stall_windows_ns = stalls.windows_ns
         self.record.stalls_not_begun = stalls.not_begun

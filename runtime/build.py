@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from firmware_bridge.link import MotorLink
+from firmware_bridge.ratekeeper import Ratekeeper
 from profiles import Profile
 from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, FrameSpec
@@ -24,7 +25,6 @@ from runtime.pipeline import Pipeline, load_pipeline
 from runtime.preprocess import FramePreprocessor, preprocessor_for
 from runtime.run_clock import RunClock
 from runtime.supervisor import Supervisor
-from runtime.timing import Ratekeeper
 
 log = logging.getLogger("navrun")
 SPIN_NS = 200_000  # busy-wait the last 0.2 ms before each release (see Ratekeeper)

@@ -12,11 +12,12 @@ from dataclasses import dataclass, field
 
 from firmware_bridge.link import DriveCommand, MotorLink
 from firmware_bridge.protocol import ControllerState, StopReason
+from firmware_bridge.ratekeeper import Ratekeeper
 from profiles.schema import Budget, Deadline
 from runtime.capture.camera import Camera, Frame, FrameSpec
 from runtime.decider import Decider, Inference, Runner
 from runtime.supervisor import Action, Supervisor, TickStatus
-from runtime.timing import LatencyRecord, Ratekeeper
+from runtime.timing import LatencyRecord
 
 STAGES = ("capture", "preprocess", "infer", "filter", "actuate")
 # wake_up: how late the tick started after its scheduled release (the Ratekeeper's lag).

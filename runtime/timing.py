@@ -1,57 +1,6 @@
-"""Absolute-deadline rate keeping and nanosecond latency records for the control loop."""
-
-import time
-from collections.abc import Callable
+"""Nanosecond latency records for the control loop (its rate keeper is firmware_bridge/ratekeeper.py)."""
 
 import numpy as np
-
-
-class Ratekeeper:
-    """Releases tick n at t0 + n * period, so the rate never drifts.
-
-    With phase_ns, releases fall on phase_ns + k * period (see camera_phase_ns in drive.py).
-    A tick that overran by more than a period does not cause a burst of late ticks: the releases it
-    covered are skipped and handed back, so their latency can still be recorded (coordinated omission).
-    Sleeping ends spin_ns early and the rest is busy-waited: a CPU that slept runs the next
-    microseconds of code several times slower, and wakes late.
-    """
-
-    def __init__(
-        self,
-        period_ns: int,
-        clock: Callable[[], int] = time.monotonic_ns,
-        sleep: Callable[[float], None] = time.sleep,
-        spin_ns: int = 0,
-        phase_ns: int | None = None,
-    ) -> None:
-        self.period_ns = period_ns
-        self._clock = clock
-        self._sleep = sleep
-        self._spin_ns = spin_ns
-        self._phase_ns = phase_ns
-        self._next: int | None = None
-        self.lag_ns = 0
-
-    def wait(self) -> tuple[int, list[int]]:
-        """Block until the next release; returns it and the releases skipped since the last one."""
-        now = self._clock()
-        skipped: list[int] = []
-        if self._next is None:
-            # Releases fall on phase + k * period: aligned with the camera, a tick finds its frame new.
-            phase = now if self._phase_ns is None else self._phase_ns
-            self._next = phase + -(-(now - phase) // self.period_ns) * self.period_ns
-        else:
-            self._next += self.period_ns
-            while now - self._next >= self.period_ns:
-                skipped.append(self._next)
-                self._next += self.period_ns
-        remaining = self._next - now - self._spin_ns
-        if remaining > 0:
-            self._sleep(remaining / 1e9)
-        while self._clock() < self._next:
-            pass
-        self.lag_ns = self._clock() - self._next
-        return self._next, skipped
 
 
 class LatencyRecord:

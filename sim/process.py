@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from firmware_bridge.faults import FaultSpec
+from firmware_bridge.ratekeeper import Overrun, Ratekeeper
 from firmware_bridge.simulator.controller import TICK_NS, SimulatedController
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import plant_for
@@ -75,6 +76,11 @@ class World:
         self.referee = referee_for(profile, scene)
         self.run_record = WorldRun(style, lockstep)
         self.period_ns = round(1e9 / profile.camera.fps)
+        # Behind (a slow render), the controller ticks again from then, never in a burst; frames
+        # keep their grid, skipping those that passed, as navrun aligns its releases to it. In
+        # lockstep the world is never behind.
+        self._ticks = Ratekeeper(TICK_NS, overrun=Overrun.REBASE)
+        self._frames = Ratekeeper(self.period_ns, overrun=Overrun.SKIP)
         self._stopping = False
         self._start_ns = 0
         self._next_tick_ns = 0
@@ -87,11 +93,12 @@ class World:
         """Until stop(); the controller's pty must be open (controller.start())."""
         clock = self.channel.now_ns
         lockstep = self.run_record.lockstep
-        self._start_ns = self._next_tick_ns = self._next_frame_ns = clock()
+        self._start_ns = self._next_tick_ns = self._ticks.take(clock())[0]
+        self._frames.take(self._start_ns)
         if not lockstep:  # navrun aligns to when frames arrive, so say how long they take before the first
             self.run_record.render_ns += [self._timed_render()[1] for _ in range(WARMUP_RENDERS)]
         self._frame(self._start_ns, render=True)  # the frame navrun aligns its releases to
-        self._next_frame_ns += self.period_ns
+        self._next_frame_ns = self._frames.take(self._start_ns)[0]
         try:
             while not self._stopping:
                 target = self.channel.pending_advance()
@@ -107,9 +114,7 @@ class World:
                     self._tick(now)
                     if now >= self._next_frame_ns:
                         self._frame(now, render=True)
-                        self._next_frame_ns += self.period_ns
-                        if self._next_frame_ns <= now:  # a slow render: skip ahead rather than burst
-                            self._next_frame_ns = now + self.period_ns
+                        self._next_frame_ns = self._frames.take(clock())[0]
                 else:
                     self.channel.wait_for_request((due - now) / 1e9)
         finally:
@@ -128,7 +133,7 @@ class World:
             if now >= self._next_tick_ns:
                 self._tick(now)
             if now >= self._next_frame_ns:
-                self._next_frame_ns += self.period_ns
+                self._next_frame_ns = self._frames.take(now)[0]
                 self._frame(now, render=self._next_frame_ns > target_ns)
         channel.hold_at(target_ns)
         channel.acknowledge()
@@ -140,9 +145,7 @@ class World:
             sensor.sample(self.body.x, self.body.y, self.body.yaw_rad, now)
             self.run_record.render_ns.append(time.perf_counter_ns() - began)
         self.controller.step()
-        self._next_tick_ns += TICK_NS
-        if self._next_tick_ns <= now:  # behind (a slow render): tick again from now, no burst
-            self._next_tick_ns = now + TICK_NS
+        self._next_tick_ns = self._ticks.take(now)[0]
 
     def _frame(self, now: int, render: bool) -> None:
         body, referee, record = self.body, self.referee, self.run_record

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from firmware_bridge.faults import ByteCorruptor, DelayLine, FaultSpec, Window
 from firmware_bridge.protocol import PROTOCOL_VERSION
+from firmware_bridge.ratekeeper import Overrun, Ratekeeper
 from firmware_bridge.simulator.firmwares import Firmware, FirmwareFactory
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import Plant, plant_for
@@ -79,21 +80,20 @@ class SimulatedController:
         Like firmware polling a UART DMA buffer, input is read on the tick rather than woken by:
         waking this process on every host write would bill the host for the wake-up.
         """
-        next_tick = self.clock()
-        last_step_ns = next_tick
+        # Rebased when it overran: a device keeps its own time, and a burst of late ticks would
+        # read the pty several times in a row for nothing.
+        keeper = Ratekeeper(TICK_NS, clock=self.clock, overrun=Overrun.REBASE)
+        release, _ = keeper.wait()
+        last_step_ns = release
         end_ns = None if duration_s is None else self.epoch_ns + round(duration_s * 1e9)
-        while not self._stopping and (end_ns is None or next_tick < end_ns):
+        while not self._stopping and (end_ns is None or release < end_ns):
             step_ns = self.clock()
             if step_ns - last_step_ns >= STALL_NOTED_NS:
                 # The process was not scheduled: what it then does late is the machine's doing.
                 self.history.record("stall_seen", step_ns, since_ns=last_step_ns)
             last_step_ns = step_ns
             self.step()
-            next_tick += TICK_NS
-            now = self.clock()
-            if next_tick < now:
-                next_tick = now  # overran: start again from now instead of bursting
-            time.sleep((next_tick - now) / 1e9)
+            release, _ = keeper.wait()
 
     def step(self) -> None:
         """One tick. What is read is stamped with a time taken after the read returned, so nothing

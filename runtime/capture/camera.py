@@ -9,6 +9,7 @@ from types import TracebackType
 
 import numpy as np
 
+from firmware_bridge.ratekeeper import Overrun, Ratekeeper
 from profiles.schema import Camera as CameraConfig
 from runtime.errors import CameraError
 
@@ -122,6 +123,11 @@ class GrabberCamera(Camera):
         self._running = False
         self._thread: threading.Thread | None = None
         self._first_delivery_ns: int | None = None
+
+    def _pacer(self, fps: float) -> Ratekeeper:
+        """For a file, which has no clock of its own: its frames released at fps on this camera's
+        clock and sleep, the next a period after a slow read rather than in a burst to catch up."""
+        return Ratekeeper(round(1e9 / fps), clock=self._clock, sleep=self._sleep, overrun=Overrun.REBASE)
 
     @abstractmethod
     def connect(self) -> None:

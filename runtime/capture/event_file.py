@@ -40,22 +40,19 @@ class EventFileCamera(GrabberCamera):
         self._size = (width, height)
         self._bins = bins
         self._window_ns = round(window_ms * 1e6)
-        self._period_ns = round(1e9 / fps)
+        self.fps = fps
         self._start_ns = 0
-        self._next_ns = 0
+        self._pace = self._pacer(fps)
 
     def connect(self) -> None:
         self._start_ns = int(self.events["t"][0])
-        self._next_ns = self._clock()
+        self._pace = self._pacer(self.fps)
 
     def grab(self) -> np.ndarray | None:
         t = self.events["t"]
         if self._start_ns > t[-1]:
             return None
-        delay = self._next_ns - self._clock()
-        if delay > 0:
-            time.sleep(delay / 1e9)
-        self._next_ns += self._period_ns
+        self._pace.wait()
         first, end = np.searchsorted(t, [self._start_ns, self._start_ns + self._window_ns])
         window = self.events[first:end]
         grid = voxel_grid(window, self._bins, *self._size, self._start_ns, self._window_ns)

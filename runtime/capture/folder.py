@@ -28,21 +28,18 @@ class FolderCamera(GrabberCamera):
         if not self.files:
             raise CameraError(f"{folder}: no images ({', '.join(SUFFIXES)})")
         self.fmt = fmt
-        self._period_ns = round(1e9 / fps)
+        self.fps = fps
         self._index = 0
-        self._next_ns = 0
+        self._pace = self._pacer(fps)
 
     def connect(self) -> None:
         self._index = 0
-        self._next_ns = self._clock()
+        self._pace = self._pacer(self.fps)
 
     def grab(self) -> np.ndarray | None:
         if self._index >= len(self.files):
             return None
-        delay = self._next_ns - self._clock()
-        if delay > 0:
-            time.sleep(delay / 1e9)
-        self._next_ns += self._period_ns
+        self._pace.wait()
         path = self.files[self._index]
         self._index += 1
         return read_image(path, self.fmt)

@@ -45,8 +45,7 @@ class OpenCVCamera(GrabberCamera):
         self.is_file = Path(uri).is_file()
         self.live = not self.is_file
         self._capture: cv2.VideoCapture | None = None
-        self._pace_ns = round(1e9 / fps) if self.is_file else 0
-        self._next_ns = 0
+        self._pace = self._pacer(fps) if self.is_file else None
         self._v4l2 = False
 
     def connect(self) -> None:
@@ -68,16 +67,13 @@ class OpenCVCamera(GrabberCamera):
             if not self.fmt.colour:
                 capture.set(cv2.CAP_PROP_CONVERT_RGB, 0)  # depth nodes deliver 16-bit values, not colour
         self._capture = capture
-        self._next_ns = self._clock()
+        if self._pace is not None:
+            self._pace = self._pacer(self.fps)
 
     def grab(self) -> np.ndarray | None:
         assert self._capture is not None
-        if self._pace_ns:
-            # A file has no clock of its own: release its frames at the profile's fps.
-            delay = self._next_ns - self._clock()
-            if delay > 0:
-                time.sleep(delay / 1e9)
-            self._next_ns += self._pace_ns
+        if self._pace is not None:  # a file: its frames at the profile's fps
+            self._pace.wait()
         ok, pixels = self._capture.read()
         if not ok:
             return None

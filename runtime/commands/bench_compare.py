@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from firmware_bridge.ratekeeper import Ratekeeper
 from profiles import Profile
 from runtime.build import SPIN_NS
 from runtime.capture.synthetic import SyntheticCamera
@@ -38,7 +39,7 @@ from runtime.pipeline import load_pipeline
 from runtime.preprocess import preprocessor_for
 from runtime.processes import TORCH_BASELINE
 from runtime.realtime import apply_realtime
-from runtime.timing import LatencyRecord, Ratekeeper
+from runtime.timing import LatencyRecord
 
 ROUNDS = 3
 # ONNX Runtime's AzureExecutionProvider sends inference to a remote endpoint: not a device here.

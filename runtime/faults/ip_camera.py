@@ -10,10 +10,10 @@ reopen with backoff finds it. Frames are the synthetic source's, at the profile'
 import argparse
 import http.server
 import socketserver
-import time
 
 import cv2
 
+from firmware_bridge.ratekeeper import Overrun, Ratekeeper
 from profiles.camera_format import FORMATS
 from runtime.capture.synthetic import SyntheticCamera
 
@@ -23,23 +23,21 @@ BOUNDARY = b"frame"
 def serve(port: int, width: int, height: int, fps: float) -> None:
     camera = SyntheticCamera(FORMATS["bgr8"], width, height, fps)
     camera.open()
-    period_s = 1.0 / fps
 
     class Stream(http.server.BaseHTTPRequestHandler):
         def do_GET(self) -> None:
             self.send_response(200)
             self.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY.decode()}")
             self.end_headers()
-            next_s = time.monotonic()
+            pace = Ratekeeper(round(1e9 / fps), overrun=Overrun.REBASE)
             try:
                 while True:
+                    pace.wait()
                     frame = camera.read_latest()
                     if frame is not None:
                         jpeg = cv2.imencode(".jpg", frame.pixels)[1].tobytes()
                         head = b"--%s\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % (BOUNDARY, len(jpeg))
                         self.wfile.write(head + jpeg + b"\r\n")
-                    next_s += period_s
-                    time.sleep(max(0.0, next_s - time.monotonic()))
             except (BrokenPipeError, ConnectionResetError):
                 return  # the reader went away
 

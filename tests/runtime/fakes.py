@@ -7,6 +7,7 @@ import numpy as np
 from firmware_bridge.clock_sync import ClockSync
 from firmware_bridge.link import DriveCommand, LinkStats
 from firmware_bridge.protocol import NO_AGE, ControllerState, DecodeStats, StopReason, Telemetry
+from firmware_bridge.ratekeeper import Ratekeeper
 from profiles import load_profile
 from runtime.actuate import Actuator
 from runtime.capture.camera import Camera, Frame, FrameSpec
@@ -14,7 +15,6 @@ from runtime.decider import Decider
 from runtime.filters import MedianFilter
 from runtime.loop import ControlLoop
 from runtime.supervisor import State, Supervisor
-from runtime.timing import Ratekeeper
 
 MS = 1_000_000
 PROFILE = load_profile("spherical")  # 100 Hz, budget total 10 ms, infer 4 ms, max frame age 30 ms

@@ -5,9 +5,9 @@ from profiles import load_profile
 from profiles.schema import Filter
 from runtime.actuate import Actuator
 from runtime.filters import MedianFilter, ModeFilter, filter_for
-from runtime.timing import LatencyRecord, Ratekeeper
+from runtime.timing import LatencyRecord
 
-from .fakes import MS, FakeClock
+from .fakes import MS
 
 
 def test_median_of_three_removes_single_spikes():
@@ -69,26 +69,6 @@ def test_actuator_maps_classes_to_steering_with_a_slew_limit():
     actuator.command(0)
     actuator.reset()  # an ESTOP: the controller centred the steering itself
     assert actuator.hold().steer_deg == 0.0
-
-
-def test_ratekeeper_releases_on_absolute_deadlines_without_drift():
-    clock = FakeClock()
-    keeper = Ratekeeper(10 * MS, clock=clock, sleep=clock.sleep)
-    first, _ = keeper.wait()
-    releases = []
-    for work_ms in [3, 7, 1, 9.9, 0]:
-        clock.advance_ms(work_ms)
-        release, skipped = keeper.wait()
-        releases.append(release - first)
-        assert skipped == []
-    assert releases == [10 * MS, 20 * MS, 30 * MS, 40 * MS, 50 * MS]
-
-
-def test_ratekeeper_aligns_to_a_phase():
-    clock = FakeClock(start_ns=1_000 * MS)
-    keeper = Ratekeeper(10 * MS, clock=clock, sleep=clock.sleep, phase_ns=995_300_000)
-    release, _ = keeper.wait()
-    assert release == 1_005_300_000  # the next phase + k * period after now
 
 
 def test_latency_percentiles_are_exact_to_the_microsecond_over_the_whole_run():

@@ -1,6 +1,7 @@
 """The world process on its own: the robot moves only by what its controller does with commands."""
 
 import json
+import sys
 import time
 
 import cv2
@@ -24,7 +25,7 @@ PROFILE = load_profile("scooter")
 
 @pytest.fixture
 def world(tmp_path):
-    command = ["python", "-m", "sim", "--profile", "scooter", "--dir", str(tmp_path),
+    command = [sys.executable, "-m", "sim", "--profile", "scooter", "--dir", str(tmp_path),
                "--seed", "4", "--length", "30"]  # fmt: skip
     process = SimulatorProcess(command, tmp_path)
     pty = process.start()
@@ -71,7 +72,7 @@ def test_armed_and_driven_straight_it_moves_at_the_commanded_speed(tmp_path, wor
 
 
 def test_a_room_world_writes_its_target_view_before_it_comes_up(tmp_path):
-    command = ["python", "-m", "sim", "--profile", "goal", "--dir", str(tmp_path), "--seed", "3"]
+    command = [sys.executable, "-m", "sim", "--profile", "goal", "--dir", str(tmp_path), "--seed", "3"]
     process = SimulatorProcess(command, tmp_path)
     process.start()
     try:
@@ -91,7 +92,7 @@ def test_a_room_world_writes_its_target_view_before_it_comes_up(tmp_path):
 
 def test_an_event_camera_world_publishes_the_events_before_each_frame_and_they_bin_into_grids(tmp_path):
     profile = load_profile(str(write_event_profile(tmp_path)))
-    command = ["python", "-m", "sim", "--profile", profile.source, "--dir", str(tmp_path),
+    command = [sys.executable, "-m", "sim", "--profile", profile.source, "--dir", str(tmp_path),
                "--seed", "2"]  # fmt: skip
     process = SimulatorProcess(command, tmp_path)
     pty = process.start()
