@@ -48,7 +48,7 @@ class Recipe:
     epochs: tuple[int, ...]
     dagger_seeds: tuple[str, ...] = ()  # the courses of each DAgger round
     every: int | None = None  # keep every Nth frame; None: 10 per second of course
-    batch_size: int = 64  # 000's 10 is four times slower per sample on two cores
+    batch_size: int = 64  # "Uncalibrated Spherical Images"'s 10 is four times slower per sample on two cores
     lr: float = 0.01  # Adagrad; the papers' 1e-4 and 1e-5 do not converge in these epochs at batch 64
     # How each model trains: model 0, then one per DAgger round; none given, none augmented. Each
     # model but the last drives the next round, so its augmentation shapes the data after it too.
@@ -101,10 +101,10 @@ RECIPES = {
         augmentations=(NO_AUGMENTATION, Augmentation(mirror=True), Augmentation(mirror=True)),
         warm_start=True,
     ),
-    # 001's "wandering" data: the expert drives every maze and now and then turns the wrong way for
-    # a moment; two DAgger rounds then add the states the model itself gets into, with its own
-    # previous commands (the second raised 40 validation mazes finished from 38 to 40, and 100
-    # evaluation mazes from 90 to 96: profiles/maze.md). The frames are not
+    # The "wandering" data of "Navigation in Simulation": the expert drives every maze and now
+    # and then turns the wrong way for a moment; two DAgger rounds then add the states the model
+    # itself gets into, with its own previous commands (the second raised 40 validation mazes
+    # finished from 38 to 40, and 100 evaluation mazes from 90 to 96). The frames are not
     # mirrored: an arrow mirrored points the other way, and the previous command would have to follow.
     # Half the frames train with no previous command, so the frame decides and the command only
     # helps (profiles/maze.md: fed on every frame, the command was copied into side openings).

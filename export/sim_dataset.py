@@ -348,7 +348,7 @@ def make_sim_dataset(
     elif kind == "trail":
         k = (len(profile.steering.classes_deg) - 1) // 2
         final = synthesize_rotations(samples, out, k, per_frame, 1.0, seed)
-    else:  # a maze view does not rotate into another, and 001 balanced nothing
+    else:  # a maze view does not rotate into another, and "Navigation in Simulation" balanced nothing
         final = samples
     write_dataset(out, final)
     label = f"{policy.name}, labelled by the expert" if policy else "expert with perturbations"

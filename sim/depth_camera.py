@@ -23,9 +23,9 @@ class DepthCameraModel:
     width: int = 640
     height: int = 480
     hfov_deg: float = 65.0  # the D415's depth field of view across; pixels are square
-    mount_height_m: float = 0.29  # 002: mounted 29 cm above the ground
+    mount_height_m: float = 0.29  # "Self-Balancing Steering": mounted 29 cm above the ground
     ceiling_m: float = 2.6
-    min_m: float = 0.3  # 002: it sees 0.3 - 20 m
+    min_m: float = 0.3  # "Self-Balancing Steering": it sees 0.3 - 20 m
     max_m: float = 20.0
     noise_per_m: float = 0.0025  # stereo: sigma_z = noise_per_m * z**2, 1 cm at 2 m
     left_band_px: int = 24  # columns the left imager sees and the right one does not

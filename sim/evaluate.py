@@ -131,7 +131,8 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
         "mean_completion": round(float(np.mean(completions)), 4),
         "finished": sum(c["result"] == "finished" for c in courses),
         "collisions": sum(c.get("collisions", 0) for c in courses),
-        # Of the junctions the robot came to, the share it left by the course's way (003's measure)
+        # Of the junctions the robot came to, the share it left by the course's way: the measure of
+        # "Depth Estimation in Sparse Path Networks"
         "path_selection": {
             "reached": reached,
             "passed": passed,

@@ -156,8 +156,8 @@ STYLES = {
         colour_jitter=0,
         depth=DepthCameraModel(noise_per_m=0.004, dropout=0.03),
         ceiling_m=(3.5, 3.5),
-        # In the maze: green wooden planks on a grey floor, red arrows, as 001's texture test changes
-        # the walls and keeps the arrows.
+        # In the maze: green wooden planks on a grey floor, red arrows, as the texture test of
+        # "Navigation in Simulation" changes the walls and keeps the arrows.
         maze=MazeLook(
             wall=(70, 120, 90),
             joint=(30, 60, 40),
