@@ -90,6 +90,15 @@ class LinkConfig:
         )
 
 
+@dataclass(frozen=True)
+class Wire:
+    """The current port's tty and its byte counts since it was opened."""
+
+    tty: str
+    written: int
+    arrived: int  # read, and waiting to be read in the tty's queue
+
+
 @dataclass(slots=True)
 class LinkStats:
     commands_sent: int = 0
@@ -225,6 +234,17 @@ class MotorLink:
     @property
     def decode_stats(self) -> DecodeStats:
         return self._decoder.stats
+
+    @property
+    def wire(self) -> Wire | None:
+        """The port's byte counts, for a lockstep world that keeps the pty in step; None: no port."""
+        port = self._port
+        if port is None:
+            return None
+        try:
+            return Wire(port.tty_name, port.bytes_written, port.arrived())
+        except OSError:  # the device is gone: the next poll finds it so
+            return None
 
     @property
     def crc_errors(self) -> int:

@@ -18,6 +18,7 @@ import select
 import struct
 import termios
 import time
+from collections.abc import Callable
 from typing import Any
 
 import serial
@@ -25,6 +26,7 @@ import serial
 _FIONREAD_ARG = struct.pack("I", 0)
 READ_CHUNK = 4096
 MAX_POLL_BYTES = 65536  # at most this much per poll: 0.7 s of a 921600-baud line
+ARRIVAL_POLL_S = 0.0001
 
 
 class PortIO:
@@ -33,12 +35,29 @@ class PortIO:
         self.write_timeout_s = write_timeout_s
         fd = getattr(port, "fd", None)
         self._fd: int | None = fd if isinstance(fd, int) else None
+        self.bytes_read = 0  # on this port, since it was opened
+        self.bytes_written = 0
+
+    @property
+    def tty_name(self) -> str:
+        """The tty's path (/dev/pts/N for a pty), or '' for a port that is no file descriptor."""
+        return "" if self._fd is None else os.ttyname(self._fd)
+
+    def arrived(self) -> int:
+        """Bytes read so far, and those waiting to be read in the tty's queue."""
+        return self.bytes_read + (0 if self._fd is None else self._waiting())
+
+    def _waiting(self) -> int:
+        assert self._fd is not None
+        return int(struct.unpack("I", fcntl.ioctl(self._fd, termios.FIONREAD, _FIONREAD_ARG))[0])
 
     def read_available(self) -> bytes:
         """What has arrived, without waiting. Raises SerialException or OSError if the device is gone."""
         if self._fd is None:
-            return self.port.read(READ_CHUNK)
-        waiting = struct.unpack("I", fcntl.ioctl(self._fd, termios.FIONREAD, _FIONREAD_ARG))[0]
+            data: bytes = self.port.read(READ_CHUNK)
+            self.bytes_read += len(data)
+            return data
+        waiting = self._waiting()
         chunks = []
         total = 0
         # Until a read finds nothing: only a read that finds the queue empty waits for the kernel's
@@ -55,18 +74,22 @@ class PortIO:
             chunks.append(chunk)
             total += len(chunk)
             waiting = 0
+        self.bytes_read += total
         return b"".join(chunks)
 
     def write(self, frame: bytes) -> None:
         """Write all of frame within write_timeout_s, or raise SerialTimeoutException."""
         if self._fd is None:
             self.port.write(frame)
+            self.bytes_written += len(frame)
             return
         view = memoryview(frame)
         deadline: float | None = None
         while view:
             with contextlib.suppress(BlockingIOError):
-                view = view[os.write(self._fd, view) :]
+                written = os.write(self._fd, view)
+                self.bytes_written += written
+                view = view[written:]
             if not view:
                 return
             deadline = deadline or time.monotonic() + self.write_timeout_s
@@ -84,3 +107,20 @@ class PortIO:
 
     def close(self) -> None:
         self.port.close()
+
+
+def pty_number(tty_name: str) -> int:
+    """N of /dev/pts/N, or -1 for any other tty."""
+    head, _, number = tty_name.rpartition("/")
+    return int(number) if head == "/dev/pts" and number.isdigit() else -1
+
+
+def await_arrival(arrived: Callable[[], int], expected: int, timeout_s: float) -> bool:
+    """Until the bytes read and waiting on a tty reach expected: what the far end wrote has then
+    all come through the kernel's worker, and one read gets it. False if timeout_s passed first."""
+    deadline = time.monotonic() + timeout_s
+    while arrived() < expected:
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(ARRIVAL_POLL_S)
+    return True

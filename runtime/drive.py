@@ -115,6 +115,7 @@ def drive(options: DriveOptions) -> int:
         link = MotorLink(LinkConfig.from_profile(profile, sources.url), clock=clock.now_ns)
         link.open()
         stack.callback(link.close)
+        sources.keep_in_step(link)
         link.wait_for_controller(STARTUP_TIMEOUT_S, clock.sleep)
         camera.open()
         stack.callback(camera.close)

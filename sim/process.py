@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from firmware_bridge.faults import FaultSpec
+from firmware_bridge.port_io import await_arrival
 from firmware_bridge.ratekeeper import Overrun, Ratekeeper
 from firmware_bridge.simulator.controller import TICK_NS, SimulatedController
 from firmware_bridge.simulator.history import SimHistory
@@ -40,6 +41,7 @@ DELIVERY_FACTOR = 1.25
 DELIVERY_MARGIN_NS = 1_000_000
 WARMUP_RENDERS = 8  # timed before the first frame, so its delivery time is known
 IDLE_WAIT_S = 0.02  # in lockstep, between navrun's requests: how often to look for a stop
+WIRE_WAIT_S = 1.0  # in lockstep, the longest wait for bytes the far end has written to come through the pty
 
 
 @dataclass
@@ -57,6 +59,7 @@ class WorldRun:
     failure_at: tuple[float, float] | None = None
     frames: int = 0
     skipped_frames: int = 0  # frame times passed in lockstep without a render, navrun having slept past them
+    late_host_bytes: int = 0  # advances whose host bytes had not all come through the pty in WIRE_WAIT_S
     render_ns: list[int] = field(default_factory=list)
 
 
@@ -122,11 +125,18 @@ class World:
 
     def _skip_to(self, target_ns: int) -> None:
         """Live through every tick and frame up to target_ns, and hold the clock there. The first
-        tick reads what navrun wrote before it asked, all of it: a pty read that finds its queue
-        short waits for the bytes still on their way. Frames keep their grid, so they stay aligned
-        with navrun's releases; of several due in one skip, only the last is rendered, as navrun
-        reads only the newest."""
+        tick reads what navrun wrote before it asked, all of it: navrun says how many bytes it has
+        written on the pty, and the world waits until they have come through the kernel's worker.
+        It says how many it wrote itself before it answers, for navrun to wait for in turn. Frames
+        keep their grid, so they stay aligned with navrun's releases; of several due in one skip,
+        only the last is rendered, as navrun reads only the newest."""
         channel = self.channel
+        port = self.controller.port
+        host_pty, host_written = channel.written("host")
+        # Another pty than the one open here: navrun has not yet reconnected to it after a
+        # disconnect, and what it wrote on the old one is lost, as on a real unplug.
+        if port.is_open and host_pty == port.pty and not await_arrival(port.arrived, host_written, WIRE_WAIT_S):
+            self.run_record.late_host_bytes += 1
         while (t := min(self._next_tick_ns, self._next_frame_ns)) <= target_ns and not self._stopping:
             channel.hold_at(t)
             now = channel.now_ns()
@@ -136,6 +146,7 @@ class World:
                 self._next_frame_ns = self._frames.take(now)[0]
                 self._frame(now, render=self._next_frame_ns > target_ns)
         channel.hold_at(target_ns)
+        channel.say_written("world", port.pty, port.bytes_written)
         channel.acknowledge()
 
     def _tick(self, now: int) -> None:
@@ -201,6 +212,7 @@ class World:
             "time_s": round(referee.judged_ns / 1e9, 2),
             "frames": record.frames,
             "skipped_frames": record.skipped_frames,
+            "late_host_bytes": record.late_host_bytes,
             "render_ms": {
                 "p50": round(float(np.percentile(render_ms, 50)), 3),
                 "p99": round(float(np.percentile(render_ms, 99)), 3),

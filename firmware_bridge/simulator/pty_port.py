@@ -6,9 +6,14 @@ fail with EIO, as on a USB unplug) and removes the link; a reconnect makes a new
 
 import contextlib
 import errno
+import fcntl
 import os
+import struct
+import termios
 import tty
 from pathlib import Path
+
+from firmware_bridge.port_io import pty_number
 
 
 class PtyPort:
@@ -17,6 +22,9 @@ class PtyPort:
         self._master: int | None = None
         self._slave: int | None = None
         self.tx_overflow_bytes = 0
+        self.pty = -1  # N of the slave's /dev/pts/N while open
+        self.bytes_read = 0  # on this pty, since it was opened
+        self.bytes_written = 0
 
     @property
     def is_open(self) -> bool:
@@ -29,6 +37,7 @@ class PtyPort:
         os.set_blocking(master, False)
         # Holding the slave open keeps master reads from failing with EIO while no host is attached.
         self._master, self._slave = master, slave
+        self.pty, self.bytes_read, self.bytes_written = pty_number(os.ttyname(slave)), 0, 0
         tmp = self.link_path.with_name(self.link_path.name + ".new")
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
@@ -42,6 +51,7 @@ class PtyPort:
             if fd is not None:
                 os.close(fd)
         self._master = self._slave = None
+        self.pty = -1
 
     def read_available(self) -> bytes:
         if self._master is None:
@@ -59,7 +69,14 @@ class PtyPort:
             if not chunk:
                 break
             chunks.append(chunk)
+            self.bytes_read += len(chunk)
         return b"".join(chunks)
+
+    def arrived(self) -> int:
+        """Bytes read so far, and those waiting to be read in the master's queue."""
+        if self._master is None:
+            return self.bytes_read
+        return self.bytes_read + int(struct.unpack("I", fcntl.ioctl(self._master, termios.FIONREAD, b"\0" * 4))[0])
 
     def write(self, data: bytes) -> None:
         """Best effort, like a UART TX FIFO: what does not fit is lost and counted."""
@@ -73,4 +90,5 @@ class PtyPort:
             if exc.errno != errno.EIO:
                 raise
             written = 0
+        self.bytes_written += written
         self.tx_overflow_bytes += len(data) - written

@@ -62,6 +62,10 @@ class Field:
     PROGRESS_PPM = 18  # how far along the course, in millionths
     DELIVERY_NS = 19  # how long after its capture time a frame is published (its render time)
     SLOT_ROWS = (20, 21)  # the rows a slot holds: the height for an image, the count for events
+    # In lockstep, the controller's pty kept in step: each end's pty number and the bytes it had
+    # written on it, navrun's set before each request and the world's before each answer.
+    HOST_PTY, HOST_BYTES = 22, 23
+    WORLD_PTY, WORLD_BYTES = 24, 25
 
 
 @dataclass(frozen=True)
@@ -113,6 +117,7 @@ class FrameChannel:
             )
             h[Field.DTYPE] = next(code for code, dtype in DTYPES.items() if dtype == create_with.dtype)
             h[list(Field.SLOT_SEQ)] = -1
+            h[[Field.HOST_PTY, Field.WORLD_PTY]] = -1
             now = time.monotonic_ns()
             h[Field.CLOCK_BASE], h[Field.CLOCK_REAL] = now, now
             h[Field.MAGIC] = MAGIC
@@ -191,6 +196,19 @@ class FrameChannel:
     @delivery_ns.setter
     def delivery_ns(self, value: int) -> None:
         self._header[Field.DELIVERY_NS] = value
+
+    # -- the pty, in lockstep ------------------------------------------------------------------------
+    def say_written(self, side: str, pty: int, written: int) -> None:
+        """side: "host" or "world"; pty: the number of the pty written on (-1: none)."""
+        h = self._header
+        fields = (Field.HOST_PTY, Field.HOST_BYTES) if side == "host" else (Field.WORLD_PTY, Field.WORLD_BYTES)
+        h[fields[0]], h[fields[1]] = pty, written
+
+    def written(self, side: str) -> tuple[int, int]:
+        """The pty number and the bytes the other end said it had written on it."""
+        h = self._header
+        fields = (Field.HOST_PTY, Field.HOST_BYTES) if side == "host" else (Field.WORLD_PTY, Field.WORLD_BYTES)
+        return int(h[fields[0]]), int(h[fields[1]])
 
     # -- the clock ---------------------------------------------------------------------------------
     def now_ns(self) -> int:

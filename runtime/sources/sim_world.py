@@ -17,6 +17,7 @@ from typing import Any
 from firmware_bridge.faults import format_fault_spec
 from firmware_bridge.hil_checks import SentCommand, audit_commands
 from firmware_bridge.link import DriveCommand, MotorLink
+from firmware_bridge.port_io import await_arrival, pty_number
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import GOAL_IMAGE, HISTORY, SimulatorProcess
 from profiles.schema import Camera as CameraConfig
@@ -27,6 +28,7 @@ from runtime.sources.sim_port import is_sim_url, parse_sim_url
 
 log = logging.getLogger("navrun")
 SIM_URI = "sim://"
+WIRE_WAIT_S = 1.0  # in lockstep, the longest wait for the world's bytes to come through the pty
 # In lockstep, the world's time given to the controller after the run, to act on navrun's last
 # commands (its safe stop): the world's time passes only when navrun asks.
 SETTLE_NS = 100_000_000
@@ -75,6 +77,11 @@ class SimWorld:
         self.port = ""
         self.sent: list[SentCommand] = []
         self._final_ns: int | None = None  # the clock stops with the world
+        self._link: MotorLink | None = None  # the pty kept in step with, in lockstep
+        self.in_step_advances = (
+            0  # advances after which both ends had the same pty and navrun waited for the world's bytes
+        )
+        self.late_world_bytes = 0  # of them, those whose bytes did not come through in WIRE_WAIT_S
 
     def start(self) -> None:
         """Start the world; raises SimulatorError with its last error line if it does not come up."""
@@ -99,14 +106,45 @@ class SimWorld:
             return self._final_ns
         return self.channel.now_ns()
 
+    def keep_in_step(self, link: MotorLink) -> None:
+        """In lockstep, the link's pty is kept in step with the world's time (sleep())."""
+        self._link = link
+
     def sleep(self, seconds: float) -> None:
         """In lockstep, the world lives through the time instead of navrun waiting for it. A world
-        that has hung is stopped, so the run ends on the camera's error rather than in real time."""
-        assert self.channel is not None
-        target = self.channel.now_ns() + round(seconds * 1e9)
-        if not self.channel.advance(target, lambda: self.process.alive) and self.process.alive:
-            log.error("the simulated world has not answered for %g s: stopping it", ADVANCE_TIMEOUT_S)
-            self.process.stop()
+        that has hung is stopped, so the run ends on the camera's error rather than in real time.
+
+        Whatever either end wrote on the pty before the other goes on is read there, whatever the
+        kernel's worker makes of it: navrun says how many bytes it has written before it asks, and
+        waits after the answer until the world's have all come through."""
+        channel = self.channel
+        assert channel is not None
+        wire = None if self._link is None else self._link.wire
+        if wire is not None:
+            channel.say_written("host", pty_number(wire.tty), wire.written)
+        target = channel.now_ns() + round(seconds * 1e9)
+        if not channel.advance(target, lambda: self.process.alive):
+            if self.process.alive:
+                log.error("the simulated world has not answered for %g s: stopping it", ADVANCE_TIMEOUT_S)
+                self.process.stop()
+            return
+        if wire is not None and not self._await_world_bytes(channel):
+            self.late_world_bytes += 1
+
+    def _await_world_bytes(self, channel: FrameChannel) -> bool:
+        world_pty, world_written = channel.written("world")
+        link = self._link
+        wire = None if link is None else link.wire
+        # Another pty than navrun's: it has not yet reconnected after a disconnect.
+        if link is None or wire is None or pty_number(wire.tty) != world_pty:
+            return True
+        self.in_step_advances += 1
+
+        def arrived() -> int:
+            now = link.wire
+            return world_written if now is None else now.arrived  # a port lost ends the wait
+
+        return await_arrival(arrived, world_written, WIRE_WAIT_S)
 
     @property
     def progress(self) -> float:
@@ -132,6 +170,8 @@ class SimWorld:
         audit = audit_commands(self.sent, SimHistory.load(history_path))
         return {
             **summary,
+            "in_step_advances": self.in_step_advances,
+            "late_world_bytes": self.late_world_bytes,
             "forged_commands": len(audit.forged),
             # None when the controller never had to stop on its own for want of commands.
             "max_stop_latency_ms": audit.max_stop_latency_ms if audit.stop_trials else None,

@@ -33,6 +33,9 @@ def test_the_bundled_model_finishes_a_short_course_in_lockstep(tmp_path, profile
     assert set(sim) >= SIM_KEYS
     assert sim["result"] == "finished" and sim["completion"] == 1.0 and sim["collisions"] == 0
     assert sim["lockstep"] is True and sim["forged_commands"] == 0
+    # Each end's count of the bytes it wrote matched what came through at the other: the pty was
+    # kept in step on every advance, with no wait given up.
+    assert sim["in_step_advances"] > 100 and sim["late_host_bytes"] == 0 and sim["late_world_bytes"] == 0
     assert report["model"]["trained"] is True
     assert report["supervisor"]["stopped_because"] == "the camera source ended"  # the course is over
 
