@@ -37,11 +37,17 @@ class PortIO:
         self._fd: int | None = fd if isinstance(fd, int) else None
         self.bytes_read = 0  # on this port, since it was opened
         self.bytes_written = 0
+        self._tty_name: str | None = None
 
     @property
     def tty_name(self) -> str:
-        """The tty's path (/dev/pts/N for a pty), or '' for a port that is no file descriptor."""
-        return "" if self._fd is None else os.ttyname(self._fd)
+        """The tty's path (/dev/pts/N for a pty), or '' for a port that is no tty."""
+        if self._tty_name is None:
+            try:
+                self._tty_name = "" if self._fd is None else os.ttyname(self._fd)
+            except OSError:
+                self._tty_name = ""
+        return self._tty_name
 
     def arrived(self) -> int:
         """Bytes read so far, and those waiting to be read in the tty's queue."""

@@ -78,10 +78,10 @@ class SimWorld:
         self.sent: list[SentCommand] = []
         self._final_ns: int | None = None  # the clock stops with the world
         self._link: MotorLink | None = None  # the pty kept in step with, in lockstep
-        self.in_step_advances = (
-            0  # advances after which both ends had the same pty and navrun waited for the world's bytes
-        )
-        self.late_world_bytes = 0  # of them, those whose bytes did not come through in WIRE_WAIT_S
+        # Advances after which both ends were on the same pty and navrun waited for the world's
+        # bytes, and those of them whose bytes did not come through in WIRE_WAIT_S.
+        self.in_step_advances = 0
+        self.late_world_bytes = 0
 
     def start(self) -> None:
         """Start the world; raises SimulatorError with its last error line if it does not come up."""
