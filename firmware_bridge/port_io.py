@@ -51,11 +51,7 @@ class PortIO:
 
     def arrived(self) -> int:
         """Bytes read so far, and those waiting to be read in the tty's queue."""
-        return self.bytes_read + (0 if self._fd is None else self._waiting())
-
-    def _waiting(self) -> int:
-        assert self._fd is not None
-        return int(struct.unpack("I", fcntl.ioctl(self._fd, termios.FIONREAD, _FIONREAD_ARG))[0])
+        return self.bytes_read + (0 if self._fd is None else bytes_waiting(self._fd))
 
     def read_available(self) -> bytes:
         """What has arrived, without waiting. Raises SerialException or OSError if the device is gone."""
@@ -63,7 +59,7 @@ class PortIO:
             data: bytes = self.port.read(READ_CHUNK)
             self.bytes_read += len(data)
             return data
-        waiting = self._waiting()
+        waiting = bytes_waiting(self._fd)
         chunks = []
         total = 0
         # Until a read finds nothing: only a read that finds the queue empty waits for the kernel's
@@ -113,6 +109,11 @@ class PortIO:
 
     def close(self) -> None:
         self.port.close()
+
+
+def bytes_waiting(fd: int) -> int:
+    """What a tty's read queue holds (FIONREAD); raises OSError if the tty is gone."""
+    return int(struct.unpack("I", fcntl.ioctl(fd, termios.FIONREAD, _FIONREAD_ARG))[0])
 
 
 def pty_number(tty_name: str) -> int:

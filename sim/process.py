@@ -29,7 +29,7 @@ from firmware_bridge.simulator.controller import TICK_NS, SimulatedController
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.plants import plant_for
 from profiles import Profile
-from runtime.capture.frame_channel import FrameChannel
+from runtime.capture.frame_channel import WIRE_WAIT_S, FrameChannel
 from sim.body import Body
 from sim.course import Result
 from sim.scene import Scene, referee_for
@@ -41,7 +41,6 @@ DELIVERY_FACTOR = 1.25
 DELIVERY_MARGIN_NS = 1_000_000
 WARMUP_RENDERS = 8  # timed before the first frame, so its delivery time is known
 IDLE_WAIT_S = 0.02  # in lockstep, between navrun's requests: how often to look for a stop
-WIRE_WAIT_S = 1.0  # in lockstep, the longest wait for bytes the far end has written to come through the pty
 
 
 @dataclass
@@ -97,7 +96,7 @@ class World:
         clock = self.channel.now_ns
         lockstep = self.run_record.lockstep
         self._start_ns = self._next_tick_ns = self._ticks.take(clock())[0]
-        self._frames.take(self._start_ns)
+        self._frames.take(self._start_ns)  # the first frame's release: the start
         if not lockstep:  # navrun aligns to when frames arrive, so say how long they take before the first
             self.run_record.render_ns += [self._timed_render()[1] for _ in range(WARMUP_RENDERS)]
         self._frame(self._start_ns, render=True)  # the frame navrun aligns its releases to

@@ -6,14 +6,11 @@ fail with EIO, as on a USB unplug) and removes the link; a reconnect makes a new
 
 import contextlib
 import errno
-import fcntl
 import os
-import struct
-import termios
 import tty
 from pathlib import Path
 
-from firmware_bridge.port_io import pty_number
+from firmware_bridge.port_io import bytes_waiting, pty_number
 
 
 class PtyPort:
@@ -76,7 +73,7 @@ class PtyPort:
         """Bytes read so far, and those waiting to be read in the master's queue."""
         if self._master is None:
             return self.bytes_read
-        return self.bytes_read + int(struct.unpack("I", fcntl.ioctl(self._master, termios.FIONREAD, b"\0" * 4))[0])
+        return self.bytes_read + bytes_waiting(self._master)
 
     def write(self, data: bytes) -> None:
         """Best effort, like a UART TX FIFO: what does not fit is lost and counted."""

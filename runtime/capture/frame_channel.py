@@ -43,6 +43,7 @@ DTYPES = {1: np.dtype(np.uint8), 2: np.dtype(np.uint16), 3: np.dtype(np.float32)
 # drive another path (a cold start, a machine that stalls for seconds).
 ADVANCE_TIMEOUT_S = 60.0
 WORLD_CHECK_S = 0.05  # while waiting for the world, how often to check that it is still alive
+WIRE_WAIT_S = 1.0  # in lockstep, the longest wait for bytes the other end has written to come through the pty
 TORN_CHECK_NS = 1_000_000  # a clock write unfinished this long: check that its writer still lives
 
 
@@ -66,6 +67,9 @@ class Field:
     # written on it, navrun's set before each request and the world's before each answer.
     HOST_PTY, HOST_BYTES = 22, 23
     WORLD_PTY, WORLD_BYTES = 24, 25
+
+
+_WIRE_FIELDS = {"host": (Field.HOST_PTY, Field.HOST_BYTES), "world": (Field.WORLD_PTY, Field.WORLD_BYTES)}
 
 
 @dataclass(frozen=True)
@@ -200,15 +204,13 @@ class FrameChannel:
     # -- the pty, in lockstep ------------------------------------------------------------------------
     def say_written(self, side: str, pty: int, written: int) -> None:
         """side: "host" or "world"; pty: the number of the pty written on (-1: none)."""
-        h = self._header
-        fields = (Field.HOST_PTY, Field.HOST_BYTES) if side == "host" else (Field.WORLD_PTY, Field.WORLD_BYTES)
-        h[fields[0]], h[fields[1]] = pty, written
+        pty_field, bytes_field = _WIRE_FIELDS[side]
+        self._header[pty_field], self._header[bytes_field] = pty, written
 
     def written(self, side: str) -> tuple[int, int]:
-        """The pty number and the bytes the other end said it had written on it."""
-        h = self._header
-        fields = (Field.HOST_PTY, Field.HOST_BYTES) if side == "host" else (Field.WORLD_PTY, Field.WORLD_BYTES)
-        return int(h[fields[0]]), int(h[fields[1]])
+        """The pty number and the bytes that side said it had written on it."""
+        pty_field, bytes_field = _WIRE_FIELDS[side]
+        return int(self._header[pty_field]), int(self._header[bytes_field])
 
     # -- the clock ---------------------------------------------------------------------------------
     def now_ns(self) -> int:

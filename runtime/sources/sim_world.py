@@ -21,14 +21,13 @@ from firmware_bridge.port_io import await_arrival, pty_number
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import GOAL_IMAGE, HISTORY, SimulatorProcess
 from profiles.schema import Camera as CameraConfig
-from runtime.capture.frame_channel import ADVANCE_TIMEOUT_S, FrameChannel
+from runtime.capture.frame_channel import ADVANCE_TIMEOUT_S, WIRE_WAIT_S, FrameChannel
 from runtime.capture.world_camera import WorldCamera
 from runtime.processes import WORLD
 from runtime.sources.sim_port import is_sim_url, parse_sim_url
 
 log = logging.getLogger("navrun")
 SIM_URI = "sim://"
-WIRE_WAIT_S = 1.0  # in lockstep, the longest wait for the world's bytes to come through the pty
 # In lockstep, the world's time given to the controller after the run, to act on navrun's last
 # commands (its safe stop): the world's time passes only when navrun asks.
 SETTLE_NS = 100_000_000
@@ -128,15 +127,13 @@ class SimWorld:
                 log.error("the simulated world has not answered for %g s: stopping it", ADVANCE_TIMEOUT_S)
                 self.process.stop()
             return
-        if wire is not None and not self._await_world_bytes(channel):
+        if self._link is not None and wire is not None and not self._await_world_bytes(self._link, wire.tty):
             self.late_world_bytes += 1
 
-    def _await_world_bytes(self, channel: FrameChannel) -> bool:
-        world_pty, world_written = channel.written("world")
-        link = self._link
-        wire = None if link is None else link.wire
-        # Another pty than navrun's: it has not yet reconnected after a disconnect.
-        if link is None or wire is None or pty_number(wire.tty) != world_pty:
+    def _await_world_bytes(self, link: MotorLink, tty: str) -> bool:
+        assert self.channel is not None
+        world_pty, world_written = self.channel.written("world")
+        if pty_number(tty) != world_pty:  # another pty than navrun's: not yet reconnected after a disconnect
             return True
         self.in_step_advances += 1
 
