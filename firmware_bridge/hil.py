@@ -14,9 +14,9 @@ from firmware_bridge.board_checks import TelemetryLog, check_board_faults, evalu
 from firmware_bridge.errors import FirmwareBuildError, SimulatorError
 from firmware_bridge.faults import FaultSpec, Window
 from firmware_bridge.hil_checks import HostRecord, SentCommand, evaluate
-from firmware_bridge.host_stalls import HostStalls
+from firmware_bridge.host_stalls import HostStalls, drives_on_newest
 from firmware_bridge.link import DriveCommand, LinkConfig, MotorLink
-from firmware_bridge.protocol import ControllerState, EstopReason
+from firmware_bridge.protocol import EstopReason
 from firmware_bridge.ratekeeper import Overrun, Ratekeeper
 from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE
 from firmware_bridge.simulator.history import SimHistory
@@ -68,12 +68,12 @@ class HostScript:
             now = time.monotonic_ns()
             t_s = (now - self.epoch_ns) / 1e9
             if not stalls.active(now):
-                # Polled before the stall is judged due: after the machine kept this process off
-                # the core, the state last read may say ARMED of a controller that has since tripped.
-                # The stall is stamped after the read, so the controller was ARMED before its start.
-                self.link.poll()
-                armed = self.link.controller_state is ControllerState.ARMED
-                if not stalls.begin_if_due(time.monotonic_ns(), t_s, armed):
+                # The stall is judged due on what this poll read, and stamped after the read.
+                fresh = self.link.poll()
+                now = time.monotonic_ns()
+                sent_age = now - self.link.last_sent_ns
+                driving = drives_on_newest(fresh, self.link.last_sent_seq, sent_age, act.ttl_ms)
+                if not stalls.begin_if_due(now, t_s, driving):
                     self._send(DriveCommand(steering_pattern(self.profile, tick), act.speed_mps, act.ttl_ms))
             if self.progress and now >= next_progress:
                 next_progress += 1_000_000_000
