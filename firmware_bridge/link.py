@@ -44,7 +44,7 @@ MS = 1_000_000
 LATE_MEMORY_NS = 1_000_000_000  # how long a late refusal stays the news in late_cause()
 _NOT_DRIVING = (ControllerState.DISARMED, ControllerState.FAILSAFE)
 _STATES = frozenset(ControllerState)
-_REASONS = frozenset(StopReason)
+_REASONS = frozenset(StopReason) - {StopReason.OVERRIDDEN}  # what navrun's own controllers may report
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +73,8 @@ class LinkConfig:
     clock_drift_ppm: float = 1000.0
     max_steer_deg: float = 180.0
     max_speed_mps: float = 10.0
+    mavlink_system_id: int = 245
+    mavlink_component_id: int = 191
 
     @classmethod
     def from_profile(cls, profile: Profile, url: str | None = None) -> "LinkConfig":
@@ -87,6 +89,8 @@ class LinkConfig:
             reconnect_max_ms=link.reconnect_max_ms,
             max_steer_deg=profile.actuation.max_steer_deg,
             max_speed_mps=profile.actuation.max_speed_mps,
+            mavlink_system_id=link.mavlink_system_id,
+            mavlink_component_id=link.mavlink_component_id,
         )
 
 
@@ -264,6 +268,10 @@ class MotorLink:
             f"link delay varies: commands arrive after their expiry "
             f"(best latency ~{one_way:.0f} ms, ttl {self._last_ttl_ms} ms)"
         )
+
+    def vehicle_section(self) -> None:
+        """An autopilot's link reports its vehicle here; navrun's own controller is all in its telemetry."""
+        return None
 
     def counters(self) -> dict[str, int]:
         return {

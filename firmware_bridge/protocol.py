@@ -45,6 +45,9 @@ class StopReason(IntEnum):
     ESTOP = 4
     DISARM = 5
     DRIVER_FAULT = 6  # the controller's own protection: over-current, a motor driver fault, low voltage
+    # Never on navrun's wire: an autopilot's controller (firmware_bridge.mavlink) taken out of navrun's
+    # hands by somebody else, switched to another mode by the RC transmitter or a ground station.
+    OVERRIDDEN = 7
 
 
 class EventCode(IntEnum):

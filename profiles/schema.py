@@ -203,6 +203,10 @@ class Link:
     ack_timeout_ms: int = 100  # unacknowledged commands older than this are flushed, not queued
     reconnect_min_ms: int = 50  # first reconnect backoff; doubles up to reconnect_max_ms
     reconnect_max_ms: int = 1000
+    # navrun's own MAVLink ids on an autopilot (firmware_bridge.mavlink): 191 is MAV_COMP_ID_ONBOARD_COMPUTER;
+    # the guard script on the vehicle knows navrun by the system id (its NAVR_SYSID).
+    mavlink_system_id: int = 245
+    mavlink_component_id: int = 191
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware_bridge.link import MotorLink
+from firmware_bridge.controller_link import ControllerLink
 from firmware_bridge.ratekeeper import Ratekeeper
 from profiles import Profile
 from runtime.actuate import Actuator
@@ -81,7 +81,7 @@ def decider_for(profile: Profile, runner: Runner, preprocess: FramePreprocessor)
 
 
 def control_loop(
-    profile: Profile, camera: Camera, camera_phase_ns: int, clock: RunClock, link: MotorLink, decider: Decider
+    profile: Profile, camera: Camera, camera_phase_ns: int, clock: RunClock, link: ControllerLink, decider: Decider
 ) -> ControlLoop:
     """The loop at the profile's rate, its releases on the camera's phase, on the run's clock."""
     return ControlLoop(

@@ -21,7 +21,7 @@ from runtime.options import add_profile_arguments, add_record_arguments
 from runtime.sources.sim_world import WorldOptions
 
 log = logging.getLogger("navrun")
-EXTRA_FOR_MODULE = {"torch": "export", "onnx": "export"}
+EXTRA_FOR_MODULE = {"torch": "export", "onnx": "export", "pymavlink": "mavlink"}
 
 
 def _commands() -> dict[str, EntryPoint]:

@@ -11,7 +11,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, Protocol
 
-from firmware_bridge.link import LinkConfig, MotorLink
+from firmware_bridge.controller_link import check_link_url, link_for
 from firmware_bridge.protocol import EstopReason
 from profiles import Profile, load_profile
 from runtime.build import aim, control_loop, decider_for, load_models, refuse_untrained, warm_up
@@ -96,6 +96,7 @@ def drive(options: DriveOptions) -> int:
             f"{', '.join(options.world_flags)}: only the simulated world takes this, and camera "
             f"{profile.camera.uri} is not it; add --sim, or drop it"
         )
+    check_link_url(profile.link.url)
     check_writable_folder("--report", options.report)
     check_writable_folder("--record", options.record)
     models = load_models(profile, options.model)
@@ -112,7 +113,7 @@ def drive(options: DriveOptions) -> int:
         if options.wrap is not None:
             camera, runner = options.wrap(camera, runner)
         clock = sources.clock
-        link = MotorLink(LinkConfig.from_profile(profile, sources.url), clock=clock.now_ns)
+        link = link_for(profile, sources.url, clock.now_ns)
         link.open()
         stack.callback(link.close)
         sources.keep_in_step(link)

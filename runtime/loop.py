@@ -10,7 +10,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from firmware_bridge.link import DriveCommand, MotorLink
+from firmware_bridge.controller_link import ControllerLink
+from firmware_bridge.link import DriveCommand
 from firmware_bridge.protocol import ControllerState, StopReason
 from firmware_bridge.ratekeeper import Ratekeeper
 from profiles.schema import Budget, Deadline
@@ -48,7 +49,7 @@ class ControlLoop:
         *,
         camera: Camera,
         decider: Decider,
-        link: MotorLink,
+        link: ControllerLink,
         supervisor: Supervisor,
         budget: Budget,
         deadline: Deadline,

@@ -32,6 +32,7 @@ def build_report(
     c = loop.counters
     latency = loop.latency
     stats = loop.link.stats
+    vehicle = loop.link.vehicle_section()  # an autopilot's, on MAVLink
     return {
         "profile": profile,
         "rate_hz": rate_hz,
@@ -63,6 +64,7 @@ def build_report(
             "clock_sync": loop.link.clock_sync.summary(),
             "counters": loop.link.counters(),
         },
+        **({} if vehicle is None else {"vehicle": vehicle}),
         "frames_inferred": c.frames_inferred,
         "ticks_without_new_frame": c.ticks_without_new_frame,
         "skipped_releases": c.skipped_releases,

@@ -20,9 +20,10 @@ from enum import Enum
 from firmware_bridge.protocol import StopReason
 from profiles.schema import Deadline
 
-# Stops that someone asked the controller for: its own e-stop input, an operator's DISARM, or an
-# ESTOP from another host. navrun never re-arms those by itself.
-_REQUESTED_STOPS = (StopReason.ESTOP, StopReason.DISARM)
+# Stops that someone asked the controller for: its own e-stop input, an operator's DISARM, an
+# ESTOP from another host, or an autopilot switched out of navrun's mode. navrun never re-arms those
+# by itself.
+_REQUESTED_STOPS = (StopReason.ESTOP, StopReason.DISARM, StopReason.OVERRIDDEN)
 
 
 class State(Enum):

@@ -3,6 +3,7 @@
 import math
 from typing import Protocol
 
+from firmware_bridge.kinematics import handlebar_yaw_rate_dps, heading_rate_target_dps
 from profiles.schema import HolonomicPlant, StepperHandlebarPlant, UnicyclePlant
 
 
@@ -68,13 +69,6 @@ class StepperHandlebar:
         self.yaw_deg = 0.0
         self._wheels = _Wheels(config.wheel_circumference_m, config.counts_per_rev, config.track_m)
 
-    def yaw_rate_dps(self, handlebar_deg: float, speed_mps: float) -> float:
-        c = self.config
-        past_deadband = max(0.0, min(abs(handlebar_deg), c.linear_limit_deg) - c.deadband_deg)
-        beyond_linear = max(0.0, abs(handlebar_deg) - c.linear_limit_deg)
-        magnitude = c.yaw_gain_dps_per_deg * (past_deadband + c.saturated_gain_ratio * beyond_linear)
-        return math.copysign(magnitude, handlebar_deg) * speed_mps / c.nominal_speed_mps
-
     def step(
         self, steer_target_deg: float, speed_target_mps: float, dt_s: float, lateral_target_mps: float = 0.0
     ) -> None:
@@ -84,7 +78,7 @@ class StepperHandlebar:
         target_steps = round(target_deg * c.steps_per_deg)
         self._steps = _approach(self._steps, target_steps, c.max_step_rate_hz * dt_s)
         self._speed = _track_speed(self._speed, speed_target_mps, c.max_accel_mps2, c.brake_decel_mps2, dt_s)
-        yaw_rate = self.yaw_rate_dps(self.steer_deg, self._speed)
+        yaw_rate = handlebar_yaw_rate_dps(c, self.steer_deg, self._speed)
         self.yaw_deg += yaw_rate * dt_s
         self._wheels.advance(self._speed, yaw_rate, dt_s)
 
@@ -118,7 +112,7 @@ class Unicycle:
         self, steer_target_deg: float, speed_target_mps: float, dt_s: float, lateral_target_mps: float = 0.0
     ) -> None:
         c = self.config
-        rate_target = max(-c.max_yaw_rate_dps, min(c.max_yaw_rate_dps, c.heading_gain_per_s * steer_target_deg))
+        rate_target = heading_rate_target_dps(c, steer_target_deg)
         self._yaw_rate = _approach(self._yaw_rate, rate_target, c.max_yaw_accel_dps2 * dt_s)
         self._speed = _track_speed(self._speed, speed_target_mps, c.max_accel_mps2, c.brake_decel_mps2, dt_s)
         self.yaw_deg += self._yaw_rate * dt_s

@@ -7,7 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from firmware_bridge.link import DriveCommand, MotorLink
+from firmware_bridge.controller_link import ControllerLink
+from firmware_bridge.link import DriveCommand
 from profiles import Profile
 from runtime.capture.camera import Camera
 from runtime.capture.factory import open_camera
@@ -28,12 +29,12 @@ class Sources:
     sim_section: dict[str, Any] = field(default_factory=dict)  # the world's part of the report
     goal_image: Path | None = None  # the world's target view, which replaces the profile's
 
-    def keep_in_step(self, link: MotorLink) -> None:
+    def keep_in_step(self, link: ControllerLink) -> None:
         """A lockstep world keeps the link's pty in step with its time; other sources need nothing."""
         if self.world is not None and self.clock.lockstep:
             self.world.keep_in_step(link)
 
-    def after_tick(self, link: MotorLink, sent: DriveCommand | None, now_ns: int) -> None:
+    def after_tick(self, link: ControllerLink, sent: DriveCommand | None, now_ns: int) -> None:
         """What a simulated source does between ticks: the world notes each DRIVE sent, to check
         that its controller applied nothing else; a simulated port comes back some time after it
         died. A real camera and port do nothing."""

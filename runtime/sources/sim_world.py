@@ -14,9 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from firmware_bridge.controller_link import ControllerLink
 from firmware_bridge.faults import format_fault_spec
 from firmware_bridge.hil_checks import SentCommand, audit_commands
-from firmware_bridge.link import DriveCommand, MotorLink
+from firmware_bridge.link import DriveCommand
 from firmware_bridge.port_io import await_arrival, pty_number
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import GOAL_IMAGE, HISTORY, SimulatorProcess
@@ -76,7 +77,7 @@ class SimWorld:
         self.port = ""
         self.sent: list[SentCommand] = []
         self._final_ns: int | None = None  # the clock stops with the world
-        self._link: MotorLink | None = None  # the pty kept in step with, in lockstep
+        self._link: ControllerLink | None = None  # the pty kept in step with, in lockstep
         # Advances after which both ends were on the same pty and navrun waited for the world's
         # bytes, and those of them whose bytes did not come through in WIRE_WAIT_S.
         self.in_step_advances = 0
@@ -105,7 +106,7 @@ class SimWorld:
             return self._final_ns
         return self.channel.now_ns()
 
-    def keep_in_step(self, link: MotorLink) -> None:
+    def keep_in_step(self, link: ControllerLink) -> None:
         """In lockstep, the link's pty is kept in step with the world's time (sleep())."""
         self._link = link
 
@@ -130,7 +131,7 @@ class SimWorld:
         if self._link is not None and wire is not None and not self._await_world_bytes(self._link, wire.tty):
             self.late_world_bytes += 1
 
-    def _await_world_bytes(self, link: MotorLink, tty: str) -> bool:
+    def _await_world_bytes(self, link: ControllerLink, tty: str) -> bool:
         assert self.channel is not None
         world_pty, world_written = self.channel.written("world")
         if pty_number(tty) != world_pty:  # another pty than navrun's: not yet reconnected after a disconnect
@@ -147,7 +148,7 @@ class SimWorld:
     def progress(self) -> float:
         return 0.0 if self.channel is None else self.channel.progress
 
-    def record_sent(self, link: MotorLink, command: DriveCommand) -> None:
+    def record_sent(self, link: ControllerLink, command: DriveCommand) -> None:
         """A DRIVE the loop just sent, to check the controller applied nothing else (forged_commands)."""
         self.sent.append(SentCommand.of(link.last_sent_ns, link.last_sent_seq, command))
 

@@ -14,20 +14,6 @@ def scooter() -> StepperHandlebar:
     return plant
 
 
-def test_scooter_yaw_has_the_measured_shape(scooter):
-    v = scooter.config.nominal_speed_mps
-    rate = {angle: scooter.yaw_rate_dps(angle, v) for angle in (0.5, 1.0, 2.0, 3.0, 4.0, 5.0)}
-    assert rate[0.5] == rate[1.0] == 0.0  # no turning within +-1 degree
-    assert rate[3.0] - rate[2.0] == pytest.approx(rate[4.0] - rate[3.0])  # proportional up to 4
-    assert 0 < rate[5.0] - rate[4.0] < rate[4.0] - rate[3.0]  # flattening beyond
-    assert scooter.yaw_rate_dps(-3.0, v) == -rate[3.0]  # symmetric; positive turns left
-
-
-def test_scooter_yaw_scales_with_speed(scooter):
-    assert scooter.yaw_rate_dps(3.0, 0.0) == 0.0
-    assert scooter.yaw_rate_dps(3.0, 3.0) == pytest.approx(2 * scooter.yaw_rate_dps(3.0, 1.5))
-
-
 def test_stepper_is_rate_limited_and_stays_within_travel(scooter):
     c = scooter.config
     scooter.step(5.0, 0.0, 0.1)

@@ -1,0 +1,121 @@
+"""navrun driving ArduPilot's own Rover firmware (SITL) over MAVLink, as a user runs it."""
+
+import json
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+from tests.mavlink.conftest import MODE_GUIDED, MODE_LOITER, MODE_MANUAL, GroundStation
+
+NAVRUN = str(Path(sys.executable).with_name("navrun"))
+
+
+def drive(url: str, report: Path, *extra: str, duration: float = 8.0) -> subprocess.Popen[str]:
+    command = [NAVRUN, "--profile", "scooter", "--camera", "synthetic://", "--port", url, "--quiet"]
+    command += ["--duration", str(duration), "--report", str(report), *extra]
+    return subprocess.Popen(
+        command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+def driving(station: GroundStation) -> bool:
+    return station.armed and station.mode == MODE_GUIDED and station.speed > 0.5
+
+
+def test_navrun_drives_the_rover_and_stops_it_in_loiter_when_it_ends(rover, ground_station, tmp_path):
+    report_path = tmp_path / "run.json"
+    run = drive(rover.url, report_path)
+    assert ground_station.wait_for(lambda: driving(ground_station), timeout=15), run.stderr
+    start = ground_station.position
+    assert run.wait(timeout=30) == 0, run.stderr.read() if run.stderr else ""
+    # navrun's shutdown stop: LOITER, which brakes and takes no more targets.
+    assert ground_station.wait_for(lambda: ground_station.mode == MODE_LOITER and ground_station.speed < 0.05, 10)
+    report = json.loads(report_path.read_text())
+    vehicle = report["vehicle"]
+    assert vehicle["guard"] == {"trips": 0}  # the guard runs and never had to stop it
+    assert vehicle["stop_ack_ms"]["n"] >= 1  # the vehicle accepted the stop
+    assert report["supervisor"]["transitions"][0] == ["ARMED", "controller armed"]
+    moved = ((ground_station.position[0] - start[0]) ** 2 + (ground_station.position[1] - start[1]) ** 2) ** 0.5
+    assert moved > 1.0
+
+
+def test_a_killed_navrun_is_stopped_by_the_guard_on_the_vehicle(rover, ground_station, tmp_path):
+    run = drive(rover.url, tmp_path / "run.json", duration=60)
+    try:
+        assert ground_station.wait_for(lambda: driving(ground_station), timeout=15)
+        run.send_signal(signal.SIGKILL)
+        run.wait(timeout=10)
+        # GUIDED alone would keep the last target 3 s; the guard stops it once the targets expire.
+        assert ground_station.wait_for(lambda: ground_station.mode == MODE_LOITER, timeout=3)
+        assert ground_station.wait_for(lambda: ground_station.speed < 0.05, timeout=10)
+        said = [text for text in ground_station.texts if text.startswith("navrun guard: no target for")]
+        assert len(said) == 1 and said[0].endswith("ms, LOITER")
+    finally:
+        run.kill()
+        run.wait()
+
+
+def test_a_mode_change_by_someone_else_leaves_navrun_stopped(rover, ground_station, tmp_path):
+    report_path = tmp_path / "run.json"
+    run = drive(rover.url, report_path, duration=10)
+    assert ground_station.wait_for(lambda: driving(ground_station), timeout=15)
+    ground_station.set_mode(MODE_MANUAL)  # the person with the transmitter takes over
+    assert run.wait(timeout=30) == 0
+    _, stderr = run.communicate()
+    assert "the vehicle left driving for MANUAL, armed: not navrun's doing" in stderr
+    report = json.loads(report_path.read_text())
+    assert report["supervisor"]["state"] == "STOPPED"
+    assert "OVERRIDDEN" in report["supervisor"]["stopped_because"]
+    assert report["actions"]["ARM"] == 1  # never re-armed
+    ground_station.pump(1.0)
+    assert ground_station.mode == MODE_MANUAL  # navrun's shutdown did not take it back
+
+
+def test_a_holonomic_profile_is_refused_on_a_rover_that_cannot_strafe(rover):
+    result = subprocess.run(
+        [NAVRUN, "--profile", "goal", "--camera", "synthetic://", "--port", rover.url, "--frames", "5", "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        stdin=subprocess.DEVNULL,
+    )
+    assert result.returncode == 2
+    assert re.search(r"the profile strafes .* FRAME_TYPE 0 cannot", result.stderr), result.stderr
+
+
+def test_a_port_where_no_autopilot_answers_fails_in_one_line(tmp_path):
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        accepted: list[socket.socket] = []
+        threading.Thread(target=lambda: accepted.append(server.accept()[0]), daemon=True).start()
+        url = f"mavlink:tcp:127.0.0.1:{server.getsockname()[1]}"
+        result = subprocess.run(
+            [NAVRUN, "--profile", "scooter", "--camera", "synthetic://", "--port", url, "--frames", "5"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            stdin=subprocess.DEVNULL,
+        )
+    assert result.returncode == 1
+    errors = [line for line in result.stderr.splitlines() if "provider fallback" not in line]
+    assert len(errors) == 1 and f"no HEARTBEAT from an autopilot on {url} within 3 s: check the address" in errors[0]
+
+
+def test_a_malformed_mavlink_url_exits_2_in_one_line():
+    result = subprocess.run(
+        [NAVRUN, "--profile", "scooter", "--camera", "synthetic://", "--port", "mavlink:tcp:nowhere", "--frames", "5"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        stdin=subprocess.DEVNULL,
+    )
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        "navrun: --port mavlink:tcp:nowhere: not a MAVLink port; use mavlink:tcp:HOST:PORT, "
+        "mavlink:udpin:HOST:PORT, mavlink:udpout:HOST:PORT or mavlink:/dev/PORT?baud=N"
+    )
