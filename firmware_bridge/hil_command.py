@@ -7,9 +7,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from firmware_bridge.faults import parse_fault_spec
+from firmware_bridge.faults import FaultSpec, parse_fault_spec
 from firmware_bridge.hil import run_hil
+from firmware_bridge.mavlink.url import is_mavlink_url, parse_mavlink_url
 from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE, FIRMWARES
+from profiles import load_profile
 
 HELP = "hardware-in-the-loop run against the simulated controller or a board; exits 1 if a safety check fails"
 
@@ -44,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.port is not None and args.firmware != DEFAULT_FIRMWARE:
         raise ValueError("--firmware chooses the simulated controller's code; the board on --port runs its own")
+    if args.port is not None and is_mavlink_url(args.port):
+        return _run_on_autopilot(args, faults, None if args.quiet else progress)
     report = run_hil(
         args.profile, faults, args.duration, args.seed, None if args.quiet else progress, args.firmware, args.port
     )
@@ -55,6 +59,35 @@ def run(args: argparse.Namespace) -> int:
     if report.get("stalls_ms"):
         # Injected faults (host_stall, a disconnect, a reset's re-arm) make these gaps as well as the machine.
         print(f"hil: longest gaps in the host's sending or the controller's ticks: {report['stalls_ms']} ms")
+    failed = [name for name, ok in report["checks"].items() if not ok]
+    if failed:
+        print(f"hil: FAILED checks: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    print("hil: all checks passed")
+    return 0
+
+
+def _run_on_autopilot(args: argparse.Namespace, faults: FaultSpec, progress: Any) -> int:
+    """The MAVLink trial (firmware_bridge.mavlink.hil): its own silence, on the vehicle's clock."""
+    parse_mavlink_url(args.port)
+    if faults != FaultSpec():
+        raise ValueError(
+            f"--fault {args.fault}: with a MAVLink port, hil runs its own silence trial; line faults need "
+            "the simulated controller (no --port)"
+        )
+    from firmware_bridge.mavlink.hil import RoverTrial
+
+    report = RoverTrial(load_profile(args.profile), args.port, progress).run()
+    if args.report:
+        args.report.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    drive, silence, stop = report.get("drive"), report.get("silence"), report.get("safe_stop")
+    if drive:
+        print(f"hil {report['profile']} on {args.port}: asked {drive['asked']}, measured {drive['measured']}")
+    if silence:
+        stopped = f"stopped in {silence['stop_mode']} {silence['stop_ms']} ms after the last target"
+        print(f"hil: silent: {stopped} (bound {silence['bound_ms']})")
+    if stop:
+        print(f"hil: safe stop acknowledged in {stop['ack_ms']:.1f} ms (bound {stop['bound_ms']})")
     failed = [name for name, ok in report["checks"].items() if not ok]
     if failed:
         print(f"hil: FAILED checks: {', '.join(failed)}", file=sys.stderr)

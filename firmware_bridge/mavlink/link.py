@@ -15,7 +15,9 @@ that nothing navrun sends after it moves the vehicle; HOLD where LOITER is refus
 import contextlib
 import logging
 import math
+import statistics
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -44,6 +46,7 @@ TIMESYNC_FAST_SAMPLES = 5
 REBOOT_BACKSTEP_MS = 1000  # the autopilot's clock stepping back this far is a reboot
 MAX_MESSAGES_PER_POLL = 500
 STOP_ACK_WAIT_NS = 500 * MS
+ROUND_TRIPS_KEPT = 64
 # The vehicle's messages navrun asks for (SET_MESSAGE_INTERVAL), in Hz. 25 Hz is the most a rover at
 # its default SCHED_LOOP_RATE of 50 sends; the HEARTBEAT at 10 Hz says a mode change within 0.1 s.
 STREAMS_HZ = {
@@ -90,7 +93,9 @@ class MavlinkLink:
         plant: PlantConfig,
         clock: Callable[[], int] = time.monotonic_ns,
         opener: Callable[[MavlinkEndpoint, float], Any] = open_port,
+        on_text: Callable[[str], None] | None = None,
     ) -> None:
+        """on_text: called with each STATUSTEXT the vehicle sends, as well as its log line."""
         for name in ("mavlink_system_id", "mavlink_component_id"):
             if not 1 <= getattr(config, name) <= 255:
                 raise ValueError(f"link.{name} = {getattr(config, name)}: a MAVLink id is 1 to 255")
@@ -102,6 +107,7 @@ class MavlinkLink:
         self.view = VehicleView()
         self._clock = clock
         self._opener = opener
+        self._on_text = on_text
         self._port: PortIO | None = None
         self._closed = False
         self._ever_connected = False
@@ -115,6 +121,7 @@ class MavlinkLink:
         self._frame_type: int | None = None
         self._sync = ClockSync(config.clock_drift_ppm)
         self._timesyncs: dict[int, int] = {}  # ts1 sent -> when (host ns), for the replies
+        self._round_trips_ms: deque[float] = deque(maxlen=ROUND_TRIPS_KEPT)
         self._next_timesync_ns = 0
         self._boot_ms: int | None = None  # the autopilot's clock, last seen
         self._next_heartbeat_ns = 0
@@ -145,7 +152,7 @@ class MavlinkLink:
         """After a stop navrun asked for, waits (at most STOP_ACK_WAIT_NS) for the vehicle to accept it,
         so that the stop that ends a run is known to have landed."""
         deadline = self._clock() + STOP_ACK_WAIT_NS
-        while self._stop_sent_ns is not None and self._port is not None and self._clock() < deadline:
+        while self.stop_pending and self._port is not None and self._clock() < deadline:
             self.poll()
             time.sleep(0.002)
         self._closed = True
@@ -212,6 +219,27 @@ class MavlinkLink:
     @property
     def crc_errors(self) -> int:
         return self.vehicle_stats.bad_data
+
+    @property
+    def speed_mps(self) -> float:
+        """The vehicle's forward speed, from its LOCAL_POSITION_NED."""
+        return self._speed_mps
+
+    @property
+    def yaw_rate_dps(self) -> float:
+        """Its yaw rate from ATTITUDE, positive to the left as navrun's steering."""
+        return self._yaw_rate_dps
+
+    @property
+    def round_trip_p50_ms(self) -> float:
+        """The median of the latest TIMESYNC round trips: the link's typical one, where the clock
+        estimate keeps its best."""
+        return statistics.median(self._round_trips_ms) if self._round_trips_ms else math.nan
+
+    @property
+    def stop_pending(self) -> bool:
+        """navrun asked for a stop mode and the vehicle has not yet accepted it."""
+        return self._stop_sent_ns is not None
 
     @property
     def refusal(self) -> str:
@@ -409,6 +437,8 @@ class MavlinkLink:
             self._last_statustext = text
         level = SEVERITY_LEVEL[min(message.severity, len(SEVERITY_LEVEL) - 1)]
         log.log(level, "vehicle: %s", text)
+        if self._on_text is not None:
+            self._on_text(text)
 
     def _on_timesync(self, message: Any, now_ns: int) -> None:
         sent_ns = self._timesyncs.pop(message.ts1, None)
@@ -416,6 +446,7 @@ class MavlinkLink:
             return  # a request from someone else, or a reply to a request this link did not send
         self._note_clock(message.tc1 // MS)
         self._sync.add(SyncSample(sent_ns, now_ns, message.tc1 // MS, 0))
+        self._round_trips_ms.append((now_ns - sent_ns) / MS)
 
     def _on_attitude(self, message: Any, now_ns: int) -> None:
         self._note_clock(message.time_boot_ms)

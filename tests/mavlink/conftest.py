@@ -84,15 +84,25 @@ class GroundStation:
         self.connection.close()
 
 
-@pytest.fixture
-def rover() -> Iterator[Sitl]:
+def _started(guard: bool) -> Iterator[Sitl]:
     if SITL is None:
         pytest.skip("ArduPilot's Rover SITL is not here (../shared/sitl or $NAVRUN_SITL)")
-    sitl = Sitl(SITL, _instance()).start()
+    sitl = Sitl(SITL, _instance(), guard=guard).start()
     try:
         yield sitl
     finally:
         sitl.stop()
+
+
+@pytest.fixture
+def rover() -> Iterator[Sitl]:
+    """A fresh rover with navrun's guard script running on it."""
+    yield from _started(guard=True)
+
+
+@pytest.fixture
+def rover_without_guard() -> Iterator[Sitl]:
+    yield from _started(guard=False)
 
 
 @pytest.fixture

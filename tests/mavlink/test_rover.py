@@ -119,3 +119,42 @@ def test_a_malformed_mavlink_url_exits_2_in_one_line():
         "navrun: --port mavlink:tcp:nowhere: not a MAVLink port; use mavlink:tcp:HOST:PORT, "
         "mavlink:udpin:HOST:PORT, mavlink:udpout:HOST:PORT or mavlink:/dev/PORT?baud=N"
     )
+
+
+def hil(url: str, report: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    command = [NAVRUN, "hil", "--profile", "scooter", "--port", url, "--report", str(report), "--quiet", *extra]
+    return subprocess.run(command, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+
+
+def test_hil_on_the_rover_arms_drives_as_asked_and_stops_on_silence_and_on_navruns_stop(rover, tmp_path):
+    result = hil(rover.url, tmp_path / "hil.json")
+    report = json.loads((tmp_path / "hil.json").read_text())
+    checks = report["checks"]
+    # The acknowledgement's bound is a host's timing, which a benchmark reports; the rest is the vehicle's.
+    timed = {"safe_stop_acknowledged_in_time"}
+    assert {name: ok for name, ok in checks.items() if name not in timed} == {
+        "no_motion_while_disarmed": True,
+        "armed": True,
+        "drove_as_commanded": True,
+        "stopped_on_silence": True,
+        "armed_again": True,
+        "drove_after_rearm": True,
+        "no_motion_after_safe_stop": True,
+    }, result.stderr
+    assert result.returncode == (0 if all(checks.values()) else 1)
+    assert report["silence"]["stop_mode"] == "LOITER"
+    assert report["vehicle"]["armed"] is False  # hil leaves it disarmed
+
+
+def test_hil_fails_a_rover_without_the_guard(rover_without_guard, tmp_path):
+    result = hil(rover_without_guard.url, tmp_path / "hil.json")
+    assert result.returncode == 1
+    assert "hil: FAILED checks: stopped_on_silence" in result.stderr
+    report = json.loads((tmp_path / "hil.json").read_text())
+    assert report["vehicle"]["guard"] is None  # no NAVR_TRIPS heard: no guard runs there
+
+
+def test_hil_refuses_line_faults_on_a_mavlink_port(tmp_path):
+    result = hil("mavlink:tcp:127.0.0.1:5760", tmp_path / "hil.json", "--fault", "drop=0.01")
+    assert result.returncode == 2
+    assert "with a MAVLink port, hil runs its own silence trial" in result.stderr
