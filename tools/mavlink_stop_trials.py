@@ -2,7 +2,7 @@
 firmware (SITL), with navrun's guard script on the vehicle (docs/mavlink.md).
 
 Each trial starts navrun driving the rover (a synthetic camera: what it steers does not matter here),
-waits until the rover is at speed, then SIGKILLs navrun, or cuts the link: a relay between navrun and
+waits until the rover is steady at the profile's speed, then SIGKILLs navrun, or cuts the link: a relay between navrun and
 the vehicle stops passing bytes either way, as a severed wire would, without closing anything. A
 ground station on the vehicle's second port watches what the vehicle does. Per trial:
 
@@ -37,6 +37,7 @@ NAVRUN = str(Path(sys.executable).with_name("navrun"))
 GUARD_LINE = re.compile(r"navrun guard: no target for (\d+) ms, (\w+)")
 MODE_GUIDED = 15
 REST_MPS = 0.05
+STEADY = 0.03  # within this fraction of the profile's speed
 
 
 class Relay:
@@ -119,7 +120,11 @@ def trial(kind: str, profile: str, sitl: Sitl, station: GroundStation, relay: Re
             raise RuntimeError(
                 f"navrun did not get the rover to speed: {run.stderr.read().decode() if run.poll() else ''}"
             )
-        station.pump(time.monotonic() + 0.5)  # steady
+        # Past the speed controller's overshoot (about 25 % on this rover): trials from one speed.
+        steady = station.wait(lambda: abs(station.speed - speed) < STEADY * speed, timeout=10)
+        if not steady:
+            raise RuntimeError(f"the rover did not settle at {speed} m/s (at {station.speed:.2f})")
+        station.pump(time.monotonic() + 0.5)
         start, speed_then = station.position, station.speed
         event = time.monotonic()
         if kind == "kill":

@@ -118,7 +118,7 @@ class MavlinkLink:
         self._mav.robust_parsing = True  # bad bytes become BAD_DATA, counted, instead of an exception
         self._target: tuple[int, int] | None = None  # the rover's (system, component)
         self._not_a_rover = ""
-        self._frame_type: int | None = None
+        self.params: dict[str, float] = {}  # the vehicle's parameters read so far (request_params)
         self._sync = ClockSync(config.clock_drift_ppm)
         self._timesyncs: dict[int, int] = {}  # ts1 sent -> when (host ns), for the replies
         self._round_trips_ms: deque[float] = deque(maxlen=ROUND_TRIPS_KEPT)
@@ -282,11 +282,12 @@ class MavlinkLink:
             if self._not_a_rover:
                 raise LinkError(f"{self.config.url}: {self._not_a_rover}, not a ground rover: navrun drives Rover")
             found = self._telemetry is not None and self.synced
-            if found and (not holonomic or self._frame_type is not None):
-                if holonomic and self._frame_type not in OMNI_FRAME_TYPES:
+            frame_type = self.params.get("FRAME_TYPE")
+            if found and (not holonomic or frame_type is not None):
+                if holonomic and frame_type not in OMNI_FRAME_TYPES:
                     raise ValueError(
                         f"{self.config.url}: the profile strafes (a holonomic plant), and this rover's "
-                        f"FRAME_TYPE {self._frame_type} cannot; drive it with a profile that turns"
+                        f"FRAME_TYPE {frame_type:g} cannot; drive it with a profile that turns"
                     )
                 assert self._telemetry is not None
                 return self._telemetry
@@ -296,6 +297,13 @@ class MavlinkLink:
         serial_port = self.endpoint.kind == "serial"
         where = "the wiring, SERIALn_PROTOCOL = 2 and SERIALn_BAUD = ?baud=" if serial_port else "the address"
         raise LinkError(f"no HEARTBEAT from an autopilot on {self.config.url} within {timeout_s:g} s: check {where}")
+
+    def request_params(self, names: list[str]) -> None:
+        """Ask for these parameters; their values land in params as they come (PARAM_VALUE)."""
+        if self._target is None:
+            return
+        for name in names:
+            self._write_message(self._mav.param_request_read_encode(*self._target, name.encode(), -1))
 
     # -- commands ------------------------------------------------------------------------------------
     def send(self, command: DriveCommand) -> DriveCommand | None:
@@ -392,7 +400,7 @@ class MavlinkLink:
         self._target = (heartbeat.get_srcSystem(), heartbeat.get_srcComponent())
         self._request_streams()
         if isinstance(self.plant, HolonomicPlant):
-            self._mav.param_request_read_send(*self._target, b"FRAME_TYPE", -1)
+            self.request_params(["FRAME_TYPE"])
 
     def _on_heartbeat(self, message: Any, now_ns: int) -> None:
         armed = bool(message.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -466,8 +474,7 @@ class MavlinkLink:
         self._battery_pct = None if message.battery_remaining < 0 else message.battery_remaining
 
     def _on_param_value(self, message: Any, now_ns: int) -> None:
-        if message.param_id == "FRAME_TYPE":
-            self._frame_type = round(message.param_value)
+        self.params[message.param_id] = message.param_value
 
     def _note_clock(self, boot_ms: int) -> None:
         """A reboot shows as the autopilot's clock stepping back: its state and clock are new."""

@@ -2,9 +2,12 @@
 
 import argparse
 import contextlib
+import time
 
+from firmware_bridge.controller_link import link_for
 from firmware_bridge.errors import SimulatorError
 from firmware_bridge.link import LinkConfig, MotorLink
+from firmware_bridge.mavlink.url import is_mavlink_url
 from firmware_bridge.protocol import ControllerState
 from profiles import Profile
 from runtime.build import aim, load_models
@@ -18,6 +21,7 @@ from runtime.preprocess import preprocessor_for
 from runtime.sources.sim_port import SimPort, is_sim_url
 from runtime.sources.sim_world import SIM_URI, SimWorld, WorldOptions, uses_world
 
+PARAM_WAIT_S = 3.0  # the guard reports itself once a second
 HELP = "check the profile, model, camera and port without driving; exits 2 with the reasons"
 
 
@@ -83,6 +87,8 @@ def _check_world_camera(world: SimWorld, profile: Profile) -> str:
 
 def _check_port(profile: Profile, options: DriveOptions, world: SimWorld | None) -> str:
     url = profile.link.url
+    if is_mavlink_url(url):
+        return _check_autopilot(profile)
     if world is not None:
         if not world.port:
             raise SimulatorError("the simulated world did not start (see camera)")
@@ -99,3 +105,31 @@ def _check_port(profile: Profile, options: DriveOptions, world: SimWorld | None)
     finally:
         if sim:
             sim.close()
+
+
+def _check_autopilot(profile: Profile) -> str:
+    """The rover answers, its guard script runs, and its parameters are navrun's."""
+    url = profile.link.url
+    link = link_for(profile, url)  # a missing mavlink extra is a one-line error here
+    from firmware_bridge.mavlink.link import MavlinkLink
+    from firmware_bridge.mavlink.vehicle_setup import param_problems, required_params
+
+    assert isinstance(link, MavlinkLink)
+    system_id = profile.link.mavlink_system_id
+    names = [*required_params(system_id), "NAVR_MAX_MS"]
+    with link:
+        telemetry = link.wait_for_controller(STARTUP_TIMEOUT_S)
+        link.request_params(names)
+        deadline = time.monotonic() + PARAM_WAIT_S
+        while time.monotonic() < deadline and not (
+            set(names) <= set(link.params) and link.view.guard_trips is not None
+        ):
+            link.poll()
+            time.sleep(0.01)
+    problems = param_problems(link.params, system_id)
+    if link.view.guard_trips is None:
+        problems.append("no word from navrun's guard script (NAVR_TRIPS): it is not running")
+    if problems:
+        raise ValueError(f"{url}: {'; '.join(problems)} (navrun service install writes the script and a .parm)")
+    state = ControllerState(telemetry.state).name
+    return f"{url}: rover answers, state {state}; the guard runs and its parameters are navrun's"

@@ -2,7 +2,8 @@
 
 navrun service unit --profile P [--user U] [--port DEV]   print the unit for one profile
 navrun service install [--prefix DIR] [--usb-id VID:PID]  write the template unit, the udev
-                                                          rule and /etc/navrun/<profile>.toml
+                                                          rule, /etc/navrun/<profile>.toml, and
+                                                          what an ArduPilot Rover needs on board
 """
 
 import argparse
@@ -10,7 +11,9 @@ import shutil
 import sys
 from pathlib import Path
 
+from firmware_bridge.mavlink.vehicle_setup import GUARD_SCRIPT, PARAM_FILE, write_setup
 from profiles import available_profiles, load_profile
+from profiles.schema import Link
 from runtime.onnxruntime_log import onnxruntime
 from runtime.service.unit import UnitOptions, parse_usb_id, robot_config, udev_rule, unit_text
 
@@ -59,8 +62,16 @@ def run(args: argparse.Namespace) -> int:
         _write(
             prefix / CONFIG_DIR / f"{name}.toml", robot_config(name, load_profile(name).camera.frame_format), keep=True
         )
+    # For a robot whose controller is an ArduPilot Rover (--port mavlink:...): what goes on the autopilot.
+    ardupilot = prefix / CONFIG_DIR / "ardupilot"
+    write_setup(ardupilot, Link().mavlink_system_id)
     if usb_id is None:
         print(f"edit {prefix / UDEV_RULE}, or rerun with --usb-id VENDOR:PRODUCT (lsusb shows it)", file=sys.stderr)
+    print(
+        f"an ArduPilot Rover: copy {ardupilot / GUARD_SCRIPT} to its APM/scripts/ and load "
+        f"{ardupilot / PARAM_FILE} (docs/mavlink.md)",
+        file=sys.stderr,
+    )
     print(
         f"next: useradd --system --groups dialout,video {args.user}; udevadm control --reload; "
         "systemctl daemon-reload; systemctl enable --now navrun@<profile>",

@@ -158,3 +158,23 @@ def test_hil_refuses_line_faults_on_a_mavlink_port(tmp_path):
     result = hil("mavlink:tcp:127.0.0.1:5760", tmp_path / "hil.json", "--fault", "drop=0.01")
     assert result.returncode == 2
     assert "with a MAVLink port, hil runs its own silence trial" in result.stderr
+
+
+def check(url: str) -> subprocess.CompletedProcess[str]:
+    command = [NAVRUN, "check", "--profile", "scooter", "--camera", "synthetic://", "--port", url]
+    return subprocess.run(command, capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+
+
+def test_check_finds_the_guard_and_its_parameters(rover):
+    result = check(rover.url)
+    assert result.returncode == 0, result.stdout
+    assert f"ok  port: {rover.url}: rover answers, state DISARMED; the guard runs" in result.stdout
+
+
+def test_check_names_what_a_rover_without_the_guard_lacks(rover_without_guard):
+    result = check(rover_without_guard.url)
+    assert result.returncode == 2
+    line = next(line for line in result.stdout.splitlines() if line.startswith("FAIL port"))
+    assert "SCR_ENABLE is 0, navrun needs 1" in line
+    assert "NAVR_SYSID not found; the guard script has not run" in line
+    assert "no word from navrun's guard script" in line
