@@ -1,10 +1,11 @@
 """How fast an ArduPilot Rover stops when navrun dies or its link is cut: trials against ArduPilot's own
 firmware (SITL), with navrun's guard script on the vehicle (docs/mavlink.md).
 
-Each trial starts navrun driving the rover (a synthetic camera: what it steers does not matter here),
-waits until the rover is steady at the profile's speed, then SIGKILLs navrun, or cuts the link: a relay between navrun and
-the vehicle stops passing bytes either way, as a severed wire would, without closing anything. A
-ground station on the vehicle's second port watches what the vehicle does. Per trial:
+Each trial starts navrun driving the rover (a synthetic camera: what it steers does not matter
+here), waits until the rover is steady at the profile's speed, then SIGKILLs navrun, or cuts the
+link: a relay between navrun and the vehicle stops passing bytes either way, as a severed wire
+would, without closing anything. A ground station on the vehicle's second port watches what the
+vehicle does. Per trial:
 
 - stop_ms: from navrun's last target arriving to the vehicle switching to its stop mode, as the guard
   measures it on the vehicle's clock and says in its STATUSTEXT;
