@@ -47,6 +47,9 @@ REBOOT_BACKSTEP_MS = 1000  # the autopilot's clock stepping back this far is a r
 MAX_MESSAGES_PER_POLL = 500
 STOP_ACK_WAIT_NS = 500 * MS
 ROUND_TRIPS_KEPT = 64
+# Each arming attempt makes the autopilot run its pre-arm checks and say each failure: not faster.
+ARM_RETRY_NS = 500 * MS
+TEXT_REPEAT_NS = 10_000 * MS
 # The vehicle's messages navrun asks for (SET_MESSAGE_INTERVAL), in Hz. 25 Hz is the most a rover at
 # its default SCHED_LOOP_RATE of 50 sends; the HEARTBEAT at 10 Hz says a mode change within 0.1 s.
 STREAMS_HZ = {
@@ -124,6 +127,7 @@ class MavlinkLink:
         self._round_trips_ms: deque[float] = deque(maxlen=ROUND_TRIPS_KEPT)
         self._next_timesync_ns = 0
         self._boot_ms: int | None = None  # the autopilot's clock, last seen
+        self._clock_seen = False  # a reading of it since this port opened: a reboot would show
         self._next_heartbeat_ns = 0
         self._last_message_ns: int | None = None
         self._telemetry: Telemetry | None = None
@@ -136,7 +140,10 @@ class MavlinkLink:
         self._handshake = False
         self._arm_sent_ns = 0
         self._refusal = ""
-        self._last_statustext = ""
+        self._refusals_said: set[str] = set()
+        self._texts_logged: dict[str, int] = {}  # a STATUSTEXT -> when it was last logged
+        self._last_text = ""  # the vehicle's latest STATUSTEXT: why a mode change failed, say
+        self._last_arm_text = ""  # its latest on arming ("Arm: ...", "PreArm: ...")
         self._stop_sent_ns: int | None = None
         self.stop_ack_ms: list[float] = []  # navrun's stop mode requested -> the vehicle's ACCEPTED
         self._seq = 0
@@ -174,6 +181,7 @@ class MavlinkLink:
         return (
             self._port is not None
             and self._target is not None
+            and self._clock_seen
             and self._last_message_ns is not None
             and self._clock() - self._last_message_ns <= self.config.telemetry_timeout_ms * MS
         )
@@ -329,14 +337,15 @@ class MavlinkLink:
         """GUIDED, then arm: resent from poll() until the HEARTBEAT shows both, or the vehicle refuses."""
         self._handshake = True
         self._refusal = ""
+        self._refusals_said.clear()
         self.view.arming()
         self._send_arm_step(self._clock())
 
     def safe_stop(self, reason: EstopReason = EstopReason.SUPERVISOR) -> bool:
-        """A zero target, then LOITER. Only a vehicle in GUIDED is navrun's to stop: one that somebody
-        switched to another mode is theirs, and stays in it."""
+        """A zero target, then LOITER. Only a vehicle armed in GUIDED is navrun's to stop: one that
+        somebody switched to another mode is theirs, and stays in it; a disarmed one cannot move."""
         self._handshake = False
-        if self._port is None or self._target is None or self.view.mode != MODE_GUIDED:
+        if self._port is None or self._target is None or not self.view.driving:
             return False
         self.view.navrun_stopping()
         if self._sync.synced:
@@ -403,6 +412,10 @@ class MavlinkLink:
             self.request_params(["FRAME_TYPE"])
 
     def _on_heartbeat(self, message: Any, now_ns: int) -> None:
+        if not self._clock_seen:
+            # After a reconnect, the vehicle's state waits for its clock: if it rebooted, a
+            # disarmed vehicle is a new one (POWER_ON), not one that somebody disarmed.
+            return
         armed = bool(message.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         stopped = self.view.heartbeat(armed, message.custom_mode)
         if stopped:
@@ -433,18 +446,22 @@ class MavlinkLink:
             return
         if message.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             self.vehicle_stats.arm_refusals += 1
-            why = self._last_statustext or result
+            why = self._last_arm_text or result
             self._note_refusal(f"the vehicle refused to arm: {why}")
         elif message.command == mavlink.MAV_CMD_DO_SET_MODE:
-            self._note_refusal(f"the vehicle refused GUIDED ({result}): {self._last_statustext}")
+            self._note_refusal(f"the vehicle refused GUIDED ({result}): {self._last_text}")
 
     def _on_statustext(self, message: Any, now_ns: int) -> None:
         self.vehicle_stats.statustexts += 1
         text = message.text.rstrip("\x00").strip()
+        self._last_text = text
         if text.startswith(("Arm", "PreArm")):
-            self._last_statustext = text
+            self._last_arm_text = text
         level = SEVERITY_LEVEL[min(message.severity, len(SEVERITY_LEVEL) - 1)]
-        log.log(level, "vehicle: %s", text)
+        # A text the vehicle repeats (a failed pre-arm check at every attempt) is logged once a while.
+        if now_ns - self._texts_logged.get(text, -TEXT_REPEAT_NS) >= TEXT_REPEAT_NS:
+            self._texts_logged[text] = now_ns
+            log.log(level, "vehicle: %s", text)
         if self._on_text is not None:
             self._on_text(text)
 
@@ -484,7 +501,11 @@ class MavlinkLink:
             self._timesyncs.clear()
             self._request_streams()
             log.warning("the autopilot rebooted (its clock went from %d to %d ms)", self._boot_ms, boot_ms)
+            self.view.rebooted()
+            self._handshake = False
+            self._telemetry = None
         self._boot_ms = boot_ms
+        self._clock_seen = True
 
     def _update_telemetry(self) -> None:
         state = self.view.state
@@ -579,11 +600,13 @@ class MavlinkLink:
             self._timesyncs = {ts: sent for ts, sent in self._timesyncs.items() if now_ns - sent < TIMESYNC_SLOW_NS}
             self._timesyncs[now_ns] = now_ns
             self._write_message(self._mav.timesync_encode(0, now_ns))
-        if self._handshake and not self.view.driving and now_ns - self._arm_sent_ns >= self.config.arm_retry_ms * MS:
+        if self._handshake and not self.view.driving and now_ns - self._arm_sent_ns >= ARM_RETRY_NS:
             self._send_arm_step(now_ns)
 
     def _note_refusal(self, line: str) -> None:
-        if line != self._refusal:
+        """Each reason once per arming: the checks that fail can alternate from one attempt to the next."""
+        if line not in self._refusals_said:
+            self._refusals_said.add(line)
             log.warning("%s", line)
         self._refusal = line
 
@@ -635,6 +658,7 @@ class MavlinkLink:
         self._sync.reset()  # the autopilot behind the port may be another, or rebooted
         self._timesyncs.clear()
         self._target = None  # found again by its HEARTBEAT; streams asked for again
+        self._clock_seen = False
         if self._ever_connected:
             self.stats.reconnects += 1
         self._ever_connected = True

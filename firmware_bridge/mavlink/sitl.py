@@ -31,10 +31,13 @@ def sitl_folder(default: Path) -> Path | None:
 class Sitl:
     """One ardurover process: start() returns once its MAVLink port accepts; stop() ends it (SIGTERM)."""
 
-    def __init__(self, folder: Path, instance: int, guard: bool = True) -> None:
+    def __init__(self, folder: Path, instance: int, guard: bool = True, fast_start: bool = True) -> None:
+        """fast_start: fast-start.parm's test-only settings (no EKF, no arming checks): armable in
+        about 3 s instead of 25 to 45."""
         self.source = folder
         self.instance = instance
         self.guard = guard
+        self.fast_start = fast_start
         self.port = BASE_PORT + 10 * instance
         self.workdir = Path(tempfile.mkdtemp(prefix=f"navrun-sitl-{instance}-"))
         self._process: subprocess.Popen[bytes] | None = None
@@ -51,7 +54,7 @@ class Sitl:
     def start(self) -> "Sitl":
         for name in ("ardurover", "rover.parm", "fast-start.parm"):
             shutil.copy2(self.source / name, self.workdir / name)
-        defaults = ["rover.parm", "fast-start.parm"]
+        defaults = ["rover.parm", "fast-start.parm"] if self.fast_start else ["rover.parm"]
         if self.guard:
             scripts = self.workdir / "scripts"
             scripts.mkdir()

@@ -73,6 +73,13 @@ class VehicleView:
         self._drove = False
         self.stopped_by = ""
 
+    def rebooted(self) -> None:
+        """The autopilot restarted: nothing seen before is true of it now."""
+        self.armed, self.mode, self.guard_trips = None, -1, None
+        self._trips_at_arm = None
+        self._navrun_stop = self._drove = False
+        self.stopped_by = ""
+
     def navrun_stopping(self) -> None:
         self._navrun_stop = True
 

@@ -84,10 +84,10 @@ class GroundStation:
         self.connection.close()
 
 
-def _started(guard: bool) -> Iterator[Sitl]:
+def _started(guard: bool, fast_start: bool = True) -> Iterator[Sitl]:
     if SITL is None:
         pytest.skip("ArduPilot's Rover SITL is not here (../shared/sitl or $NAVRUN_SITL)")
-    sitl = Sitl(SITL, _instance(), guard=guard).start()
+    sitl = Sitl(SITL, _instance(), guard=guard, fast_start=fast_start).start()
     try:
         yield sitl
     finally:
@@ -103,6 +103,12 @@ def rover() -> Iterator[Sitl]:
 @pytest.fixture
 def rover_without_guard() -> Iterator[Sitl]:
     yield from _started(guard=False)
+
+
+@pytest.fixture
+def rover_not_ready() -> Iterator[Sitl]:
+    """With its EKF and arming checks as on a real vehicle: GUIDED is refused for its first 25 s."""
+    yield from _started(guard=True, fast_start=False)
 
 
 @pytest.fixture

@@ -7,6 +7,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 from tests.mavlink.conftest import MODE_GUIDED, MODE_LOITER, MODE_MANUAL, GroundStation
@@ -178,3 +179,51 @@ def test_check_names_what_a_rover_without_the_guard_lacks(rover_without_guard):
     assert "SCR_ENABLE is 0, navrun needs 1" in line
     assert "NAVR_SYSID not found; the guard script has not run" in line
     assert "no word from navrun's guard script" in line
+
+
+def test_a_vehicle_that_refuses_to_arm_is_not_driven_and_says_why(rover_not_ready, tmp_path):
+    report_path = tmp_path / "run.json"
+    run = drive(rover_not_ready.url, report_path, duration=4)
+    _, stderr = run.communicate(timeout=60)
+    assert run.returncode == 0, stderr
+    report = json.loads(report_path.read_text())
+    assert report["supervisor"]["transitions"] == []  # never armed
+    assert report["vehicle"]["armed"] is False
+    # The autopilot's own reason, from its STATUSTEXT; each reason said once, not once per attempt.
+    refusals = [line for line in stderr.splitlines() if "the vehicle refused to arm: Arm: " in line]
+    assert refusals and len(refusals) == len(set(refusals))
+    assert report["vehicle"]["refusal"].startswith("the vehicle refused to arm: Arm: ")
+
+
+def test_an_autopilot_that_is_not_a_rover_is_refused_in_one_line(tmp_path):
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+
+        def copter() -> None:  # an ArduCopter's HEARTBEAT, once a tenth of a second
+            connection, _ = server.accept()
+            encoder = mavlink.MAVLink(None, 1, 1)
+            heartbeat = encoder.heartbeat_encode(
+                mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 3
+            )
+            with connection:
+                for _ in range(100):
+                    try:
+                        connection.sendall(heartbeat.pack(encoder))
+                    except OSError:
+                        return
+                    time.sleep(0.1)
+
+        threading.Thread(target=copter, daemon=True).start()
+        url = f"mavlink:tcp:127.0.0.1:{server.getsockname()[1]}"
+        result = subprocess.run(
+            [NAVRUN, "--profile", "scooter", "--camera", "synthetic://", "--port", url, "--frames", "5"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            stdin=subprocess.DEVNULL,
+        )
+    assert result.returncode == 1
+    assert f"{url}: the autopilot (system 1) is a MAV_TYPE_QUADROTOR, not a ground rover" in result.stderr
