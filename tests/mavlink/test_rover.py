@@ -227,3 +227,30 @@ def test_an_autopilot_that_is_not_a_rover_is_refused_in_one_line(tmp_path):
         )
     assert result.returncode == 1
     assert f"{url}: the autopilot (system 1) is a MAV_TYPE_QUADROTOR, not a ground rover" in result.stderr
+
+
+def test_an_autopilot_that_reboots_mid_run_is_a_new_vehicle_armed_only_by_the_supervisors_rules(
+    rover, ground_station, tmp_path
+):
+    report_path = tmp_path / "run.json"
+    run = drive(rover.url, report_path, duration=14)
+    assert ground_station.wait_for(lambda: driving(ground_station), timeout=15)
+    # Reboot the autopilot; armed, it reboots only when forced (param6, ArduPilot's magic number).
+    ground_station.connection.mav.command_long_send(1, 1, 246, 0, 1, 0, 0, 0, 0, 20190226, 0)
+    ground_station.pump(0.5)  # until the vehicle has acted on it
+    ground_station.close()  # its connection ends with the old firmware
+    _, stderr = run.communicate(timeout=60)
+    assert run.returncode == 0, stderr
+    report = json.loads(report_path.read_text())
+    assert report["link"]["reconnects"] >= 1
+    assert report["link"]["counters"]["controller_resets"] == 1
+    assert "the autopilot rebooted" in stderr
+    transitions = [state for state, _ in report["supervisor"]["transitions"]]
+    assert transitions[:2] == ["ARMED", "DEGRADED"]  # the link went down under it: navrun's own stop
+    # After the reboot the rover is a new one, disarmed (POWER_ON): navrun arms it again after its
+    # healthy ticks, unless the RC transmitter's mode switch, read as the new firmware starts, has
+    # put it in another mode first, which navrun then leaves alone.
+    if "OVERRIDDEN" in report["supervisor"]["stopped_because"]:
+        assert report["vehicle"]["mode"] != "GUIDED"
+    else:
+        assert "STARTING" in transitions and transitions.count("ARMED") == 2
