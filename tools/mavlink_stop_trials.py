@@ -175,7 +175,7 @@ def main() -> int:
     if folder is None:
         print(f"mavlink_stop_trials: no ardurover in {options.sitl}", file=sys.stderr)
         return 2
-    sitl = Sitl(folder, instance=7).start()
+    sitl = Sitl(folder, instance=120).start()  # clear of the tests: they take 1 to 100
     try:
         station = GroundStation(sitl.operator_address)
         relay = Relay(("127.0.0.1", sitl.port))
