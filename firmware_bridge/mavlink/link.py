@@ -50,6 +50,11 @@ ROUND_TRIPS_KEPT = 64
 # Each arming attempt makes the autopilot run its pre-arm checks and say each failure: not faster.
 ARM_RETRY_NS = 500 * MS
 TEXT_REPEAT_NS = 10_000 * MS
+GUARD_SILENCE_NS = 3000 * MS  # the guard reports once a second
+NO_GUARD = (
+    "navrun does not arm this vehicle: navrun's guard script is not running on it (no NAVR_TRIPS for 3 s); "
+    "navrun check says what is missing (docs/mavlink.md)"
+)
 # The vehicle's messages navrun asks for (SET_MESSAGE_INTERVAL), in Hz. 25 Hz is the most a rover at
 # its default SCHED_LOOP_RATE of 50 sends; the HEARTBEAT at 10 Hz says a mode change within 0.1 s.
 STREAMS_HZ = {
@@ -130,6 +135,8 @@ class MavlinkLink:
         self._clock_seen = False  # a reading of it since this port opened: a reboot would show
         self._next_heartbeat_ns = 0
         self._last_message_ns: int | None = None
+        self._guard_heard_ns: int | None = None  # the guard's latest NAVR_TRIPS
+        self._found_ns = 0  # when the rover's HEARTBEAT was first heard on this port
         self._telemetry: Telemetry | None = None
         self._speed_mps = 0.0
         self._yaw_rate_dps = 0.0
@@ -182,6 +189,7 @@ class MavlinkLink:
             self._port is not None
             and self._target is not None
             and self._clock_seen
+            and (self.guard_running or not self.view.driving)
             and self._last_message_ns is not None
             and self._clock() - self._last_message_ns <= self.config.telemetry_timeout_ms * MS
         )
@@ -197,7 +205,14 @@ class MavlinkLink:
     @property
     def needs_arm(self) -> bool:
         stopped = self.view.state in (ControllerState.DISARMED, ControllerState.FAILSAFE)
-        return self.healthy and not self._handshake and stopped
+        return self.healthy and not self._handshake and stopped and self.guard_running
+
+    @property
+    def guard_running(self) -> bool:
+        """navrun's guard script has reported lately: without it, a dead navrun's last target would
+        drive the rover for 3 s, so navrun does not arm one, and stops one whose guard falls silent."""
+        heard = self._guard_heard_ns
+        return heard is not None and self._clock() - heard <= GUARD_SILENCE_NS
 
     @property
     def arming(self) -> bool:
@@ -281,15 +296,18 @@ class MavlinkLink:
 
     # -- starting ------------------------------------------------------------------------------------
     def wait_for_controller(self, timeout_s: float = 1.0, sleep: Callable[[float], None] = time.sleep) -> Telemetry:
-        """Until a rover's HEARTBEAT and a clock estimate are in; raises LinkError naming what to check,
-        or ValueError for a profile the vehicle cannot drive (one that strafes on a rover that cannot)."""
+        """Until a rover's HEARTBEAT and a clock estimate are in, and its guard has reported (or has
+        had GUARD_SILENCE_NS to: the refusal to arm without it comes later, in one line). Raises
+        LinkError naming what to check, or ValueError for a profile the vehicle cannot drive (one that
+        strafes on a rover that cannot)."""
         deadline = self._clock() + round(timeout_s * 1e9)
         holonomic = isinstance(self.plant, HolonomicPlant)
         while self._clock() < deadline:
             self.poll()
             if self._not_a_rover:
                 raise LinkError(f"{self.config.url}: {self._not_a_rover}, not a ground rover: navrun drives Rover")
-            found = self._telemetry is not None and self.synced
+            guard_known = self.guard_running or self._clock() - self._found_ns > GUARD_SILENCE_NS
+            found = self._telemetry is not None and self.synced and guard_known
             frame_type = self.params.get("FRAME_TYPE")
             if found and (not holonomic or frame_type is not None):
                 if holonomic and frame_type not in OMNI_FRAME_TYPES:
@@ -300,6 +318,8 @@ class MavlinkLink:
                 assert self._telemetry is not None
                 return self._telemetry
             sleep(0.01)
+        if self._telemetry is not None and self.synced and not holonomic:
+            return self._telemetry  # the guard has not reported in time: arming waits for it
         if self._telemetry is not None:
             raise LinkError(f"{self.config.url}: the rover answers but not to TIMESYNC within {timeout_s:g} s")
         serial_port = self.endpoint.kind == "serial"
@@ -335,9 +355,12 @@ class MavlinkLink:
 
     def arm(self) -> None:
         """GUIDED, then arm: resent from poll() until the HEARTBEAT shows both, or the vehicle refuses."""
-        self._handshake = True
         self._refusal = ""
         self._refusals_said.clear()
+        if not self.guard_running:
+            self._note_refusal(NO_GUARD)
+            return
+        self._handshake = True
         self.view.arming()
         self._send_arm_step(self._clock())
 
@@ -407,6 +430,7 @@ class MavlinkLink:
             self._not_a_rover = f"the autopilot (system {heartbeat.get_srcSystem()}) is a {name}"
             return
         self._target = (heartbeat.get_srcSystem(), heartbeat.get_srcComponent())
+        self._found_ns = self._clock()
         self._request_streams()
         if isinstance(self.plant, HolonomicPlant):
             self.request_params(["FRAME_TYPE"])
@@ -426,6 +450,8 @@ class MavlinkLink:
 
     def _on_named_value_float(self, message: Any, now_ns: int) -> None:
         if message.name == GUARD_VALUE:
+            self._guard_heard_ns = now_ns
+            self._refusals_said.discard(NO_GUARD)
             self.view.guard_report(round(message.value))
 
     def _on_command_ack(self, message: Any, now_ns: int) -> None:
@@ -600,6 +626,8 @@ class MavlinkLink:
             self._timesyncs = {ts: sent for ts, sent in self._timesyncs.items() if now_ns - sent < TIMESYNC_SLOW_NS}
             self._timesyncs[now_ns] = now_ns
             self._write_message(self._mav.timesync_encode(0, now_ns))
+        if self._target is not None and not self.guard_running and now_ns - self._found_ns > GUARD_SILENCE_NS:
+            self._note_refusal(NO_GUARD)  # once: the supervisor waits, as needs_arm stays false
         if self._handshake and not self.view.driving and now_ns - self._arm_sent_ns >= ARM_RETRY_NS:
             self._send_arm_step(now_ns)
 

@@ -22,7 +22,7 @@ local MAX_MS = Parameter(PARAM_PREFIX .. "MAX_MS")
 
 local SET_POSITION_TARGET_LOCAL_NED = 84
 local MODE_HOLD, MODE_LOITER, MODE_GUIDED = 4, 5, 15
-local SEVERITY_WARNING, SEVERITY_INFO = 4, 6
+local SEVERITY_ERROR, SEVERITY_WARNING, SEVERITY_INFO = 3, 4, 6
 local PERIOD_MS = 10 -- how often it runs: the stop lands at most this late
 local REPORT_MS = 1000
 
@@ -30,35 +30,40 @@ local REPORT_MS = 1000
 mavlink:init(8, 1)
 mavlink:register_rx_msgid(SET_POSITION_TARGET_LOCAL_NED)
 
-local deadline_ms = nil -- when the newest target expires, on millis(); nil: no target since GUIDED
-local arrived_ms = 0 -- when the newest target arrived
+-- Times are ArduPilot's uint32_t milliseconds, and every comparison is of a difference of two of
+-- them, which wraps as the clock does (after 49 days), instead of Lua's integers, 32-bit here.
+local arrived = nil -- when navrun's newest target arrived; nil: none since GUIDED was entered
+local life_ms = 0 -- how long after its arrival it expires
 local last_mode = -1
 local trips = 0
-local next_report_ms = 0
+local last_report = millis()
 
 -- A received message is ArduPilot's mavlink_message_t from its checksum on: checksum (2 bytes),
 -- magic, len, incompat and compat flags, seq, sysid, compid, msgid (3 bytes), then the payload.
-local function target_deadline(msg, at_ms)
-  local sysid = string.byte(msg, 8)
-  if sysid ~= NAVRUN_SYSID:get() then
+-- Returns the target's life from its arrival, or nil for a message that is not navrun's.
+local function target_life_ms(msg, at)
+  if string.byte(msg, 8) ~= NAVRUN_SYSID:get() then
     return nil
   end
-  local expiry_ms = string.unpack("<I4", msg, 13)
-  local latest_ms = at_ms + MAX_MS:get()
-  if expiry_ms == 0 or expiry_ms > latest_ms then
-    return latest_ms
+  local expiry = uint32_t((string.unpack("<I4", msg, 13)))
+  local most_ms = MAX_MS:get()
+  if expiry == uint32_t(0) then
+    return most_ms
   end
-  return expiry_ms
+  local life = (expiry - at):toint() -- negative, on 32-bit integers, for an expiry already past
+  if life < 0 then
+    return 0
+  end
+  return math.min(life, most_ms)
 end
 
-local function stop(now_ms)
+local function stop(silent_ms)
   trips = trips + 1
   -- Said before the mode changes: a named value goes out at once, a HEARTBEAT on its schedule, so
   -- navrun learns the stop is the guard's before it sees the mode, and does not take it for a
   -- person's or a ground station's.
   gcs:send_named_float("NAVR_TRIPS", trips)
-  -- The time since navrun's last target arrived: the stop's latency, measured on the vehicle.
-  local silent_ms = now_ms - arrived_ms
+  -- silent_ms, the time since navrun's last target arrived, is the stop's latency on the vehicle.
   if vehicle:set_mode(MODE_LOITER) then
     gcs:send_text(SEVERITY_WARNING, string.format("navrun guard: no target for %d ms, LOITER", silent_ms))
   elseif vehicle:set_mode(MODE_HOLD) then
@@ -66,39 +71,51 @@ local function stop(now_ms)
   else
     gcs:send_text(SEVERITY_WARNING, "navrun guard: targets expired, and LOITER and HOLD both refused")
   end
-  deadline_ms = nil
+  arrived = nil
 end
 
 local function update()
-  local now_ms = millis():toint()
+  local now = millis()
   while true do
-    local msg, _, arrived = mavlink:receive_chan()
+    local msg, _, at = mavlink:receive_chan()
     if not msg then
       break
     end
-    local deadline = target_deadline(msg, arrived:toint())
-    if deadline then
-      deadline_ms, arrived_ms = deadline, arrived:toint()
+    local life = target_life_ms(msg, at)
+    if life then
+      arrived, life_ms = at, life
     end
   end
   local mode = vehicle:get_mode()
   if mode ~= last_mode then
     -- A target from before GUIDED was entered (again) is not one to stop on: navrun has re-armed.
     if mode == MODE_GUIDED then
-      deadline_ms = nil
+      arrived = nil
     end
     last_mode = mode
   end
-  if deadline_ms and now_ms >= deadline_ms and mode == MODE_GUIDED and arming:is_armed() then
-    stop(now_ms)
+  if arrived and mode == MODE_GUIDED and arming:is_armed() then
+    local silent_ms = (now - arrived):toint()
+    if silent_ms >= life_ms then
+      stop(silent_ms)
+    end
   end
-  if now_ms >= next_report_ms then
-    -- navrun reads this to know the guard runs, and which of its stops were the guard's.
+  if (now - last_report):toint() >= REPORT_MS then
+    -- navrun reads this to know the guard runs, and which of its stops were the guard's: it does
+    -- not arm a vehicle whose guard is silent.
     gcs:send_named_float("NAVR_TRIPS", trips)
-    next_report_ms = now_ms + REPORT_MS
+    last_report = now
   end
-  return update, PERIOD_MS
+end
+
+-- An error in one run must not end the guard: it is said, and the next run tries again.
+local function protected()
+  local ok, err = pcall(update)
+  if not ok then
+    gcs:send_text(SEVERITY_ERROR, "navrun guard: " .. tostring(err))
+  end
+  return protected, PERIOD_MS
 end
 
 gcs:send_text(SEVERITY_INFO, "navrun guard: running")
-return update()
+return protected()

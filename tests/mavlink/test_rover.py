@@ -147,12 +147,23 @@ def test_hil_on_the_rover_arms_drives_as_asked_and_stops_on_silence_and_on_navru
     assert report["vehicle"]["armed"] is False  # hil leaves it disarmed
 
 
-def test_hil_fails_a_rover_without_the_guard(rover_without_guard, tmp_path):
+def test_hil_fails_a_rover_without_the_guard_which_navrun_does_not_arm(rover_without_guard, tmp_path):
     result = hil(rover_without_guard.url, tmp_path / "hil.json")
     assert result.returncode == 1
-    assert "hil: FAILED checks: stopped_on_silence" in result.stderr
+    assert "hil: FAILED checks: armed" in result.stderr
     report = json.loads((tmp_path / "hil.json").read_text())
     assert report["vehicle"]["guard"] is None  # no NAVR_TRIPS heard: no guard runs there
+    assert "navrun's guard script is not running on it" in report["vehicle"]["refusal"]
+
+
+def test_navrun_does_not_arm_a_rover_without_the_guard(rover_without_guard, tmp_path):
+    report_path = tmp_path / "run.json"
+    run = drive(rover_without_guard.url, report_path, duration=5)
+    _, stderr = run.communicate(timeout=60)
+    assert run.returncode == 0, stderr
+    report = json.loads(report_path.read_text())
+    assert report["supervisor"]["transitions"] == [] and report["actions"]["ARM"] == 0
+    assert stderr.count("navrun does not arm this vehicle: navrun's guard script is not running") == 1
 
 
 def test_hil_refuses_line_faults_on_a_mavlink_port(tmp_path):
