@@ -75,6 +75,7 @@ class LinkConfig:
     max_speed_mps: float = 10.0
     mavlink_system_id: int = 245
     mavlink_component_id: int = 191
+    mavlink_min_ttl_ms: int = 150
 
     @classmethod
     def from_profile(cls, profile: Profile, url: str | None = None) -> "LinkConfig":
@@ -91,6 +92,7 @@ class LinkConfig:
             max_speed_mps=profile.actuation.max_speed_mps,
             mavlink_system_id=link.mavlink_system_id,
             mavlink_component_id=link.mavlink_component_id,
+            mavlink_min_ttl_ms=link.mavlink_min_ttl_ms,
         )
 
 

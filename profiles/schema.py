@@ -207,6 +207,10 @@ class Link:
     # the guard script on the vehicle knows navrun by the system id (its NAVR_SYSID).
     mavlink_system_id: int = 245
     mavlink_component_id: int = 191
+    # The least a GUIDED target lives on an autopilot, whatever actuation.ttl_ms says: ArduPilot reads
+    # MAVLink in its main loop (50 Hz on a rover), so targets land in 20 ms bursts, and the clock
+    # estimate's round trip is 10 to 30 ms; 50 ms (spherical's) would leave one burst of slack.
+    mavlink_min_ttl_ms: int = 150
 
 
 @dataclass(frozen=True)

@@ -348,6 +348,7 @@ class MavlinkLink:
         ttl = min(MAX_TTL_MS, max(1, command.ttl_ms))
         if (steer, speed, ttl, lateral) != (command.steer_deg, command.speed_mps, command.ttl_ms, command.lateral_mps):
             self.stats.commands_clipped += 1
+        ttl = max(ttl, min(MAX_TTL_MS, c.mavlink_min_ttl_ms))  # the autopilot's floor (profiles.schema.Link)
         if not self._send_target(steer, speed, lateral, ttl):
             return None
         self.stats.commands_sent += 1
