@@ -7,7 +7,6 @@ expiry on the controller's clock, estimated from telemetry (clock_sync.py): unti
 estimate, send() sends nothing.
 """
 
-import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -17,8 +16,9 @@ from typing import Any
 import serial
 
 from firmware_bridge.clock_sync import ClockSync, SyncSample
-from firmware_bridge.errors import LinkClosed, LinkError, LinkTimeout
+from firmware_bridge.errors import LinkError, LinkTimeout
 from firmware_bridge.port_io import PortIO
+from firmware_bridge.port_keeper import PortKeeper
 from firmware_bridge.protocol import (
     MAX_TTL_MS,
     NO_AGE,
@@ -56,6 +56,17 @@ class DriveCommand:
     speed_mps: float
     ttl_ms: int
     lateral_mps: float = 0.0
+
+
+def within_limits(command: DriveCommand, config: "LinkConfig") -> DriveCommand:
+    """The command clipped to the link's limits: steering, speeds, and a ttl of 1 to MAX_TTL_MS."""
+    steer, speed = config.max_steer_deg, config.max_speed_mps
+    return DriveCommand(
+        min(steer, max(-steer, command.steer_deg)),
+        min(speed, max(-speed, command.speed_mps)),
+        min(MAX_TTL_MS, max(1, command.ttl_ms)),
+        min(speed, max(-speed, command.lateral_mps)),
+    )
 
 
 @dataclass(frozen=True)
@@ -146,12 +157,14 @@ class MotorLink:
         self.stats = LinkStats()
         self._clock = clock
         self._opener = opener
-        self._port: PortIO | None = None
-        self._closed = False
-        self._ever_connected = False
-        self._last_open_error = ""
-        self._backoff_ns = config.reconnect_min_ms * MS
-        self._next_attempt_ns = 0
+        self._ports = PortKeeper(
+            self._open_port,
+            self._on_port_opened,
+            self.stats,
+            config.url,
+            config.reconnect_min_ms,
+            config.reconnect_max_ms,
+        )
         self._decoder = StreamDecoder()
         self._seq = 0
         self._sent_ns = [0] * 256
@@ -171,13 +184,12 @@ class MotorLink:
     # -- lifetime ------------------------------------------------------------------------------------
     def open(self) -> "MotorLink":
         """The first connection must succeed; later losses are retried from send() and poll()."""
-        if not self._try_open(self._clock()):
-            raise LinkError(f"cannot open serial port {self.config.url!r}: {self._last_open_error}")
+        if not self._ports.open(self._clock()):
+            raise LinkError(f"cannot open serial port {self.config.url!r}: {self._ports.last_error}")
         return self
 
     def close(self) -> None:
-        self._closed = True
-        self._release_port()
+        self._ports.close()
 
     def __enter__(self) -> "MotorLink":
         return self.open()
@@ -190,13 +202,13 @@ class MotorLink:
     # -- state ---------------------------------------------------------------------------------------
     @property
     def connected(self) -> bool:
-        return self._port is not None
+        return self._ports.port is not None
 
     @property
     def healthy(self) -> bool:
         """Connected, and telemetry arrived within telemetry_timeout_ms."""
         return (
-            self._port is not None
+            self._ports.port is not None
             and self._telemetry_ns is not None
             and self._clock() - self._telemetry_ns <= self.config.telemetry_timeout_ms * MS
         )
@@ -244,7 +256,7 @@ class MotorLink:
     @property
     def wire(self) -> Wire | None:
         """The port's byte counts, for a lockstep world that keeps the pty in step; None: no port."""
-        port = self._port
+        port = self._ports.port
         if port is None:
             return None
         try:
@@ -307,17 +319,13 @@ class MotorLink:
     def send(self, command: DriveCommand) -> DriveCommand | None:
         """Clip, quantise and send one DRIVE that expires ttl_ms from now on the controller's clock.
         Returns what went on the wire, or None if nothing did (no clock estimate yet, or no port)."""
-        self._check_open()
+        self._ports.check_not_closed()
         if not self._sync.synced:
             self.stats.unsynced_commands += 1
             return None
-        c = self.config
-        steer = min(c.max_steer_deg, max(-c.max_steer_deg, command.steer_deg))
-        speed = min(c.max_speed_mps, max(-c.max_speed_mps, command.speed_mps))
-        lateral = min(c.max_speed_mps, max(-c.max_speed_mps, command.lateral_mps))
-        ttl = min(MAX_TTL_MS, max(1, command.ttl_ms))
-        if (steer, speed, ttl, lateral) != (command.steer_deg, command.speed_mps, command.ttl_ms, command.lateral_mps):
-            self.stats.commands_clipped += 1
+        limited = within_limits(command, self.config)
+        self.stats.commands_clipped += limited != command
+        steer, speed, ttl, lateral = limited.steer_deg, limited.speed_mps, limited.ttl_ms, limited.lateral_mps
         # Rounded down to the controller's millisecond, so quantisation never makes it later.
         expires_ms = int(self._sync.controller_ns(self._clock()) // MS + ttl) & 0xFFFFFFFF
         drive = Drive(round(steer * 100), round(speed * 1000), ttl, expires_ms, round(lateral * 1000))
@@ -355,10 +363,10 @@ class MotorLink:
     def poll(self) -> Telemetry | None:
         """Read what has arrived without blocking; returns the newest telemetry in it, if any."""
         now = self._clock()
-        if not self._ensure_port(now):
+        if not self._ports.ensure(now):
             return None
         try:
-            data = self._port.read_available()
+            data = self._ports.port.read_available()
         except (serial.SerialException, OSError):
             self._lose_port(now)
             return None
@@ -441,10 +449,10 @@ class MotorLink:
     # -- the port ------------------------------------------------------------------------------------
     def _write(self, message: Message) -> bool:
         now = self._clock()
-        if not self._ensure_port(now):
+        if not self._ports.ensure(now):
             return False
         self._flush_if_stale(now)
-        if self._port is None:  # the flush found the device gone
+        if self._ports.port is None:  # the flush found the device gone
             return False
         # The leading 0x00 ends any partial frame that an aborted write left on the wire.
         frame = b"\x00" + encode_frame(message, self._seq)
@@ -452,7 +460,7 @@ class MotorLink:
         self._sent_ns[self._seq] = self._clock()
         self._seq = (self._seq + 1) & 0xFF
         try:
-            self._port.write(frame)
+            self._ports.port.write(frame)
         except serial.SerialTimeoutException:
             self.stats.write_timeouts += 1
             self._flush_output()
@@ -477,53 +485,22 @@ class MotorLink:
     def _flush_output(self) -> None:
         self.stats.stale_flushes += 1
         try:
-            self._port.discard_output()
+            self._ports.port.discard_output()
         except (serial.SerialException, OSError):
             self._lose_port(self._clock())
 
-    def _ensure_port(self, now_ns: int) -> bool:
-        if self._port is not None:
-            return True
-        self._check_open()
-        return now_ns >= self._next_attempt_ns and self._try_open(now_ns)
-
-    def _check_open(self) -> None:
-        if self._closed:
-            raise LinkClosed(f"link to {self.config.url!r} used after close()")
-
-    def _try_open(self, now_ns: int) -> bool:
+    def _open_port(self) -> PortIO:
         c = self.config
-        try:
-            port = self._opener(c.url, baudrate=c.baud, timeout=0, write_timeout=c.write_timeout_ms / 1000)
-            port.reset_input_buffer()  # telemetry from before this connection is stale
-        except (serial.SerialException, OSError, ValueError) as exc:
-            self.stats.open_failures += 1
-            self._last_open_error = str(exc)
-            self._schedule_retry(now_ns)
-            return False
-        self._port = PortIO(port, c.write_timeout_ms / 1000)
-        self._backoff_ns = c.reconnect_min_ms * MS
+        port = self._opener(c.url, baudrate=c.baud, timeout=0, write_timeout=c.write_timeout_ms / 1000)
+        port.reset_input_buffer()  # telemetry from before this connection is stale
+        return PortIO(port, c.write_timeout_ms / 1000)
+
+    def _on_port_opened(self) -> None:
         self._decoder.reset()
         self._acked_seq = None
         self._rx_seq = None
         self._sync.reset()  # the device behind the port may be another one now
-        if self._ever_connected:
-            self.stats.reconnects += 1
-        self._ever_connected = True
-        return True
 
     def _lose_port(self, now_ns: int) -> None:
-        self.stats.disconnects += 1
-        self._release_port()
+        self._ports.lose(now_ns)
         self._handshake = False
-        self._schedule_retry(now_ns)
-
-    def _schedule_retry(self, now_ns: int) -> None:
-        self._next_attempt_ns = now_ns + self._backoff_ns
-        self._backoff_ns = min(self._backoff_ns * 2, self.config.reconnect_max_ms * MS)
-
-    def _release_port(self) -> None:
-        if self._port is not None:
-            with contextlib.suppress(serial.SerialException, OSError):
-                self._port.close()
-        self._port = None

@@ -50,6 +50,9 @@ NOT_RUN = {
     "navrun hil --firmware c --profile scooter --fault 'flip=0.01": NOISY_HIL,
     "navrun train --data DATASET": "needs a dataset of your own; tests/export trains on small ones",
     "navrun export --checkpoint": "needs a training run's checkpoint; tests/export exports them",
+    "navrun check --profile scooter --port 'mavlink:": "needs an autopilot: tests/mavlink checks ArduPilot's SITL",
+    "navrun --profile scooter --port 'mavlink:": "needs an autopilot and a camera: tests/mavlink drives SITL",
+    "navrun hil --profile scooter --port mavlink:": "needs a rover: tests/mavlink runs it against ArduPilot's SITL",
 }
 # Placeholders a user fills in, and what stands in for them here.
 FILLED = {"VENDOR:PRODUCT": "0403:6001", "/opt/navrun/models/scooter-2.onnx": "scooter-2.onnx"}

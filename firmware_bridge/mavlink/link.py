@@ -12,27 +12,27 @@ stop is a zero target, which brakes at once, and LOITER, which keeps braking and
 that nothing navrun sends after it moves the vehicle; HOLD where LOITER is refused.
 """
 
-import contextlib
 import logging
 import math
 import statistics
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import serial
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_bridge.clock_sync import ClockSync, SyncSample
-from firmware_bridge.errors import LinkClosed, LinkError
+from firmware_bridge.errors import LinkError
 from firmware_bridge.kinematics import PlantConfig, yaw_rate_target_dps
-from firmware_bridge.link import MAX_TTL_MS, DriveCommand, LinkConfig, LinkStats, Wire
+from firmware_bridge.link import MAX_TTL_MS, DriveCommand, LinkConfig, LinkStats, Wire, within_limits
 from firmware_bridge.mavlink.transport import open_port
 from firmware_bridge.mavlink.url import MavlinkEndpoint, parse_mavlink_url
 from firmware_bridge.mavlink.vehicle import MODE_GUIDED, STOP_MODES, VehicleView, mode_name
 from firmware_bridge.port_io import PortIO
+from firmware_bridge.port_keeper import PortKeeper
 from firmware_bridge.protocol import ControllerState, EstopReason, Telemetry
 from profiles.schema import HolonomicPlant
 
@@ -116,12 +116,8 @@ class MavlinkLink:
         self._clock = clock
         self._opener = opener
         self._on_text = on_text
-        self._port: PortIO | None = None
-        self._closed = False
-        self._ever_connected = False
-        self._last_open_error = ""
-        self._backoff_ns = config.reconnect_min_ms * MS
-        self._next_attempt_ns = 0
+        reconnect = (config.reconnect_min_ms, config.reconnect_max_ms)
+        self._ports = PortKeeper(self._open_port, self._on_port_opened, self.stats, config.url, *reconnect)
         self._mav = mavlink.MAVLink(_Writer(self), config.mavlink_system_id, config.mavlink_component_id)
         self._mav.robust_parsing = True  # bad bytes become BAD_DATA, counted, instead of an exception
         self._target: tuple[int, int] | None = None  # the rover's (system, component)
@@ -158,19 +154,18 @@ class MavlinkLink:
 
     # -- lifetime ------------------------------------------------------------------------------------
     def open(self) -> "MavlinkLink":
-        if not self._try_open(self._clock()):
-            raise LinkError(f"cannot open {self.config.url}: {self._last_open_error}")
+        if not self._ports.open(self._clock()):
+            raise LinkError(f"cannot open {self.config.url}: {self._ports.last_error}")
         return self
 
     def close(self) -> None:
         """After a stop navrun asked for, waits (at most STOP_ACK_WAIT_NS) for the vehicle to accept it,
         so that the stop that ends a run is known to have landed."""
         deadline = self._clock() + STOP_ACK_WAIT_NS
-        while self.stop_pending and self._port is not None and self._clock() < deadline:
+        while self.stop_pending and self._ports.port is not None and self._clock() < deadline:
             self.poll()
             time.sleep(0.002)
-        self._closed = True
-        self._release_port()
+        self._ports.close()
 
     def __enter__(self) -> "MavlinkLink":
         return self.open()
@@ -181,12 +176,12 @@ class MavlinkLink:
     # -- what the loop reads -------------------------------------------------------------------------
     @property
     def connected(self) -> bool:
-        return self._port is not None
+        return self._ports.port is not None
 
     @property
     def healthy(self) -> bool:
         return (
-            self._port is not None
+            self._ports.port is not None
             and self._target is not None
             and self._clock_seen
             and (self.guard_running or not self.view.driving)
@@ -337,22 +332,18 @@ class MavlinkLink:
     def send(self, command: DriveCommand) -> DriveCommand | None:
         """One GUIDED target that expires ttl_ms from now on the autopilot's clock; what was asked, or
         None if nothing was sent (no clock estimate, no rover, no port)."""
-        self._check_open()
+        self._ports.check_not_closed()
         if not self._sync.synced or self._target is None:
             self.stats.unsynced_commands += 1
             return None
-        c = self.config
-        steer = min(c.max_steer_deg, max(-c.max_steer_deg, command.steer_deg))
-        speed = min(c.max_speed_mps, max(-c.max_speed_mps, command.speed_mps))
-        lateral = min(c.max_speed_mps, max(-c.max_speed_mps, command.lateral_mps))
-        ttl = min(MAX_TTL_MS, max(1, command.ttl_ms))
-        if (steer, speed, ttl, lateral) != (command.steer_deg, command.speed_mps, command.ttl_ms, command.lateral_mps):
-            self.stats.commands_clipped += 1
-        ttl = max(ttl, min(MAX_TTL_MS, c.mavlink_min_ttl_ms))  # the autopilot's floor (profiles.schema.Link)
-        if not self._send_target(steer, speed, lateral, ttl):
+        limited = within_limits(command, self.config)
+        self.stats.commands_clipped += limited != command
+        floor = min(MAX_TTL_MS, self.config.mavlink_min_ttl_ms)  # an autopilot's (profiles.schema.Link)
+        sent = replace(limited, ttl_ms=max(limited.ttl_ms, floor))
+        if not self._send_target(sent.steer_deg, sent.speed_mps, sent.lateral_mps, sent.ttl_ms):
             return None
         self.stats.commands_sent += 1
-        return DriveCommand(steer, speed, ttl, lateral)
+        return sent
 
     def arm(self) -> None:
         """GUIDED, then arm: resent from poll() until the HEARTBEAT shows both, or the vehicle refuses."""
@@ -369,7 +360,7 @@ class MavlinkLink:
         """A zero target, then LOITER. Only a vehicle armed in GUIDED is navrun's to stop: one that
         somebody switched to another mode is theirs, and stays in it; a disarmed one cannot move."""
         self._handshake = False
-        if self._port is None or self._target is None or not self.view.driving:
+        if self._ports.port is None or self._target is None or not self.view.driving:
             return False
         self.view.navrun_stopping()
         if self._sync.synced:
@@ -385,18 +376,18 @@ class MavlinkLink:
         if self._target is None:
             return False
         self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-        return self._port is not None
+        return self._ports.port is not None
 
     # -- receiving -----------------------------------------------------------------------------------
     def poll(self) -> Telemetry | None:
         """Read what has arrived without blocking; returns the vehicle's state if a message changed it.
         Also sends what is due: navrun's HEARTBEAT, TIMESYNC, and the arming steps."""
         now = self._clock()
-        if not self._ensure_port(now):
+        if not self._ports.ensure(now):
             return None
-        assert self._port is not None
+        assert self._ports.port is not None
         try:
-            data = self._port.read_available()
+            data = self._ports.port.read_available()
         except (serial.SerialException, OSError):
             self._lose_port(now)
             return None
@@ -640,7 +631,7 @@ class MavlinkLink:
         self._refusal = line
 
     def _write_message(self, message: Any) -> bool:
-        if self._port is None:
+        if self._ports.port is None:
             return False
         frames_before = self.stats.frames_sent
         self._mav.send(message)
@@ -648,10 +639,10 @@ class MavlinkLink:
 
     def _write(self, data: bytes) -> None:
         """pymavlink's writer: one encoded message. A full buffer drops it; a lost port is reconnected."""
-        if self._port is None:
+        if self._ports.port is None:
             return
         try:
-            self._port.write(data)
+            self._ports.port.write(data)
         except serial.SerialTimeoutException:
             self.stats.write_timeouts += 1
             return
@@ -662,49 +653,20 @@ class MavlinkLink:
         self.stats.bytes_written += len(data)
 
     # -- the port ------------------------------------------------------------------------------------
-    def _check_open(self) -> None:
-        if self._closed:
-            raise LinkClosed(f"link to {self.config.url!r} used after close()")
+    def _open_port(self) -> PortIO:
+        port = self._opener(self.endpoint, self.config.write_timeout_ms / 1000)
+        port.reset_input_buffer()
+        return PortIO(port, self.config.write_timeout_ms / 1000)
 
-    def _ensure_port(self, now_ns: int) -> bool:
-        if self._port is not None:
-            return True
-        self._check_open()
-        return now_ns >= self._next_attempt_ns and self._try_open(now_ns)
-
-    def _try_open(self, now_ns: int) -> bool:
-        try:
-            port = self._opener(self.endpoint, self.config.write_timeout_ms / 1000)
-            port.reset_input_buffer()
-        except (serial.SerialException, OSError) as exc:
-            self.stats.open_failures += 1
-            self._last_open_error = str(exc) or type(exc).__name__
-            self._next_attempt_ns = now_ns + self._backoff_ns
-            self._backoff_ns = min(self._backoff_ns * 2, self.config.reconnect_max_ms * MS)
-            return False
-        self._port = PortIO(port, self.config.write_timeout_ms / 1000)
-        self._backoff_ns = self.config.reconnect_min_ms * MS
+    def _on_port_opened(self) -> None:
         self._sync.reset()  # the autopilot behind the port may be another, or rebooted
         self._timesyncs.clear()
         self._target = None  # found again by its HEARTBEAT; streams asked for again
         self._clock_seen = False
-        if self._ever_connected:
-            self.stats.reconnects += 1
-        self._ever_connected = True
-        return True
 
     def _lose_port(self, now_ns: int) -> None:
-        self.stats.disconnects += 1
-        self._release_port()
+        self._ports.lose(now_ns)
         self._handshake = False
-        self._next_attempt_ns = now_ns + self._backoff_ns
-        self._backoff_ns = min(self._backoff_ns * 2, self.config.reconnect_max_ms * MS)
-
-    def _release_port(self) -> None:
-        if self._port is not None:
-            with contextlib.suppress(serial.SerialException, OSError):
-                self._port.close()
-        self._port = None
 
 
 def _enum_name(enum: str, value: int) -> str:
