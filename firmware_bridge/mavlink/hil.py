@@ -213,7 +213,7 @@ class RoverTrial:
         """Sends nothing, and reads every millisecond, so that what it waits for is timed to that."""
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
-            self._poll()
+            self.link.poll()
             if done():
                 return True
             time.sleep(POLL_S)
@@ -222,11 +222,8 @@ class RoverTrial:
     def _tick(self, command: DriveCommand, trace: Trace) -> None:
         self.keeper.wait()
         self.link.send(command)
-        self._poll()
-        trace.add(self.link.speed_mps, self.link.yaw_rate_dps)
-
-    def _poll(self) -> None:
         self.link.poll()
+        trace.add(self.link.speed_mps, self.link.yaw_rate_dps)
 
     def _on_text(self, text: str) -> None:
         match = GUARD_LINE.search(text)

@@ -74,6 +74,7 @@ SEVERITY_LEVEL = (logging.ERROR,) * 4 + (logging.WARNING, logging.INFO, logging.
 @dataclass(slots=True)
 class VehicleStats:
     messages_received: int = 0
+    messages_dropped: int = 0  # past MAX_MESSAGES_PER_POLL in one poll
     bad_data: int = 0  # runs of bytes that were no valid MAVLink message (a CRC, a prefix, an unknown id)
     statustexts: int = 0
     targets_sent: int = 0
@@ -394,6 +395,8 @@ class MavlinkLink:
         now = self._clock()
         before = self._telemetry
         messages = self._mav.parse_buffer(data) or []
+        # Bounded, so that a flood cannot hold the tick; what is left out is counted, never lost unsaid.
+        self.vehicle_stats.messages_dropped += max(0, len(messages) - MAX_MESSAGES_PER_POLL)
         for message in messages[:MAX_MESSAGES_PER_POLL]:
             self._on_message(message, now)
         self._send_due(now)
