@@ -50,10 +50,10 @@ class EventLog:
                 self._transition(state, why, supervisor.finished)
         if stats.disconnects != self._disconnects:
             self._disconnects = stats.disconnects
-            log.warning("serial link to %s lost (%d so far); reconnecting", loop.link.config.url, stats.disconnects)
+            log.warning("the link to %s was lost (%d so far); reconnecting", loop.link.config.url, stats.disconnects)
         if stats.reconnects != self._reconnects:
             self._reconnects = stats.reconnects
-            log.info("serial link to %s reconnected (%d so far)", loop.link.config.url, stats.reconnects)
+            log.info("the link to %s reconnected (%d so far)", loop.link.config.url, stats.reconnects)
         if camera.error != self._camera_error:
             self._camera_error = camera.error
             if camera.error:

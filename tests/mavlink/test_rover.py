@@ -265,3 +265,18 @@ def test_an_autopilot_that_reboots_mid_run_is_a_new_vehicle_armed_only_by_the_su
         assert report["vehicle"]["mode"] != "GUIDED"
     else:
         assert "STARTING" in transitions and transitions.count("ARMED") == 2
+
+
+def test_an_autopilot_killed_mid_run_is_a_lost_link_and_a_clean_stop(rover, ground_station, tmp_path):
+    report_path = tmp_path / "run.json"
+    run = drive(rover.url, report_path, duration=6)
+    assert ground_station.wait_for(lambda: driving(ground_station), timeout=15)
+    ground_station.close()
+    rover.kill()  # SIGKILL: the autopilot is gone, as on a power cut
+    _, stderr = run.communicate(timeout=60)
+    assert run.returncode == 0, stderr
+    report = json.loads(report_path.read_text())
+    assert report["link"]["counters"]["disconnects"] == 1 and report["link"]["reconnects"] == 0
+    assert report["link"]["counters"]["open_failures"] >= 1  # retried on its backoff, refused each time
+    assert [state for state, _ in report["supervisor"]["transitions"]][:3] == ["ARMED", "DEGRADED", "FAILSAFE"]
+    assert "link unhealthy" in report["supervisor"]["transitions"][1][1]

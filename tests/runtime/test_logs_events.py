@@ -109,8 +109,8 @@ def test_link_losses_reconnects_and_camera_faults_are_logged_once_each(rig, capl
     events.observe()
     events.observe()
     assert messages(caplog) == [
-        (logging.WARNING, "serial link to /dev/motorctl lost (1 so far); reconnecting"),
-        (logging.INFO, "serial link to /dev/motorctl reconnected (1 so far)"),
+        (logging.WARNING, "the link to /dev/motorctl was lost (1 so far); reconnecting"),
+        (logging.INFO, "the link to /dev/motorctl reconnected (1 so far)"),
         (logging.ERROR, "camera fault: VIDEOIO: select() timeout"),
         (logging.WARNING, "camera reopened (1 so far)"),
     ]
