@@ -1,6 +1,7 @@
 """`python -m sim`: the world process that `navrun --sim` starts.
 
-It prints 'PTY <path>' once its controller's pty and its frame channel (DIR/frames) exist, and,
+It prints 'PTY <path>' once its controller's pty and its frame channel (DIR/frames) exist (with
+--vehicle, an autopilot's pose in place of the controller: 'PTY <the --port navrun drives it on>'), and,
 in a world with a goal, DIR/goal.png, the target view; it runs until SIGTERM, and then writes
 DIR/summary.json (the run's result and driven path) and DIR/history.jsonl (the simulated
 controller's history).
@@ -40,6 +41,12 @@ def main() -> int:
     )
     parser.add_argument("--fault-seed", type=int, default=0, help="seed of the fault injection")
     parser.add_argument("--lockstep", action="store_true", help="skip ahead when navrun asks")
+    parser.add_argument(
+        "--vehicle",
+        metavar="HOST:PORT",
+        help="render where an autopilot reports itself (its MAVLink TCP port), not a simulated controller's plant",
+    )
+    parser.add_argument("--port", help="with --vehicle: the port navrun drives the vehicle on, said as the PTY line")
     parser.add_argument("--config", type=Path, action="append", default=[])
     parser.add_argument("--set", action="append", default=[])
     args = parser.parse_args()
@@ -55,8 +62,14 @@ def main() -> int:
     shape = event_shape(sensor.capacity) if sensor else shape_of(scene.render(*scene.start))
     channel = FrameChannel(args.dir / "frames", create_with=shape)
     history = SimHistory.to_file(args.dir / HISTORY)
+    vehicle = None
+    if args.vehicle:
+        from sim.vehicle_pose import VehiclePose
+
+        host, _, port = args.vehicle.rpartition(":")
+        vehicle = VehiclePose((host, int(port)), scene.start)
     world = World(
-        profile, scene, style.name, channel, args.dir / "tty", args.lockstep, faults, args.fault_seed, history
+        profile, scene, style.name, channel, args.dir / "tty", args.lockstep, faults, args.fault_seed, history, vehicle
     )
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -66,8 +79,11 @@ def main() -> int:
     signal.signal(signal.SIGINT, on_signal)
     if scene.goal is not None:
         cv2.imwrite(str(args.dir / GOAL_IMAGE), scene.render_goal())
-    world.controller.start()
-    print(f"PTY {world.controller.link_path}", flush=True)
+    if world.controller is not None:
+        world.controller.start()
+        print(f"PTY {world.controller.link_path}", flush=True)
+    else:
+        print(f"PTY {args.port}", flush=True)  # navrun's own link to the vehicle
     try:
         world.run()
     finally:

@@ -18,7 +18,7 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from runtime.capture.frame_channel import WIRE_WAIT_S, FrameChannel
 from sim.body import Body
 from sim.course import Result
 from sim.scene import Scene, referee_for
+
+if TYPE_CHECKING:  # the vehicle's pose needs pymavlink, the mavlink extra: only a run with a vehicle loads it
+    from sim.vehicle_pose import VehiclePose
 
 PATH_STEP_M = 0.1  # the driven path is kept at about this spacing
 DELIVERY_WINDOW = 16  # frames whose longest render time the world publishes as its delivery time
@@ -65,16 +68,24 @@ class WorldRun:
 class World:
     def __init__(self, profile: Profile, scene: Scene, style: str, channel: FrameChannel, link_path: Path,
                  lockstep: bool, faults: FaultSpec | None = None, fault_seed: int = 0,
-                 history: SimHistory | None = None) -> None:  # fmt: skip
+                 history: SimHistory | None = None, vehicle: "VehiclePose | None" = None) -> None:  # fmt: skip
+        """vehicle: an autopilot's pose, in place of the simulated controller and its plant (real
+        time only: the autopilot keeps its own clock)."""
         self.profile = profile
         self.scene = scene
         self.channel = channel
         if lockstep:  # before the controller boots, so that its clock starts where the world's does
             channel.hold_at(channel.now_ns())
         x, y, yaw = scene.start
-        self.body = Body(plant_for(profile.plant), x, y, yaw)
-        self.controller = SimulatedController(profile, link_path, faults, fault_seed, clock=channel.now_ns,
-                                              plant=self.body, history=history)  # fmt: skip
+        self.vehicle = vehicle
+        self.controller: SimulatedController | None = None
+        self.body: Body | VehiclePose
+        if vehicle is not None:
+            self.body = vehicle
+        else:
+            self.body = Body(plant_for(profile.plant), x, y, yaw)
+            self.controller = SimulatedController(profile, link_path, faults, fault_seed, clock=channel.now_ns,
+                                                  plant=self.body, history=history)  # fmt: skip
         self.referee = referee_for(profile, scene)
         self.run_record = WorldRun(style, lockstep)
         self.period_ns = round(1e9 / profile.camera.fps)
@@ -120,7 +131,10 @@ class World:
                 else:
                     self.channel.wait_for_request((due - now) / 1e9)
         finally:
-            self.controller.close()
+            if self.controller is not None:
+                self.controller.close()
+            if self.vehicle is not None:
+                self.vehicle.close()
 
     def _skip_to(self, target_ns: int) -> None:
         """Live through every tick and frame up to target_ns, and hold the clock there. The first
@@ -130,6 +144,7 @@ class World:
         keep their grid, so they stay aligned with navrun's releases; of several due in one skip,
         only the last is rendered, as navrun reads only the newest."""
         channel = self.channel
+        assert self.controller is not None, "lockstep drives the simulated controller only"
         port = self.controller.port
         host_pty, host_written = channel.written("host")
         # Another pty than the one open here: navrun has not yet reconnected to it after a
@@ -154,7 +169,11 @@ class World:
             began = time.perf_counter_ns()
             sensor.sample(self.body.x, self.body.y, self.body.yaw_rad, now)
             self.run_record.render_ns.append(time.perf_counter_ns() - began)
-        self.controller.step()
+        if self.controller is not None:
+            self.controller.step()
+        else:
+            assert self.vehicle is not None
+            self.vehicle.poll()
         self._next_tick_ns = self._ticks.take(now)[0]
 
     def _frame(self, now: int, render: bool) -> None:
@@ -224,4 +243,5 @@ class World:
 
     def save(self, summary_path: Path) -> None:
         summary_path.write_text(json.dumps(self.summary()), encoding="utf-8")
-        self.controller.history.close()
+        if self.controller is not None:
+            self.controller.history.close()

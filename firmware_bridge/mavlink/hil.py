@@ -4,7 +4,8 @@ vehicle's own telemetry. The vehicle must be disarmed, with room to drive a few 
 The script, at the profile's rate:
 1. targets while disarmed: the rover must not move;
 2. arm (GUIDED, then arm) and drive a turn as the profile's plant would: the speed and yaw rate
-   the rover settles at must be within SPEED_TOLERANCE and YAW_TOLERANCE of what was asked;
+   the rover settles at must be within SPEED_TOLERANCE and YAW_TOLERANCE of what was asked; then
+   steering steps, left and right, to measure the time from a command to the steering output;
 3. fall silent: the guard on the vehicle must stop it, within STOP_BOUND_MS of the last target
    (as the guard measures it, on the vehicle's clock), in a stop mode navrun may re-arm from;
 4. re-arm and drive again;
@@ -15,15 +16,16 @@ The script, at the profile's rate:
 
 import math
 import re
+import statistics
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from firmware_bridge.errors import LinkError
 from firmware_bridge.kinematics import yaw_rate_target_dps
 from firmware_bridge.link import DriveCommand, LinkConfig
-from firmware_bridge.mavlink.link import MavlinkLink
+from firmware_bridge.mavlink.link import MavlinkLink, mavlink
 from firmware_bridge.mavlink.vehicle import STOP_MODES, mode_name
 from firmware_bridge.protocol import ControllerState, EstopReason, StopReason
 from firmware_bridge.ratekeeper import Overrun, Ratekeeper
@@ -40,6 +42,10 @@ STARTUP_TIMEOUT_S = 10.0
 ARM_TIMEOUT_S = 10.0
 SETTLE_S = 3.0  # driving before the speed and yaw rate are judged
 JUDGE_S = 2.0  # and over how long
+SERVO_HZ = 50  # the most a rover at its default SCHED_LOOP_RATE sends
+SERVO_STEPS = 10
+STEP_S = 0.5
+SERVO_MOVED_US = 10  # a steering output this far from where it was: the step has reached the servo
 GUARD_LINE = re.compile(r"navrun guard: no target for (\d+) ms")
 
 
@@ -74,7 +80,9 @@ class Trace:
 class RoverTrial:
     def __init__(self, profile: Profile, port: str, progress: Callable[[str], None] | None) -> None:
         self.profile = profile
-        self.link = MavlinkLink(LinkConfig.from_profile(profile, port), profile.plant, on_text=self._on_text)
+        config = LinkConfig.from_profile(profile, port)
+        self.link = MavlinkLink(config, profile.plant, on_text=self._on_text, on_servos=self._on_servos)
+        self.servo_samples: list[tuple[int, int]] = []  # (read here, ns; the steering output, us)
         self.progress = progress
         self.keeper = Ratekeeper(profile.period_ns, overrun=Overrun.REBASE)
         self.guard_lines: list[int] = []
@@ -96,6 +104,8 @@ class RoverTrial:
             if checks["armed"]:
                 self._say("driving a turn")
                 checks["drove_as_commanded"] = self._judge_drive()
+                self._say("steering steps: command to servo")
+                self._servo_latency()
                 self._say("silent: the guard must stop it")
                 checks["stopped_on_silence"] = self._silence()
                 checks["armed_again"] = self._arm()
@@ -154,6 +164,55 @@ class RoverTrial:
             "tolerance": {"speed": SPEED_TOLERANCE, "yaw_rate": f"{relative:g} x asked + {absolute:g} deg/s"},
         }
         return speed_ok and yaw_ok
+
+    def _servo_latency(self) -> None:
+        """Measured, not checked: from a steering step (straight ahead and the gentlest turn in turn,
+        STEP_S each) leaving this host to the first steering output that moved arriving back. An
+        upper bound: it holds the telemetry's trip back, and the outputs come at SERVO_HZ, so it is
+        known to a sample period and the millisecond it is read at."""
+        link = self.link
+        link.request_stream(mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, SERVO_HZ)
+        # Between straight ahead and the gentlest turn: the output moves at once and stays off its
+        # limits, where a saturated rate controller would hold it a while whatever it is asked.
+        straight, left = replace(self._turn(), steer_deg=0.0), self._turn()
+        right = straight
+        self._drive_for(STEP_S, straight)
+        latencies = []
+        for step in range(SERVO_STEPS):
+            command = right if step % 2 == 0 else left
+            before = self.servo_samples[-1][1] if self.servo_samples else None
+            self.servo_samples.clear()
+            sent = self._drive_reading_often(STEP_S, command)
+            moved = [t for t, out in self.servo_samples if before is not None and abs(out - before) >= SERVO_MOVED_US]
+            if moved:
+                latencies.append((moved[0] - sent) / MS)
+        link.request_stream(mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 25)
+        ordered = sorted(latencies)
+        self.results["servo_latency_ms"] = {
+            "n": len(ordered),
+            "steps": SERVO_STEPS,
+            "p50": round(statistics.median(ordered), 1) if ordered else None,
+            "p99": round(ordered[min(len(ordered) - 1, round(0.99 * (len(ordered) - 1)))], 1) if ordered else None,
+            "sample_period_ms": round(1000 / SERVO_HZ, 1),
+        }
+
+    def _drive_reading_often(self, seconds: float, command: DriveCommand) -> int:
+        """The command at the profile's rate, with the link read every POLL_S between: what comes
+        back is timed to the millisecond, not to a tick. Returns when the first target left."""
+        link, period = self.link, self.profile.period_ns
+        start = time.monotonic_ns()
+        end, next_send, first = start + round(seconds * 1e9), start, 0
+        while (now := time.monotonic_ns()) < end:
+            if now >= next_send:
+                link.send(command)
+                first = first or link.last_sent_ns
+                next_send += period
+            link.poll()
+            time.sleep(POLL_S)
+        return first
+
+    def _on_servos(self, time_usec: int, outputs: tuple[int, ...]) -> None:
+        self.servo_samples.append((time.monotonic_ns(), outputs[0]))  # when read here; output 1: steering
 
     def _silence(self) -> bool:
         link = self.link

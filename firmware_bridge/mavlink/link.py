@@ -103,8 +103,10 @@ class MavlinkLink:
         clock: Callable[[], int] = time.monotonic_ns,
         opener: Callable[[MavlinkEndpoint, float], Any] = open_port,
         on_text: Callable[[str], None] | None = None,
+        on_servos: Callable[[int, tuple[int, ...]], None] | None = None,
     ) -> None:
-        """on_text: called with each STATUSTEXT the vehicle sends, as well as its log line."""
+        """on_text: called with each STATUSTEXT the vehicle sends, as well as its log line.
+        on_servos: called with each SERVO_OUTPUT_RAW: its time on the vehicle (us), and outputs 1 to 8."""
         for name in ("mavlink_system_id", "mavlink_component_id"):
             if not 1 <= getattr(config, name) <= 255:
                 raise ValueError(f"link.{name} = {getattr(config, name)}: a MAVLink id is 1 to 255")
@@ -117,6 +119,7 @@ class MavlinkLink:
         self._clock = clock
         self._opener = opener
         self._on_text = on_text
+        self._on_servos = on_servos
         reconnect = (config.reconnect_min_ms, config.reconnect_max_ms)
         self._ports = PortKeeper(self._open_port, self._on_port_opened, self.stats, config.url, *reconnect)
         self._mav = mavlink.MAVLink(_Writer(self), config.mavlink_system_id, config.mavlink_component_id)
@@ -506,6 +509,8 @@ class MavlinkLink:
 
     def _on_servo_output_raw(self, message: Any, now_ns: int) -> None:
         self._servos = tuple(getattr(message, f"servo{i}_raw") for i in range(1, 9))
+        if self._on_servos is not None:
+            self._on_servos(message.time_usec, self._servos)
 
     def _on_sys_status(self, message: Any, now_ns: int) -> None:
         self._battery_v = None if message.voltage_battery == 0xFFFF else message.voltage_battery / 1000
@@ -602,10 +607,12 @@ class MavlinkLink:
         self._write_message(self._mav.command_long_encode(*self._target, command, 0, *values))
 
     def _request_streams(self) -> None:
-        if self._target is None:
-            return
         for message_id, hz in STREAMS_HZ.items():
-            self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / hz)
+            self.request_stream(message_id, hz)
+
+    def request_stream(self, message_id: int, hz: float) -> None:
+        """Ask the vehicle to send a message at hz (MAV_CMD_SET_MESSAGE_INTERVAL)."""
+        self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / hz)
 
     def _send_due(self, now_ns: int) -> None:
         if now_ns >= self._next_heartbeat_ns:

@@ -9,6 +9,7 @@ from typing import Any
 
 from firmware_bridge.controller_link import ControllerLink
 from firmware_bridge.link import DriveCommand
+from firmware_bridge.mavlink.url import is_mavlink_url
 from profiles import Profile
 from runtime.capture.camera import Camera
 from runtime.capture.factory import open_camera
@@ -55,7 +56,9 @@ def open_sources(
     """The simulated world (camera and controller), or a camera and a port, `sim://` or real."""
     url = profile.link.url
     if uses_world(profile.camera.uri, url):
-        lockstep = profile.world.lockstep if world_options.lockstep is None else world_options.lockstep
+        # An autopilot keeps its own clock: with one, the world runs in real time unless told otherwise.
+        default = False if is_mavlink_url(url) else profile.world.lockstep
+        lockstep = default if world_options.lockstep is None else world_options.lockstep
         world = SimWorld(profile.source, url, dataclasses.replace(world_options, lockstep=lockstep), configs, sets)
         stack.callback(world.close)
         world.start()

@@ -18,6 +18,7 @@ from firmware_bridge.controller_link import ControllerLink
 from firmware_bridge.faults import format_fault_spec
 from firmware_bridge.hil_checks import SentCommand, audit_commands
 from firmware_bridge.link import DriveCommand
+from firmware_bridge.mavlink.url import is_mavlink_url, parse_mavlink_url
 from firmware_bridge.port_io import await_arrival, pty_number
 from firmware_bridge.simulator.history import SimHistory
 from firmware_bridge.simulator.process import GOAL_IMAGE, HISTORY, SimulatorProcess
@@ -32,18 +33,32 @@ SIM_URI = "sim://"
 # In lockstep, the world's time given to the controller after the run, to act on navrun's last
 # commands (its safe stop): the world's time passes only when navrun asks.
 SETTLE_NS = 100_000_000
+SITL_SECOND_PORT = 2  # SITL serves MAVLink on its TCP port, and again on this port above it
 
 
 def uses_world(camera_uri: str, link_url: str) -> bool:
-    """Whether the run drives the simulated world; raises ValueError if it would with a foreign port."""
+    """Whether the run drives the simulated world; raises ValueError if it would with a foreign port.
+    An autopilot's port (mavlink:) is no foreign one: the world then renders where it reports itself."""
     if camera_uri != SIM_URI:
         return False
-    if not is_sim_url(link_url):
+    if not is_sim_url(link_url) and not is_mavlink_url(link_url):
         raise ValueError(
             f"camera {SIM_URI} is the simulated world, which brings its own controller: "
             f"drop --port {link_url}, or give a real --camera"
         )
     return True
+
+
+def vehicle_pose_address(link_url: str) -> str:
+    """Where the world reads an autopilot's pose: SITL's second MAVLink port, beside navrun's."""
+    endpoint = parse_mavlink_url(link_url)
+    if endpoint.kind != "tcp":
+        raise ValueError(
+            f"--sim with --port {link_url}: the world reads the vehicle's pose on SITL's second TCP port; "
+            "give --port mavlink:tcp:HOST:PORT"
+        )
+    host, port = endpoint.host_port
+    return f"{host}:{port + SITL_SECOND_PORT}"
 
 
 @dataclass(frozen=True)
@@ -58,8 +73,12 @@ class SimWorld:
     def __init__(
         self, profile_ref: str, link_url: str, options: WorldOptions, configs: list[Path], sets: list[str]
     ) -> None:
-        """link_url: sim://, with the fault= and seed= of the controller's line if it has them."""
-        faults, fault_seed = parse_sim_url(link_url)
+        """link_url: sim://, with the fault= and seed= of the controller's line if it has them; or an
+        autopilot's mavlink:tcp:..., whose pose the world renders from (real time only)."""
+        vehicle = is_mavlink_url(link_url)
+        if vehicle and options.lockstep:
+            raise ValueError("--lockstep with a MAVLink port: the autopilot keeps its own clock; drop --lockstep")
+        faults, fault_seed = parse_sim_url("sim://" if vehicle else link_url)
         self.options = options
         self.workdir = Path(tempfile.mkdtemp(prefix="navrun-world-"))
         command = [
@@ -69,6 +88,7 @@ class SimWorld:
             "--fault", format_fault_spec(faults), "--fault-seed", str(fault_seed),
             *(["--lockstep"] if options.lockstep else []),
             *(["--length", str(options.length_m)] if options.length_m else []),
+            *(["--vehicle", vehicle_pose_address(link_url), "--port", link_url] if vehicle else []),
             *[arg for config in configs for arg in ("--config", str(config))],
             *[arg for assignment in sets for arg in ("--set", assignment)],
         ]  # fmt: skip
@@ -165,6 +185,8 @@ class SimWorld:
                 "style": self.options.style,
             }
         summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        if not history_path.stat().st_size:  # an autopilot drove: no simulated controller to audit
+            return {**summary, "vehicle": "mavlink"}
         audit = audit_commands(self.sent, SimHistory.load(history_path))
         return {
             **summary,

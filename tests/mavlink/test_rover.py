@@ -10,6 +10,8 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
+
 from tests.mavlink.conftest import MODE_GUIDED, MODE_LOITER, MODE_MANUAL, GroundStation
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
@@ -280,3 +282,38 @@ def test_an_autopilot_killed_mid_run_is_a_lost_link_and_a_clean_stop(rover, grou
     assert report["link"]["counters"]["open_failures"] >= 1  # retried on its backoff, refused each time
     assert [state for state, _ in report["supervisor"]["transitions"]][:3] == ["ARMED", "DEGRADED", "FAILSAFE"]
     assert "link unhealthy" in report["supervisor"]["transitions"][1][1]
+
+
+def test_the_simulated_world_renders_where_the_autopilot_drives(rover, tmp_path):
+    """ArduPilot's own steering and speed controllers in the loop: the world places the camera at
+    the pose the vehicle reports, in real time."""
+    report_path = tmp_path / "run.json"
+    command = [NAVRUN, "--profile", "spherical", "--sim", "--port", rover.url, "--duration", "8", "--quiet"]
+    result = subprocess.run(
+        [*command, "--report", str(report_path)], capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL
+    )
+    assert result.returncode == 0, result.stderr
+    report = json.loads(report_path.read_text())
+    sim = report["sim"]
+    assert sim["vehicle"] == "mavlink" and not sim["lockstep"]
+    assert sim["distance_m"] > 2.0 and sim["collisions"] == 0  # it drove the course, as the vehicle reported
+    assert report["actions"]["DRIVE"] > 100 and report["vehicle"]["mode"] == "LOITER"
+
+
+@pytest.mark.parametrize(
+    ("extra", "says"),
+    [
+        (["--port", "mavlink:tcp:127.0.0.1:9", "--lockstep"], "the autopilot keeps its own clock; drop --lockstep"),
+        (["--port", "mavlink:udpin:0.0.0.0:14550"], "the world reads the vehicle's pose on SITL's second TCP port"),
+    ],
+)
+def test_a_world_that_cannot_follow_an_autopilot_is_refused_in_one_line(extra, says):
+    result = subprocess.run(
+        [NAVRUN, "--profile", "spherical", "--sim", *extra, "--frames", "5"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        stdin=subprocess.DEVNULL,
+    )
+    assert result.returncode == 2
+    assert says in result.stderr.strip().splitlines()[-1]
