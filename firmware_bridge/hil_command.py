@@ -51,20 +51,14 @@ def run(args: argparse.Namespace) -> int:
     report = run_hil(
         args.profile, faults, args.duration, args.seed, None if args.quiet else progress, args.firmware, args.port
     )
-    if args.report:
-        args.report.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    _write_report(report, args.report)
     print(_board_summary(report) if args.port is not None else _simulator_summary(report, args.firmware))
     if report["late_cause"]:
         print(f"hil: the controller refused commands as late: {report['late_cause']}")
     if report.get("stalls_ms"):
         # Injected faults (host_stall, a disconnect, a reset's re-arm) make these gaps as well as the machine.
         print(f"hil: longest gaps in the host's sending or the controller's ticks: {report['stalls_ms']} ms")
-    failed = [name for name, ok in report["checks"].items() if not ok]
-    if failed:
-        print(f"hil: FAILED checks: {', '.join(failed)}", file=sys.stderr)
-        return 1
-    print("hil: all checks passed")
-    return 0
+    return _verdict(report)
 
 
 def _run_on_autopilot(args: argparse.Namespace, faults: FaultSpec, progress: Any) -> int:
@@ -78,8 +72,7 @@ def _run_on_autopilot(args: argparse.Namespace, faults: FaultSpec, progress: Any
     from firmware_bridge.mavlink.hil import RoverTrial
 
     report = RoverTrial(load_profile(args.profile), args.port, progress).run()
-    if args.report:
-        args.report.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    _write_report(report, args.report)
     drive, silence, stop = report.get("drive"), report.get("silence"), report.get("safe_stop")
     if drive:
         print(f"hil {report['profile']} on {args.port}: asked {drive['asked']}, measured {drive['measured']}")
@@ -88,6 +81,16 @@ def _run_on_autopilot(args: argparse.Namespace, faults: FaultSpec, progress: Any
         print(f"hil: silent: {stopped} (bound {silence['bound_ms']})")
     if stop:
         print(f"hil: safe stop acknowledged in {stop['ack_ms']:.1f} ms (bound {stop['bound_ms']})")
+    return _verdict(report)
+
+
+def _write_report(report: dict[str, Any], path: Path | None) -> None:
+    if path:
+        path.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+
+
+def _verdict(report: dict[str, Any]) -> int:
+    """Exit 1, naming them, if any check failed."""
     failed = [name for name, ok in report["checks"].items() if not ok]
     if failed:
         print(f"hil: FAILED checks: {', '.join(failed)}", file=sys.stderr)

@@ -29,9 +29,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pymavlink import mavutil
-
-from firmware_bridge.mavlink.sitl import Sitl, sitl_folder
+from firmware_bridge.mavlink.sitl import GroundStation, Sitl, sitl_folder
 from profiles import load_profile
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
@@ -76,75 +74,51 @@ class Relay:
             pass
 
 
-class GroundStation:
-    def __init__(self, address: tuple[str, int]) -> None:
-        self.connection = mavutil.mavlink_connection(f"tcp:{address[0]}:{address[1]}", source_system=252)
-        self.connection.mav.command_long_send(1, 1, 511, 0, 32, 20_000, 0, 0, 0, 0, 0)  # LOCAL_POSITION_NED, 50 Hz
-        self.connection.mav.command_long_send(1, 1, 511, 0, 0, 50_000, 0, 0, 0, 0, 0)  # HEARTBEAT, 20 Hz
-        self.mode, self.armed, self.speed, self.position = -1, False, 0.0, (0.0, 0.0)
-        self.guard: tuple[int, str] | None = None
-
-    def pump(self, until: float) -> None:
-        while time.monotonic() < until:
-            message = self.connection.recv_match(blocking=True, timeout=0.02)
-            if message is None or message.get_srcSystem() != 1 or message.get_srcComponent() != 1:
-                continue
-            kind = message.get_type()
-            if kind == "HEARTBEAT":
-                self.mode, self.armed = message.custom_mode, bool(message.base_mode & 128)
-            elif kind == "LOCAL_POSITION_NED":
-                self.speed, self.position = math.hypot(message.vx, message.vy), (message.x, message.y)
-            elif kind == "STATUSTEXT" and (match := GUARD_LINE.search(message.text)):
-                self.guard = (int(match.group(1)), match.group(2))
-
-    def wait(self, condition: Any, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            self.pump(time.monotonic() + 0.02)
-            if condition():
-                return True
-        return False
-
-    def disarm(self) -> None:
-        self.connection.mav.command_long_send(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0)
+def guard_stop(station: GroundStation) -> tuple[int, str] | None:
+    """The guard's own measure of its stop, and the mode it stopped in, from its STATUSTEXT."""
+    for text in reversed(station.texts):
+        if match := GUARD_LINE.search(text):
+            return int(match.group(1)), match.group(2)
+    return None
 
 
 def trial(kind: str, profile: str, sitl: Sitl, station: GroundStation, relay: Relay) -> dict[str, Any]:
     speed = load_profile(profile).actuation.speed_mps
     url = f"mavlink:tcp:127.0.0.1:{relay.port}" if kind == "cut" else sitl.url
-    station.guard = None
+    station.texts.clear()
     command = [NAVRUN, "--profile", profile, "--camera", "synthetic://", "--port", url, "--duration", "60", "--quiet"]
     run = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        at_speed = station.wait(lambda: station.mode == MODE_GUIDED and station.speed >= 0.8 * speed, timeout=30)
+        at_speed = station.wait_for(lambda: station.mode == MODE_GUIDED and station.speed >= 0.8 * speed, timeout=30)
         if not at_speed:
             raise RuntimeError(
                 f"navrun did not get the rover to speed: {run.stderr.read().decode() if run.poll() else ''}"
             )
         # Past the speed controller's overshoot (about 25 % on this rover): trials from one speed.
-        steady = station.wait(lambda: abs(station.speed - speed) < STEADY * speed, timeout=10)
+        steady = station.wait_for(lambda: abs(station.speed - speed) < STEADY * speed, timeout=10)
         if not steady:
             raise RuntimeError(f"the rover did not settle at {speed} m/s (at {station.speed:.2f})")
-        station.pump(time.monotonic() + 0.5)
+        station.pump(0.5)
         start, speed_then = station.position, station.speed
         event = time.monotonic()
         if kind == "kill":
             run.send_signal(signal.SIGKILL)
         else:
             relay.cut.set()
-        station.wait(lambda: station.guard is not None and station.speed < REST_MPS, timeout=15)
+        station.wait_for(lambda: guard_stop(station) is not None and station.speed < REST_MPS, timeout=15)
         rest_s = time.monotonic() - event
     finally:
         run.kill()
         run.wait()
         relay.reset()
-    if station.guard is None:
+    stopped = guard_stop(station)
+    if stopped is None:
         raise RuntimeError(f"{kind}: the guard never stopped the rover")
-    stop_ms, stop_mode = station.guard
+    stop_ms, stop_mode = stopped
     coast = math.dist(start, station.position)
     # Ready for the next trial: disarmed, so that a new navrun may arm it.
     station.disarm()
-    station.wait(lambda: not station.armed, timeout=5)
+    station.wait_for(lambda: not station.armed, timeout=5)
     return {
         "kind": kind,
         "stop_ms": stop_ms,

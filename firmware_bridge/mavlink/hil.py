@@ -262,8 +262,9 @@ class RoverTrial:
 
     def _drive_until(self, done: Callable[[], bool], timeout_s: float, command: DriveCommand) -> bool:
         end = time.monotonic() + timeout_s
+        trace = Trace()  # not looked at: arming is judged by done()
         while time.monotonic() < end:
-            self._tick(command, Trace())
+            self._tick(command, trace)
             if done():
                 return True
         return False

@@ -1,6 +1,8 @@
 """ArduPilot's Rover firmware built for this host (SITL), started in a folder of its own with navrun's
-guard script, for the MAVLink tests, the stop-time trials and a first try without a vehicle."""
+guard script, and a ground station beside navrun that watches it: for the MAVLink tests, the
+stop-time and closed-loop trials, and a first try without a vehicle."""
 
+import math
 import os
 import shutil
 import signal
@@ -8,8 +10,10 @@ import socket
 import subprocess
 import tempfile
 import time
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 SITL_ENV = "NAVRUN_SITL"  # a folder holding ardurover, rover.parm and fast-start.parm
 BASE_PORT = 5760  # MAVLink on TCP BASE_PORT + 10 * instance; + 2 is a second MAVLink port
@@ -130,3 +134,70 @@ class Sitl:
                 self._process.kill()
                 self._process.wait()
         shutil.rmtree(self.workdir, ignore_errors=True)
+
+
+class GroundStation:
+    """A MAVLink client on the vehicle's second port, beside navrun: what the vehicle did, as it
+    reports it (mode, armed, speed, position, every STATUSTEXT), and the person at the ground
+    station or the transmitter (set_mode, disarm, command). For the MAVLink tests and trials."""
+
+    def __init__(self, address: tuple[str, int]) -> None:
+        from pymavlink import mavutil
+
+        self.mavlink = mavutil.mavlink
+        self.connection = mavutil.mavlink_connection(f"tcp:{address[0]}:{address[1]}", source_system=252)
+        self.texts: list[str] = []
+        self.mode = -1
+        self.armed = False
+        self.speed = 0.0
+        self.position = (0.0, 0.0)
+        interval = self.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+        self.command(interval, self.mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20_000)  # 50 Hz
+        self.command(interval, self.mavlink.MAVLINK_MSG_ID_HEARTBEAT, 50_000)  # 20 Hz: a mode change in 50 ms
+
+    def command(self, command: int, *params: float) -> None:
+        """A COMMAND_LONG to the autopilot (system 1, component 1); missing params are 0."""
+        values = [*params, 0, 0, 0, 0, 0, 0, 0][:7]
+        self.connection.mav.command_long_send(1, 1, command, 0, *values)
+
+    def set_mode(self, mode: int) -> None:
+        self.command(self.mavlink.MAV_CMD_DO_SET_MODE, self.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
+
+    def disarm(self) -> None:
+        self.command(self.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+
+    def pump(self, seconds: float = 0.0) -> None:
+        """Take in what the vehicle sent: for `seconds`, or what is waiting now if 0."""
+        end = time.monotonic() + seconds
+        while True:
+            message = self.connection.recv_match(blocking=seconds > 0, timeout=0.02)
+            if message is not None:
+                self._take(message)
+            if (message is None and seconds <= 0) or (seconds > 0 and time.monotonic() >= end):
+                return
+
+    def wait_for(self, condition: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.pump(0.02)
+            if condition():
+                return True
+        return False
+
+    def _take(self, message: Any) -> None:
+        if message.get_srcSystem() != 1 or message.get_srcComponent() != 1:
+            return
+        kind = message.get_type()
+        if kind == "HEARTBEAT":
+            self.mode, self.armed = (
+                message.custom_mode,
+                bool(message.base_mode & self.mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
+            )
+        elif kind == "STATUSTEXT":
+            self.texts.append(message.text)
+        elif kind == "LOCAL_POSITION_NED":
+            self.speed = math.hypot(message.vx, message.vy)
+            self.position = (message.x, message.y)
+
+    def close(self) -> None:
+        self.connection.close()

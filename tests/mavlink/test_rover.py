@@ -12,9 +12,14 @@ from pathlib import Path
 
 import pytest
 
-from tests.mavlink.conftest import MODE_GUIDED, MODE_LOITER, MODE_MANUAL, GroundStation
+from firmware_bridge.mavlink.sitl import GroundStation
+from tests.mavlink.conftest import MODE_GUIDED, MODE_LOITER, MODE_MANUAL
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
+
+
+def navrun(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([NAVRUN, *args], capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
 
 
 def drive(url: str, report: Path, *extra: str, duration: float = 8.0) -> subprocess.Popen[str]:
@@ -79,13 +84,7 @@ def test_a_mode_change_by_someone_else_leaves_navrun_stopped(rover, ground_stati
 
 
 def test_a_holonomic_profile_is_refused_on_a_rover_that_cannot_strafe(rover):
-    result = subprocess.run(
-        [NAVRUN, "--profile", "goal", "--camera", "synthetic://", "--port", rover.url, "--frames", "5", "--quiet"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        stdin=subprocess.DEVNULL,
-    )
+    result = navrun("--profile", "goal", "--camera", "synthetic://", "--port", rover.url, "--frames", "5", "--quiet")
     assert result.returncode == 2
     assert re.search(r"the profile strafes .* FRAME_TYPE 0 cannot", result.stderr), result.stderr
 
@@ -97,25 +96,15 @@ def test_a_port_where_no_autopilot_answers_fails_in_one_line(tmp_path):
         accepted: list[socket.socket] = []
         threading.Thread(target=lambda: accepted.append(server.accept()[0]), daemon=True).start()
         url = f"mavlink:tcp:127.0.0.1:{server.getsockname()[1]}"
-        result = subprocess.run(
-            [NAVRUN, "--profile", "scooter", "--camera", "synthetic://", "--port", url, "--frames", "5"],
-            capture_output=True,
-            text=True,
-            timeout=60,
-            stdin=subprocess.DEVNULL,
-        )
+        result = navrun("--profile", "scooter", "--camera", "synthetic://", "--port", url, "--frames", "5")
     assert result.returncode == 1
     errors = [line for line in result.stderr.splitlines() if "provider fallback" not in line]
     assert len(errors) == 1 and f"no HEARTBEAT from an autopilot on {url} within 3 s: check the address" in errors[0]
 
 
 def test_a_malformed_mavlink_url_exits_2_in_one_line():
-    result = subprocess.run(
-        [NAVRUN, "--profile", "scooter", "--camera", "synthetic://", "--port", "mavlink:tcp:nowhere", "--frames", "5"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        stdin=subprocess.DEVNULL,
+    result = navrun(
+        "--profile", "scooter", "--camera", "synthetic://", "--port", "mavlink:tcp:nowhere", "--frames", "5"
     )
     assert result.returncode == 2
     assert result.stderr.strip() == (
@@ -125,8 +114,7 @@ def test_a_malformed_mavlink_url_exits_2_in_one_line():
 
 
 def hil(url: str, report: Path, *extra: str) -> subprocess.CompletedProcess[str]:
-    command = [NAVRUN, "hil", "--profile", "scooter", "--port", url, "--report", str(report), "--quiet", *extra]
-    return subprocess.run(command, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    return navrun("hil", "--profile", "scooter", "--port", url, "--report", str(report), "--quiet", *extra, timeout=120)
 
 
 def test_hil_on_the_rover_arms_drives_as_asked_and_stops_on_silence_and_on_navruns_stop(rover, tmp_path):
@@ -175,8 +163,7 @@ def test_hil_refuses_line_faults_on_a_mavlink_port(tmp_path):
 
 
 def check(url: str) -> subprocess.CompletedProcess[str]:
-    command = [NAVRUN, "check", "--profile", "scooter", "--camera", "synthetic://", "--port", url]
-    return subprocess.run(command, capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+    return navrun("check", "--profile", "scooter", "--camera", "synthetic://", "--port", url)
 
 
 def test_check_finds_the_guard_and_its_parameters(rover):
@@ -231,13 +218,7 @@ def test_an_autopilot_that_is_not_a_rover_is_refused_in_one_line(tmp_path):
 
         threading.Thread(target=copter, daemon=True).start()
         url = f"mavlink:tcp:127.0.0.1:{server.getsockname()[1]}"
-        result = subprocess.run(
-            [NAVRUN, "--profile", "scooter", "--camera", "synthetic://", "--port", url, "--frames", "5"],
-            capture_output=True,
-            text=True,
-            timeout=60,
-            stdin=subprocess.DEVNULL,
-        )
+        result = navrun("--profile", "scooter", "--camera", "synthetic://", "--port", url, "--frames", "5")
     assert result.returncode == 1
     assert f"{url}: the autopilot (system 1) is a MAV_TYPE_QUADROTOR, not a ground rover" in result.stderr
 
@@ -249,7 +230,7 @@ def test_an_autopilot_that_reboots_mid_run_is_a_new_vehicle_armed_only_by_the_su
     run = drive(rover.url, report_path, duration=14)
     assert ground_station.wait_for(lambda: driving(ground_station), timeout=15)
     # Reboot the autopilot; armed, it reboots only when forced (param6, ArduPilot's magic number).
-    ground_station.connection.mav.command_long_send(1, 1, 246, 0, 1, 0, 0, 0, 0, 20190226, 0)
+    ground_station.command(246, 1, 0, 0, 0, 0, 20190226)
     ground_station.pump(0.5)  # until the vehicle has acted on it
     ground_station.close()  # its connection ends with the old firmware
     _, stderr = run.communicate(timeout=60)
@@ -288,10 +269,8 @@ def test_the_simulated_world_renders_where_the_autopilot_drives(rover, tmp_path)
     """ArduPilot's own steering and speed controllers in the loop: the world places the camera at
     the pose the vehicle reports, in real time."""
     report_path = tmp_path / "run.json"
-    command = [NAVRUN, "--profile", "spherical", "--sim", "--port", rover.url, "--duration", "8", "--quiet"]
-    result = subprocess.run(
-        [*command, "--report", str(report_path)], capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL
-    )
+    command = ["--profile", "spherical", "--sim", "--port", rover.url, "--duration", "8", "--quiet"]
+    result = navrun(*command, "--report", str(report_path), timeout=120)
     assert result.returncode == 0, result.stderr
     report = json.loads(report_path.read_text())
     sim = report["sim"]
@@ -308,12 +287,6 @@ def test_the_simulated_world_renders_where_the_autopilot_drives(rover, tmp_path)
     ],
 )
 def test_a_world_that_cannot_follow_an_autopilot_is_refused_in_one_line(extra, says):
-    result = subprocess.run(
-        [NAVRUN, "--profile", "spherical", "--sim", *extra, "--frames", "5"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        stdin=subprocess.DEVNULL,
-    )
+    result = navrun("--profile", "spherical", "--sim", *extra, "--frames", "5")
     assert result.returncode == 2
     assert says in result.stderr.strip().splitlines()[-1]
