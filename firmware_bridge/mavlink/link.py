@@ -28,6 +28,13 @@ from firmware_bridge.clock_sync import ClockSync, SyncSample
 from firmware_bridge.errors import LinkError
 from firmware_bridge.kinematics import PlantConfig, yaw_rate_target_dps
 from firmware_bridge.link import MAX_TTL_MS, DriveCommand, LinkConfig, LinkStats, Wire, within_limits
+from firmware_bridge.mavlink.statustext import (
+    ChunkJoiner,
+    Refusals,
+    StatusText,
+    says_why_arming_failed,
+    says_why_mode_failed,
+)
 from firmware_bridge.mavlink.transport import open_port
 from firmware_bridge.mavlink.url import MavlinkEndpoint, parse_mavlink_url
 from firmware_bridge.mavlink.vehicle import MODE_GUIDED, STOP_MODES, VehicleView, mode_name
@@ -81,6 +88,7 @@ class VehicleStats:
     mode_requests: int = 0
     arm_requests: int = 0
     arm_refusals: int = 0
+    mode_refusals: int = 0  # GUIDED refused while arming
     stop_requests: int = 0
     stop_refusals: int = 0
 
@@ -146,11 +154,9 @@ class MavlinkLink:
         self._battery_pct: int | None = None
         self._handshake = False
         self._arm_sent_ns = 0
-        self._refusal = ""
-        self._refusals_said: set[str] = set()
+        self._refusals = Refusals()
+        self._chunks = ChunkJoiner()
         self._texts_logged: dict[str, int] = {}  # a STATUSTEXT -> when it was last logged
-        self._last_text = ""  # the vehicle's latest STATUSTEXT: why a mode change failed, say
-        self._last_arm_text = ""  # its latest on arming ("Arm: ...", "PreArm: ...")
         self._stop_sent_ns: int | None = None
         self.stop_ack_ms: list[float] = []  # navrun's stop mode requested -> the vehicle's ACCEPTED
         self._seq = 0
@@ -266,7 +272,7 @@ class MavlinkLink:
     @property
     def refusal(self) -> str:
         """Why the vehicle last refused to arm or to change mode, in its own words; '' if it has not."""
-        return self._refusal
+        return self._refusals.latest
 
     def late_cause(self) -> str:
         """An autopilot never refuses a target as late: its guard stops the vehicle instead."""
@@ -289,7 +295,7 @@ class MavlinkLink:
             "servo_outputs_us": list(self._servos),
             "battery_v": self._battery_v,
             "battery_pct": self._battery_pct,
-            "refusal": self._refusal,
+            "refusal": self._refusals.latest,
             "stop_ack_ms": _spread(self.stop_ack_ms),
         }
 
@@ -351,10 +357,9 @@ class MavlinkLink:
 
     def arm(self) -> None:
         """GUIDED, then arm: resent from poll() until the HEARTBEAT shows both, or the vehicle refuses."""
-        self._refusal = ""
-        self._refusals_said.clear()
+        self._refusals.clear()
         if not self.guard_running:
-            self._note_refusal(NO_GUARD)
+            self._refusals.note(NO_GUARD)
             return
         self._handshake = True
         self.view.arming()
@@ -402,6 +407,9 @@ class MavlinkLink:
         self.vehicle_stats.messages_dropped += max(0, len(messages) - MAX_MESSAGES_PER_POLL)
         for message in messages[:MAX_MESSAGES_PER_POLL]:
             self._on_message(message, now)
+        for said in self._chunks.stale(now):
+            self._on_text_said(said, now)
+        self._refusals.expire(now)
         self._send_due(now)
         return self._telemetry if self._telemetry is not before else None
 
@@ -449,7 +457,7 @@ class MavlinkLink:
     def _on_named_value_float(self, message: Any, now_ns: int) -> None:
         if message.name == GUARD_VALUE:
             self._guard_heard_ns = now_ns
-            self._refusals_said.discard(NO_GUARD)
+            self._refusals.withdraw(NO_GUARD)
             self.view.guard_report(round(message.value))
 
     def _on_command_ack(self, message: Any, now_ns: int) -> None:
@@ -470,18 +478,21 @@ class MavlinkLink:
             return
         if message.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             self.vehicle_stats.arm_refusals += 1
-            why = self._last_arm_text or result
-            self._note_refusal(f"the vehicle refused to arm: {why}")
+            self._refusals.refused(f"the vehicle refused to arm ({result})", says_why_arming_failed, now_ns)
         elif message.command == mavlink.MAV_CMD_DO_SET_MODE:
-            self._note_refusal(f"the vehicle refused GUIDED ({result}): {self._last_text}")
+            self.vehicle_stats.mode_refusals += 1
+            self._refusals.refused(f"the vehicle refused GUIDED ({result})", says_why_mode_failed, now_ns)
 
     def _on_statustext(self, message: Any, now_ns: int) -> None:
+        for said in self._chunks.feed(message.severity, message.text, message.id, message.chunk_seq, now_ns):
+            self._on_text_said(said, now_ns)
+
+    def _on_text_said(self, said: StatusText, now_ns: int) -> None:
+        """One whole text from the vehicle: a log line at its severity, and a refusal's reason."""
         self.vehicle_stats.statustexts += 1
-        text = message.text.rstrip("\x00").strip()
-        self._last_text = text
-        if text.startswith(("Arm", "PreArm")):
-            self._last_arm_text = text
-        level = SEVERITY_LEVEL[min(message.severity, len(SEVERITY_LEVEL) - 1)]
+        text = said.text
+        self._refusals.heard(text, now_ns)
+        level = SEVERITY_LEVEL[min(said.severity, len(SEVERITY_LEVEL) - 1)]
         # A text the vehicle repeats (a failed pre-arm check at every attempt) is logged once a while.
         if now_ns - self._texts_logged.get(text, -TEXT_REPEAT_NS) >= TEXT_REPEAT_NS:
             self._texts_logged[text] = now_ns
@@ -629,16 +640,9 @@ class MavlinkLink:
             self._timesyncs[now_ns] = now_ns
             self._write_message(self._mav.timesync_encode(0, now_ns))
         if self._target is not None and not self.guard_running and now_ns - self._found_ns > GUARD_SILENCE_NS:
-            self._note_refusal(NO_GUARD)  # once: the supervisor waits, as needs_arm stays false
+            self._refusals.note(NO_GUARD)  # once: the supervisor waits, as needs_arm stays false
         if self._handshake and not self.view.driving and now_ns - self._arm_sent_ns >= ARM_RETRY_NS:
             self._send_arm_step(now_ns)
-
-    def _note_refusal(self, line: str) -> None:
-        """Each reason once per arming: the checks that fail can alternate from one attempt to the next."""
-        if line not in self._refusals_said:
-            self._refusals_said.add(line)
-            log.warning("%s", line)
-        self._refusal = line
 
     def _write_message(self, message: Any) -> bool:
         if self._ports.port is None:

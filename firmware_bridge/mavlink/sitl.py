@@ -15,6 +15,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from firmware_bridge.mavlink.statustext import ChunkJoiner
+
 SITL_ENV = "NAVRUN_SITL"  # a folder holding ardurover, rover.parm and fast-start.parm
 BASE_PORT = 5760  # MAVLink on TCP BASE_PORT + 10 * instance; + 2 is a second MAVLink port
 START_TIMEOUT_S = 20.0
@@ -146,11 +148,13 @@ class GroundStation:
 
         self.mavlink = mavutil.mavlink
         self.connection = mavutil.mavlink_connection(f"tcp:{address[0]}:{address[1]}", source_system=252)
-        self.texts: list[str] = []
+        self.texts: list[str] = []  # whole texts, joined from their chunks
+        self._chunks = ChunkJoiner()
         self.mode = -1
         self.armed = False
         self.speed = 0.0
         self.position = (0.0, 0.0)
+        self.params: dict[str, float] = {}  # from PARAM_VALUE
         interval = self.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
         self.command(interval, self.mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20_000)  # 50 Hz
         self.command(interval, self.mavlink.MAVLINK_MSG_ID_HEARTBEAT, 50_000)  # 20 Hz: a mode change in 50 ms
@@ -162,6 +166,13 @@ class GroundStation:
 
     def set_mode(self, mode: int) -> None:
         self.command(self.mavlink.MAV_CMD_DO_SET_MODE, self.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
+
+    def set_param(self, name: str, value: float, timeout: float = 2.0) -> None:
+        """PARAM_SET, until the vehicle's PARAM_VALUE says it took the value."""
+        self.params.pop(name, None)
+        self.connection.mav.param_set_send(1, 1, name.encode(), value, self.mavlink.MAV_PARAM_TYPE_REAL32)
+        if not self.wait_for(lambda: self.params.get(name) == value, timeout):
+            raise RuntimeError(f"the vehicle did not take {name} = {value:g} within {timeout:g} s")
 
     def disarm(self) -> None:
         self.command(self.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
@@ -194,7 +205,11 @@ class GroundStation:
                 bool(message.base_mode & self.mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
             )
         elif kind == "STATUSTEXT":
-            self.texts.append(message.text)
+            now_ns = time.monotonic_ns()
+            said = self._chunks.feed(message.severity, message.text, message.id, message.chunk_seq, now_ns)
+            self.texts += [text.text for text in said]
+        elif kind == "PARAM_VALUE":
+            self.params[message.param_id] = message.param_value
         elif kind == "LOCAL_POSITION_NED":
             self.speed = math.hypot(message.vx, message.vy)
             self.position = (message.x, message.y)

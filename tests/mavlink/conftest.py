@@ -44,7 +44,7 @@ def rover_without_guard() -> Iterator[Sitl]:
 
 @pytest.fixture
 def rover_not_ready() -> Iterator[Sitl]:
-    """With its EKF and arming checks as on a real vehicle: GUIDED is refused for its first 25 s."""
+    """With its EKF and arming checks as on a real vehicle: arming is refused for its first 25 s."""
     yield from _started(guard=True, fast_start=False)
 
 

@@ -190,9 +190,31 @@ def test_a_vehicle_that_refuses_to_arm_is_not_driven_and_says_why(rover_not_read
     assert report["supervisor"]["transitions"] == []  # never armed
     assert report["vehicle"]["armed"] is False
     # The autopilot's own reason, from its STATUSTEXT; each reason said once, not once per attempt.
-    refusals = [line for line in stderr.splitlines() if "the vehicle refused to arm: Arm: " in line]
+    refusals = [line for line in stderr.splitlines() if "the vehicle refused to arm (MAV_RESULT_FAILED): Arm: " in line]
     assert refusals and len(refusals) == len(set(refusals))
-    assert report["vehicle"]["refusal"].startswith("the vehicle refused to arm: Arm: ")
+    assert report["vehicle"]["refusal"].startswith("the vehicle refused to arm (MAV_RESULT_FAILED): Arm: ")
+
+
+def test_a_vehicle_that_refuses_guided_is_not_driven_and_says_why(rover, ground_station, tmp_path):
+    # The vehicle's own setting that refuses GUIDED from a ground station (FLTMODE_GCSBLOCK, bit 10).
+    ground_station.set_param("FLTMODE_GCSBLOCK", 1 << 10)
+    report_path = tmp_path / "run.json"
+    run = drive(rover.url, report_path, duration=4)
+    _, stderr = run.communicate(timeout=60)
+    assert run.returncode == 0, stderr
+    report = json.loads(report_path.read_text())
+    assert report["supervisor"]["transitions"] == []
+    assert report["vehicle"]["mode"] == "MANUAL" and report["vehicle"]["armed"] is False
+    assert report["link"]["counters"]["arm_requests"] == 0  # never asked to arm outside GUIDED
+    assert report["link"]["counters"]["mode_refusals"] >= 2
+    # The autopilot's reason, joined from the two STATUSTEXT chunks it comes in, and said once.
+    why = (
+        "the vehicle refused GUIDED (MAV_RESULT_FAILED): "
+        "Mode change to GUID denied, GCS entry disabled (FLTMODE_GCSBLOCK)"
+    )
+    said = [line for line in stderr.splitlines() if "refused GUIDED" in line]
+    assert len(said) == 1 and said[0].endswith(why), said
+    assert report["vehicle"]["refusal"] == why
 
 
 def test_an_autopilot_that_is_not_a_rover_is_refused_in_one_line(tmp_path):
