@@ -193,6 +193,11 @@ def _problems(profile: Profile, period_ms: float) -> list[str | None]:
         if not 0 <= profile.realtime.sched_fifo_priority <= 99
         else None,
         "model.intra_op_threads must be at least 1" if profile.model.intra_op_threads < 1 else None,
+        f"teleop.input_timeout_ms ({profile.teleop.input_timeout_ms:g}) must be 0 (the TTL less one period) or "
+        f"from one period ({period_ms:.1f} ms) to actuation.ttl_ms ({act.ttl_ms})"
+        if profile.teleop.input_timeout_ms != 0 and not period_ms <= profile.teleop.input_timeout_ms <= act.ttl_ms
+        else None,
+        "web.page_fps must be positive" if profile.web.page_fps <= 0 else None,
         *_model_problems(profile),
     ]
 

@@ -275,6 +275,35 @@ class World:
 
 
 @dataclass(frozen=True)
+class Teleop:
+    """Driving by hand (`navrun teleop`, docs/own-robot.md)."""
+
+    # How long the operator's latest input drives after it came; 0: actuation.ttl_ms less one period,
+    # so that a robot whose operator lets go or falls silent is told to stop within its TTL.
+    input_timeout_ms: float = 0.0
+    # The gamepad's layout (runtime/teleop/gamepad.py): standard (the kernel's gamepad mapping: Xbox,
+    # DualShock, DualSense, 8BitDo in X mode), sticks (a pad without analog triggers); and any of its
+    # controls replaced by an evdev code name; an axis's name after "-" is read reversed.
+    gamepad: Literal["standard", "sticks"] = "standard"
+    steer_axis: str = ""
+    throttle_axis: str = ""
+    strafe_axis: str = ""
+    deadman_button: str = ""
+    arm_button: str = ""
+    stop_button: str = ""
+
+
+@dataclass(frozen=True)
+class Web:
+    """The page navrun serves (`--web`) and Foxglove live (`--live`)."""
+
+    # Needed by a client on any address but localhost: navrun makes one at start when this and
+    # $NAVRUN_WEB_TOKEN are empty, and prints it.
+    token: str = ""
+    page_fps: float = 15.0  # the most camera frames a second the page is sent
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     description: str
@@ -291,6 +320,8 @@ class Profile:
     realtime: Realtime = Realtime()
     link: Link = Link()
     world: World = World()
+    teleop: Teleop = Teleop()
+    web: Web = Web()
     source: str = ""  # the file it was loaded from (set by the loader)
 
     @property

@@ -24,6 +24,15 @@ class Actuator:
         speed, lateral = self._speeds[class_index]
         return DriveCommand(self._slew_to(target), speed, a.ttl_ms, lateral)
 
+    def by_hand(self, steer: float, throttle: float, strafe: float) -> DriveCommand:
+        """The operator's shares (runtime/teleop/operator.py: Intent) as a command: steering of the
+        profile's hardest turn, forward and sideways speed of its speed_mps, with the same limits and
+        slew as the network's."""
+        a = self.actuation
+        hardest = min(a.max_steer_deg, max(abs(v) for v in self.steering_deg))
+        speed = min(a.speed_mps, a.max_speed_mps)
+        return DriveCommand(self._slew_to(steer * hardest), throttle * speed, a.ttl_ms, strafe * speed)
+
     def hold(self) -> DriveCommand:
         return DriveCommand(self._slew_to(0.0), 0.0, self.actuation.ttl_ms)
 

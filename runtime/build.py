@@ -20,7 +20,7 @@ from runtime.decider import Decider, Runner
 from runtime.errors import ContractError
 from runtime.filters import filter_for
 from runtime.goal import set_goal_from_profile
-from runtime.loop import ControlLoop
+from runtime.loop import ControlLoop, OperatorSwitch
 from runtime.pipeline import Pipeline, load_pipeline
 from runtime.preprocess import FramePreprocessor, preprocessor_for
 from runtime.run_clock import RunClock
@@ -81,9 +81,16 @@ def decider_for(profile: Profile, runner: Runner, preprocess: FramePreprocessor)
 
 
 def control_loop(
-    profile: Profile, camera: Camera, camera_phase_ns: int, clock: RunClock, link: ControllerLink, decider: Decider
+    profile: Profile,
+    camera: Camera,
+    camera_phase_ns: int,
+    clock: RunClock,
+    link: ControllerLink,
+    decider: Decider,
+    operator: OperatorSwitch | None = None,
 ) -> ControlLoop:
-    """The loop at the profile's rate, its releases on the camera's phase, on the run's clock."""
+    """The loop at the profile's rate, its releases on the camera's phase, on the run's clock;
+    operator: the arm switch of a robot driven by hand."""
     return ControlLoop(
         camera=camera,
         decider=decider,
@@ -103,4 +110,5 @@ def control_loop(
         ),
         clock=clock.now_ns,
         tick_clock=clock.tick_clock,
+        operator=operator,
     )

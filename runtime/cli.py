@@ -12,13 +12,11 @@ import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import EntryPoint, entry_points
 from importlib.metadata import version as package_version
-from pathlib import Path
 
 from profiles import available_profiles, load_profile
-from runtime.drive import DriveOptions, drive
+from runtime.drive import drive
 from runtime.logs import configure_logging
-from runtime.options import add_profile_arguments, add_record_arguments
-from runtime.sources.sim_world import WorldOptions
+from runtime.options import add_drive_arguments, drive_options
 
 log = logging.getLogger("navrun")
 EXTRA_FOR_MODULE = {"torch": "export", "onnx": "export", "pymavlink": "mavlink"}
@@ -36,23 +34,7 @@ def _top_parser(commands: dict[str, EntryPoint]) -> argparse.ArgumentParser:
         epilog=f"commands (navrun COMMAND --help):\n{listing}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    add_profile_arguments(parser, required=False)
-    parser.add_argument("--frames", type=int, help="stop after this many ticks")
-    parser.add_argument("--duration", type=float, help="stop after this many seconds")
-    parser.add_argument("--report", type=Path, help="write the JSON run report here")
-    parser.add_argument("--quiet", action="store_true", help="no live status line")
-    parser.add_argument("--loop", action="store_true", help="play a video file or image folder round and round")
-    add_record_arguments(parser)
-    world = parser.add_argument_group("simulated world (the default of the bundled profiles; docs/sim.md)")
-    world.add_argument("--sim", action="store_true", help="drive the simulated world: --camera sim:// --port sim://")
-    world.add_argument("--sim-seed", type=int, help="course seed (default 0)")
-    world.add_argument("--sim-style", help="default, varied, alt, or a style file (.toml) (default: default)")
-    world.add_argument("--sim-length", type=float, help="course length in metres (default: the world's own)")
-    world.add_argument(
-        "--lockstep",
-        action=argparse.BooleanOptionalAction,
-        help="the world skips idle time and runs as fast as it can (default: the profile's world.lockstep)",
-    )
+    add_drive_arguments(parser, required=False)
     parser.add_argument("--list-profiles", action="store_true", help="list the bundled platform profiles")
     parser.add_argument("--version", action="version", version=f"navrun {package_version('navrun')}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -79,42 +61,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if options.profile is None:
         parser.print_help(sys.stderr)
         return 2
-    for name, value in (
-        ("--frames", options.frames),
-        ("--duration", options.duration),
-        ("--sim-length", options.sim_length),
-    ):
-        if value is not None and value <= 0:
-            log.error("%s must be positive, got %s", name, value)
-            return 2
-    drive_options = DriveOptions(
-        profile=options.profile,
-        configs=options.config,
-        sets=options.set,
-        camera=options.camera,
-        port=options.port,
-        model=options.model,
-        frames=options.frames,
-        duration_s=options.duration,
-        report=options.report,
-        quiet=options.quiet,
-        loop=options.loop,
-        sim=options.sim,
-        world=WorldOptions(options.sim_seed or 0, options.sim_style or "default", options.lockstep, options.sim_length),
-        world_flags=tuple(
-            flag
-            for flag, value in (
-                ("--sim-seed", options.sim_seed),
-                ("--sim-style", options.sim_style),
-                ("--sim-length", options.sim_length),
-                ("--lockstep/--no-lockstep", options.lockstep),
-            )
-            if value is not None
-        ),
-        record=options.record,
-        record_codec=options.record_codec,
-    )
-    return _guarded("navrun", lambda: drive(drive_options), debug)
+    return _guarded("navrun", lambda: drive(drive_options(options)), debug)
 
 
 def _run_command(name: str, entry: EntryPoint, argv: list[str], debug: bool) -> int:

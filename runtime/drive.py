@@ -28,6 +28,7 @@ from runtime.service.notify import Notifier, Watchdog, watchdog_interval_ns
 from runtime.sources.selection import Sources, camera_report, open_sources, port_report
 from runtime.sources.sim_port import is_sim_url
 from runtime.sources.sim_world import SIM_URI, WorldOptions
+from runtime.teleop.hand import HandControl, HandOptions
 
 log = logging.getLogger("navrun")
 STARTUP_TIMEOUT_S = 3.0  # how long start-up, and `navrun check`, wait for the first frame and telemetry
@@ -55,6 +56,7 @@ class DriveOptions:
     # The camera and models as the loop gets them, wrapped: navrun faults' faulty driver or model,
     # on purpose. Never from the command line.
     wrap: Callable[[Camera, Runner], tuple[Camera, Runner]] | None = None
+    hand: HandOptions | None = None  # navrun teleop: driven by hand, the model only watching
 
 
 class TickObserver(Protocol):
@@ -99,8 +101,10 @@ def drive(options: DriveOptions) -> int:
     check_link_url(profile.link.url)
     check_writable_folder("--report", options.report)
     check_writable_folder("--record", options.record)
+    hand = None if options.hand is None else HandControl(options.hand, profile)
     models = load_models(profile, options.model)
-    refuse_untrained(models, profile, simulated=is_sim_url(profile.link.url))
+    if options.hand is None:  # driven by hand, the model steers nothing
+        refuse_untrained(models, profile, simulated=is_sim_url(profile.link.url))
     # Read before any child process starts, so the world and controller never inherit them.
     notifier = Notifier.from_environment()
     watchdog = Watchdog(notifier, watchdog_interval_ns())
@@ -127,8 +131,13 @@ def drive(options: DriveOptions) -> int:
             stack.callback(recorder.close)
             recorder.start()  # before realtime: a thread started after would inherit SCHED_FIFO
             observers.append(recorder)
+        decider = decider_for(profile, runner, models.preprocess)
+        if hand is not None:
+            decider = hand.decider_for(decider)
+            hand.start(stack, clock)
+            observers.append(hand)
         phase_ns = camera_phase_ns(camera, STARTUP_TIMEOUT_S)
-        loop = control_loop(profile, camera, phase_ns, clock, link, decider_for(profile, runner, models.preprocess))
+        loop = control_loop(profile, camera, phase_ns, clock, link, decider, None if hand is None else hand.panel)
         # On SIGINT, SIGTERM or SIGHUP the next tick commands the safe stop; the loop ends after it.
         stack.callback(link.safe_stop, EstopReason.SHUTDOWN)
         realtime: dict[str, str] = {}  # what apply_realtime did, for the report

@@ -9,6 +9,7 @@ of misses, stale frames, non-finite outputs and link faults into safe stops.
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from firmware_bridge.controller_link import ControllerLink
 from firmware_bridge.link import DriveCommand
@@ -26,6 +27,13 @@ STAGES = ("capture", "preprocess", "infer", "filter", "actuate")
 # delays no command; what it reads is the next tick's news.
 SERIES = (*STAGES, "end_to_end", "from_release", "wake_up", "telemetry")
 MS = 1_000_000
+
+
+class OperatorSwitch(Protocol):
+    """Driven by hand: whether the operator has armed the robot (runtime/teleop/operator.py)."""
+
+    @property
+    def armed_wanted(self) -> bool: ...
 
 
 @dataclass
@@ -58,13 +66,16 @@ class ControlLoop:
         model_budget_ms: dict[str, float] | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
         tick_clock: Callable[[], int] | None = None,
+        operator: OperatorSwitch | None = None,
     ) -> None:
         """model_budget_ms: each of the runner's stage_names' share of budget.infer_ms.
         tick_clock: what time passes within a tick is measured on, from the clock's reading at the
         tick's wake-up, if not the clock itself. A lockstep world's clock stands still while navrun
         computes: its latencies and deadline misses are measured and reported in real time, but what
         the tick decides (a frame's age, a miss the supervisor acts on) is judged on the world's
-        clock, so that a run repeats whatever the machine's load."""
+        clock, so that a run repeats whatever the machine's load.
+        operator: driven by hand, nothing arms until the operator asks, and the operator's stop is a
+        safe stop (runtime/supervisor.py)."""
         self.camera = camera
         self.decider = decider
         self.link = link
@@ -72,6 +83,7 @@ class ControlLoop:
         self.ratekeeper = ratekeeper
         self.clock = clock
         self._tick_clock = tick_clock
+        self.operator = operator
         self._woke_ns = self._woke_tick_ns = 0  # the clock and the tick clock at this tick's wake-up
         self.frame_spec = frame_spec
         self.frame_fault = ""  # why the latest rejected frame was rejected ('' if none was)
@@ -204,6 +216,7 @@ class ControlLoop:
             misses=self._missed + releases_skipped,
             stop_requested=self.stop_requested,
             source_ended=self.camera.ended and frame is None,
+            operator_stop=self.operator is not None and not self.operator.armed_wanted,
         )
 
     def _account(self, action: Action, release: int, skipped: list[int], sent: int) -> None:

@@ -1,10 +1,12 @@
-"""Command-line options shared by `navrun --profile`, `navrun check` and `navrun bench`."""
+"""Command-line options shared by `navrun --profile`, `navrun teleop`, `navrun check` and `navrun bench`."""
 
 import argparse
 from pathlib import Path
 
 from profiles import available_profiles
+from runtime.drive import DriveOptions
 from runtime.recording.schema import FRAME_CODECS
+from runtime.sources.sim_world import WorldOptions
 
 
 def add_profile_arguments(parser: argparse.ArgumentParser, required: bool) -> None:
@@ -27,4 +29,56 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
         choices=FRAME_CODECS,
         default="png",
         help="colour frames: png (lossless: replay is exact, the default) or jpeg (smaller)",
+    )
+
+
+def add_drive_arguments(parser: argparse.ArgumentParser, required: bool) -> None:
+    """Everything a run takes: `navrun --profile P` and `navrun teleop`."""
+    add_profile_arguments(parser, required=required)
+    parser.add_argument("--frames", type=int, help="stop after this many ticks")
+    parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    parser.add_argument("--report", type=Path, help="write the JSON run report here")
+    parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.add_argument("--loop", action="store_true", help="play a video file or image folder round and round")
+    add_record_arguments(parser)
+    world = parser.add_argument_group("simulated world (the default of the bundled profiles; docs/sim.md)")
+    world.add_argument("--sim", action="store_true", help="drive the simulated world: --camera sim:// --port sim://")
+    world.add_argument("--sim-seed", type=int, help="course seed (default 0)")
+    world.add_argument("--sim-style", help="default, varied, alt, or a style file (.toml) (default: default)")
+    world.add_argument("--sim-length", type=float, help="course length in metres (default: the world's own)")
+    world.add_argument(
+        "--lockstep",
+        action=argparse.BooleanOptionalAction,
+        help="the world skips idle time and runs as fast as it can (default: the profile's world.lockstep)",
+    )
+
+
+def drive_options(args: argparse.Namespace) -> DriveOptions:
+    """The run add_drive_arguments' options ask for; ValueError for a value out of range."""
+    for name, value in (("--frames", args.frames), ("--duration", args.duration), ("--sim-length", args.sim_length)):
+        if value is not None and value <= 0:
+            raise ValueError(f"{name} must be positive, got {value}")
+    world_flags = (
+        ("--sim-seed", args.sim_seed),
+        ("--sim-style", args.sim_style),
+        ("--sim-length", args.sim_length),
+        ("--lockstep/--no-lockstep", args.lockstep),
+    )
+    return DriveOptions(
+        profile=args.profile,
+        configs=args.config,
+        sets=args.set,
+        camera=args.camera,
+        port=args.port,
+        model=args.model,
+        frames=args.frames,
+        duration_s=args.duration,
+        report=args.report,
+        quiet=args.quiet,
+        loop=args.loop,
+        sim=args.sim,
+        world=WorldOptions(args.sim_seed or 0, args.sim_style or "default", args.lockstep, args.sim_length),
+        world_flags=tuple(flag for flag, value in world_flags if value is not None),
+        record=args.record,
+        record_codec=args.record_codec,
     )

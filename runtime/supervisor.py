@@ -6,7 +6,11 @@ DEGRADED  a fault was seen and a safe stop (ESTOP) was commanded this tick
 FAILSAFE  holds; after recover_ticks healthy ticks in a row it re-arms (back to STARTING)
 STOPPED   holds for good: a shutdown was requested, the camera source ended, or re-arming is not
           navrun's to do (the re-arm cap was reached, or the controller was stopped by an ESTOP or
-          DISARM that navrun did not send)
+          DISARM that navrun did not send); or, driven by hand, the operator stopped it, until the
+          operator arms it again
+
+Driven by hand (navrun teleop), nothing arms until the operator asks: while the operator's stop
+stands, the supervisor holds instead of arming, and stops an armed controller for good.
 
 Faults: a non-finite model output (at once), miss_limit deadline misses in a row (a release that
 was skipped because a tick overran is a miss too, so one long hang is enough), miss_limit ticks
@@ -53,6 +57,7 @@ class TickStatus:
     misses: int  # deadline misses since the last tick: the previous tick's, plus releases skipped
     stop_requested: bool = False
     source_ended: bool = False  # a file or folder camera has no more frames
+    operator_stop: bool = False  # teleop: the operator has not armed the robot, or has stopped it
 
 
 class Supervisor:
@@ -66,6 +71,7 @@ class Supervisor:
         self.last_fault = ""
         self.stopped_because = ""  # why STOPPED, once it is
         self.finished = False  # STOPPED because the run is over (shutdown or end of the source)
+        self.stopped_by_operator = False  # STOPPED by the operator's stop, which the operator may lift
         self.transitions: deque[tuple[State, str]] = deque(maxlen=200)  # (state, reason)
         self.transition_count = 0  # all of them, while the deque keeps the last 200
         self._misses = 0
@@ -84,7 +90,14 @@ class Supervisor:
                 return Action.HOLD
             return self._stop_for_good("shutdown requested" if s.stop_requested else "the camera source ended")
         if self.state is State.STOPPED:
-            return Action.HOLD
+            if not self.stopped_by_operator or s.operator_stop:
+                return Action.HOLD
+            self.stopped_by_operator = False
+            self.stopped_because = ""
+            self._enter(State.STARTING, "the operator armed it")
+        if s.operator_stop and (self.state is State.ARMED or s.controller_armed):
+            self.stopped_by_operator = True
+            return self._stop_for_good("the operator stopped it")
         fault = self._fault(s)
         if self.state is State.ARMED:
             requested = self._requested_stop(s) if fault else ""
@@ -100,13 +113,13 @@ class Supervisor:
                 self._own_estop = False
                 self._enter(State.ARMED, "controller armed")
                 return Action.DRIVE if s.frame_fresh else Action.HOLD
-            return Action.ARM if s.needs_arm else Action.HOLD
+            return Action.ARM if s.needs_arm and not s.operator_stop else Action.HOLD
         if self.state is State.DEGRADED:
             self._enter(State.FAILSAFE, self.last_fault)
         # FAILSAFE: hold, and re-arm only after a healthy run, if the policy allows.
         healthy = not fault and s.link_healthy and s.frame_fresh
         self._healthy = self._healthy + 1 if healthy else 0
-        if self._healthy >= self.recover_ticks and s.needs_arm:
+        if self._healthy >= self.recover_ticks and s.needs_arm and not s.operator_stop:
             return self._rearm(s)
         return Action.HOLD
 

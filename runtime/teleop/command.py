@@ -1,0 +1,31 @@
+"""`navrun teleop`: drive the robot by hand through the same loop, supervisor, TTLs and safe stops as
+the network drives it (docs/own-robot.md)."""
+
+import argparse
+from dataclasses import replace
+
+from runtime.drive import drive
+from runtime.options import add_drive_arguments, drive_options
+from runtime.teleop.hand import HandOptions
+
+HELP = "drive by hand with a gamepad, holding its dead man's switch; record the drive for a dataset"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_drive_arguments(parser, required=True)
+    parser.add_argument(
+        "--gamepad",
+        metavar="DEVICE",
+        help="a pad: /dev/input/eventN, auto (the first gamepad), or replay:FILE.jsonl (a recorded one)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.gamepad is None:
+        raise ValueError("navrun teleop needs an input to drive by: --gamepad auto, or a device")
+    if args.lockstep:
+        raise ValueError("--lockstep: a person drives in real time, so the world does too; drop it")
+    options = drive_options(args)
+    # The world keeps real time whatever the profile's world.lockstep says.
+    real_time = replace(options.world, lockstep=False)
+    return drive(replace(options, world=real_time, hand=HandOptions(gamepad=args.gamepad)))

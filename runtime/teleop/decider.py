@@ -1,0 +1,59 @@
+"""The decision step driven by hand: the model still sees every frame (its scores go to the page and
+the recording), but a DRIVE carries the operator's steering and speed, and only while the dead man's
+switch is held; otherwise it is a hold. Everything else, the supervisor's actions and the resets
+that come with them, is the network's Decider's, so the hand never drives around them."""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from firmware_bridge.link import DriveCommand
+from runtime.decider import Decider
+from runtime.supervisor import Action
+from runtime.teleop.operator import OperatorPanel
+
+
+@dataclass(frozen=True, slots=True)
+class LetGo:
+    """A drive by hand that ended: the input's last word (its let-go, or the last before it fell
+    silent) and the tick that asked for the stop, on the run's clock."""
+
+    word_ns: int
+    stop_ns: int
+    silent: bool  # the input said nothing more, rather than letting go
+
+
+class OperatorDecider(Decider):
+    def __init__(self, decider: Decider, panel: OperatorPanel, clock: Callable[[], int], strafes: bool) -> None:
+        """strafes: the plant moves sideways (a holonomic one); otherwise the operator's strafe is 0."""
+        super().__init__(decider.preprocess, decider.runner, decider.class_filter, decider.actuator)
+        self.panel = panel
+        self._clock = clock
+        self._strafes = strafes
+        self.held = False  # this tick's command was the operator's
+        self._let_gos: list[LetGo] = []  # since the last take_let_gos()
+
+    def command_for(self, action: Action) -> DriveCommand | None:
+        if action is not Action.DRIVE or self.filtered is None:
+            self.held = False  # the supervisor's hold or stop, not the operator's let-go
+            return super().command_for(action)
+        now = self._clock()
+        intent = self.panel.driving(now)
+        if intent is None:
+            self._end_hold(now)
+            return self.actuator.hold()
+        self.held = True
+        strafe = intent.strafe if self._strafes else 0.0
+        return self.actuator.by_hand(intent.steer, intent.throttle, strafe)
+
+    def _end_hold(self, now_ns: int) -> None:
+        if not self.held:
+            return
+        self.held = False
+        hand = self.panel.hand
+        if hand is not None:
+            self._let_gos.append(LetGo(hand.at_ns, now_ns, silent=hand.intent.held))
+
+    def take_let_gos(self) -> list[LetGo]:
+        """The let-goes acted on since the last call (on the control thread, as the ticks are)."""
+        taken, self._let_gos = self._let_gos, []
+        return taken
