@@ -29,6 +29,7 @@ from runtime.sources.selection import Sources, camera_report, open_sources, port
 from runtime.sources.sim_port import is_sim_url
 from runtime.sources.sim_world import SIM_URI, WorldOptions
 from runtime.teleop.hand import HandControl, HandOptions
+from runtime.web.server import PageControls, WebPage, parse_address, token_for
 
 log = logging.getLogger("navrun")
 STARTUP_TIMEOUT_S = 3.0  # how long start-up, and `navrun check`, wait for the first frame and telemetry
@@ -57,6 +58,7 @@ class DriveOptions:
     # on purpose. Never from the command line.
     wrap: Callable[[Camera, Runner], tuple[Camera, Runner]] | None = None
     hand: HandOptions | None = None  # navrun teleop: driven by hand, the model only watching
+    web: str | None = None  # --web [HOST:]PORT: the page (runtime/web/server.py)
 
 
 class TickObserver(Protocol):
@@ -102,6 +104,7 @@ def drive(options: DriveOptions) -> int:
     check_writable_folder("--report", options.report)
     check_writable_folder("--record", options.record)
     hand = None if options.hand is None else HandControl(options.hand, profile)
+    web_address = None if options.web is None else parse_address(options.web)
     models = load_models(profile, options.model)
     if options.hand is None:  # driven by hand, the model steers nothing
         refuse_untrained(models, profile, simulated=is_sim_url(profile.link.url))
@@ -125,6 +128,7 @@ def drive(options: DriveOptions) -> int:
         camera.open()
         stack.callback(camera.close)
         observers = [observer for observer in (options.observer,) if observer is not None]
+        recorder = None
         if options.record is not None:
             # Closed after the shutdown's safe stop below: writing out the queue never delays it.
             recorder = Recorder(options.record, profile, models.pipeline, options.record_codec, clock.now_ns, goal)
@@ -138,6 +142,11 @@ def drive(options: DriveOptions) -> int:
             observers.append(hand)
         phase_ns = camera_phase_ns(camera, STARTUP_TIMEOUT_S)
         loop = control_loop(profile, camera, phase_ns, clock, link, decider, None if hand is None else hand.panel)
+        if web_address is not None:
+            page = _web_page(profile, web_address, loop, hand, recorder)
+            stack.callback(page.close)
+            page.start()  # before realtime, as the recorder
+            observers.append(page)
         # On SIGINT, SIGTERM or SIGHUP the next tick commands the safe stop; the loop ends after it.
         stack.callback(link.safe_stop, EstopReason.SHUTDOWN)
         realtime: dict[str, str] = {}  # what apply_realtime did, for the report
@@ -173,6 +182,17 @@ def drive(options: DriveOptions) -> int:
         log.error("the camera failed: %s", camera.error)
         return 1
     return 0
+
+
+def _web_page(
+    profile: Profile, address: tuple[str, int], loop: ControlLoop, hand: HandControl | None, recorder: Recorder | None
+) -> WebPage:
+    def stop_run() -> None:
+        loop.stop_requested = True  # as SIGINT does: the next tick's safe stop ends the run
+
+    panel = None if hand is None else hand.panel
+    controls = PageControls(panel, stop_run, recorder if hand is not None else None)
+    return WebPage(profile, address, token_for(profile, address[0], dict(os.environ)), controls)
 
 
 @dataclass

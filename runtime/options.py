@@ -41,6 +41,11 @@ def add_drive_arguments(parser: argparse.ArgumentParser, required: bool) -> None
     parser.add_argument("--quiet", action="store_true", help="no live status line")
     parser.add_argument("--loop", action="store_true", help="play a video file or image folder round and round")
     add_record_arguments(parser)
+    parser.add_argument(
+        "--web",
+        metavar="[HOST:]PORT",
+        help="serve the page that shows what the robot sees, and stops it (localhost unless HOST; docs/own-robot.md)",
+    )
     world = parser.add_argument_group("simulated world (the default of the bundled profiles; docs/sim.md)")
     world.add_argument("--sim", action="store_true", help="drive the simulated world: --camera sim:// --port sim://")
     world.add_argument("--sim-seed", type=int, help="course seed (default 0)")
@@ -81,4 +86,5 @@ def drive_options(args: argparse.Namespace) -> DriveOptions:
         world_flags=tuple(flag for flag, value in world_flags if value is not None),
         record=args.record,
         record_codec=args.record_codec,
+        web=args.web,
     )

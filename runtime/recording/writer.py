@@ -123,6 +123,7 @@ class Recorder:
         self.dropped = {"ticks": 0, "log_messages": 0}
         self.written = {"ticks": 0, "frames": 0, "telemetry": 0, "log_messages": 0}
         self._telemetry_seen = 0
+        self.paused = False  # the page's record switch: no ticks are written while it is off
         self._error: str | None = None
         self._log_handler = _QueueHandler(self)
         self._thread = threading.Thread(target=self._run, name="navrun-record", daemon=True)
@@ -154,6 +155,8 @@ class Recorder:
 
     # -- the control thread ------------------------------------------------------------------------
     def after_tick(self, loop: ControlLoop) -> None:
+        if self.paused:
+            return
         frame, inference, command = loop.last_frame, loop.last_inference, loop.last_command
         stats = loop.link.stats
         telemetry = None

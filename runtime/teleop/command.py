@@ -8,7 +8,7 @@ from runtime.drive import drive
 from runtime.options import add_drive_arguments, drive_options
 from runtime.teleop.hand import HandOptions
 
-HELP = "drive by hand with a gamepad, holding its dead man's switch; record the drive for a dataset"
+HELP = "drive by hand from a gamepad or the web page, holding a dead man's switch; record drives for a dataset"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,8 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.gamepad is None:
-        raise ValueError("navrun teleop needs an input to drive by: --gamepad auto, or a device")
+    if args.gamepad is None and args.web is None:
+        raise ValueError("navrun teleop needs an input to drive by: --web PORT (the page), or --gamepad auto")
     if args.lockstep:
         raise ValueError("--lockstep: a person drives in real time, so the world does too; drop it")
     options = drive_options(args)

@@ -85,6 +85,7 @@ class HandControl:
             "silent_inputs": sum(s.let_go.silent for s in self.stops),
             "stop_asked_ms": _spread(asked),
             "stop_asked_within_ttl": sum(ms <= ttl_ms for ms in asked),
+            "at_rest": len(rest),  # let-goes after which the controller reported the robot at rest
             "at_rest_ms": _spread(rest),
             "refused_updates": self.panel.refused_updates,
         }

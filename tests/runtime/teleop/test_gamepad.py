@@ -22,8 +22,8 @@ def event(kind: str, code: str, value: int) -> InputEvent:
     return InputEvent(0, 0, ecodes.ecodes[kind], ecodes.ecodes[code], value)
 
 
-def pad(teleop: Teleop = Teleop()) -> PadState:
-    return PadState(layout_for(teleop), RANGES)
+def pad(teleop: Teleop | None = None) -> PadState:
+    return PadState(layout_for(teleop or Teleop()), RANGES)
 
 
 def feed(state: PadState, *changes: tuple[str, str, int]) -> Intent:
@@ -144,7 +144,7 @@ def test_nothing_arms_until_the_operator_presses_arm(tmp_path):
 @pytest.mark.parametrize(
     ("extra", "says"),
     [
-        ((), "navrun teleop needs an input to drive by: --gamepad auto, or a device"),
+        ((), "navrun teleop needs an input to drive by: --web PORT (the page), or --gamepad auto"),
         (("--gamepad", "replay:/nowhere.jsonl"), "--gamepad replay:/nowhere.jsonl: not a recorded pad"),
         (("--gamepad", "auto", "--lockstep"), "--lockstep: a person drives in real time"),
     ],
