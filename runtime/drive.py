@@ -29,6 +29,7 @@ from runtime.sources.selection import Sources, camera_report, open_sources, port
 from runtime.sources.sim_port import is_sim_url
 from runtime.sources.sim_world import SIM_URI, WorldOptions
 from runtime.teleop.hand import HandControl, HandOptions
+from runtime.web.live import LiveFeed, parse_live
 from runtime.web.server import PageControls, WebPage, parse_address, token_for
 
 log = logging.getLogger("navrun")
@@ -59,6 +60,7 @@ class DriveOptions:
     wrap: Callable[[Camera, Runner], tuple[Camera, Runner]] | None = None
     hand: HandOptions | None = None  # navrun teleop: driven by hand, the model only watching
     web: str | None = None  # --web [HOST:]PORT: the page (runtime/web/server.py)
+    live: str | None = None  # --live [HOST:]PORT: Foxglove live (runtime/web/live.py)
 
 
 class TickObserver(Protocol):
@@ -105,6 +107,7 @@ def drive(options: DriveOptions) -> int:
     check_writable_folder("--record", options.record)
     hand = None if options.hand is None else HandControl(options.hand, profile)
     web_address = None if options.web is None else parse_address(options.web)
+    live_address = None if options.live is None else parse_live(options.live)
     models = load_models(profile, options.model)
     if options.hand is None:  # driven by hand, the model steers nothing
         refuse_untrained(models, profile, simulated=is_sim_url(profile.link.url))
@@ -147,6 +150,11 @@ def drive(options: DriveOptions) -> int:
             stack.callback(page.close)
             page.start()  # before realtime, as the recorder
             observers.append(page)
+        if live_address is not None:
+            live = LiveFeed(profile, live_address, clock.now_ns)
+            stack.callback(live.close)
+            live.start()
+            observers.append(live)
         # On SIGINT, SIGTERM or SIGHUP the next tick commands the safe stop; the loop ends after it.
         stack.callback(link.safe_stop, EstopReason.SHUTDOWN)
         realtime: dict[str, str] = {}  # what apply_realtime did, for the report

@@ -7,6 +7,7 @@ from profiles import available_profiles
 from runtime.drive import DriveOptions
 from runtime.recording.schema import FRAME_CODECS
 from runtime.sources.sim_world import WorldOptions
+from runtime.web.live import DEFAULT_PORT
 
 
 def add_profile_arguments(parser: argparse.ArgumentParser, required: bool) -> None:
@@ -45,6 +46,13 @@ def add_drive_arguments(parser: argparse.ArgumentParser, required: bool) -> None
         "--web",
         metavar="[HOST:]PORT",
         help="serve the page that shows what the robot sees, and stops it (localhost unless HOST; docs/own-robot.md)",
+    )
+    parser.add_argument(
+        "--live",
+        nargs="?",
+        const=str(DEFAULT_PORT),
+        metavar="[HOST:]PORT",
+        help=f"publish the recording's channels live to Foxglove (default port {DEFAULT_PORT}; localhost unless HOST)",
     )
     world = parser.add_argument_group("simulated world (the default of the bundled profiles; docs/sim.md)")
     world.add_argument("--sim", action="store_true", help="drive the simulated world: --camera sim:// --port sim://")
@@ -87,4 +95,5 @@ def drive_options(args: argparse.Namespace) -> DriveOptions:
         record=args.record,
         record_codec=args.record_codec,
         web=args.web,
+        live=args.live,
     )

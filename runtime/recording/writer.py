@@ -16,7 +16,6 @@ contracts) is on disk before the first tick, and the writer closes its chunk and
 every SYNC_EVERY_S, so a cut loses at most that much of the end, and a reader takes the rest.
 """
 
-import base64
 import json
 import logging
 import os
@@ -36,6 +35,7 @@ from profiles import Profile
 from runtime.capture.camera import FrameSpec
 from runtime.loop import ControlLoop
 from runtime.pipeline import Pipeline
+from runtime.recording.messages import image_message, log_message, raw_message, tick_fields
 from runtime.recording.schema import (
     CHANNELS,
     FRAME_CODECS,
@@ -47,7 +47,6 @@ from runtime.recording.schema import (
 from runtime.report import sha256_of
 
 QUEUE_BYTES = 64 * 1024 * 1024  # frames waiting to be written: 5.5 s of 202x202 colour at 100 fps
-JPEG_QUALITY = 90
 CLOSE_TIMEOUT_S = 10.0  # to write out a full queue: about 1.2 s of PNG encoding here
 SYNC_EVERY_S = 1.0  # the most of a recording a kill or a power cut can lose
 CHUNK_BYTES = 1024 * 1024  # a chunk is written out sooner once it holds this much
@@ -157,28 +156,14 @@ class Recorder:
     def after_tick(self, loop: ControlLoop) -> None:
         if self.paused:
             return
-        frame, inference, command = loop.last_frame, loop.last_inference, loop.last_command
-        stats = loop.link.stats
+        frame = loop.last_frame
         telemetry = None
-        if stats.telemetry_received != self._telemetry_seen and loop.link.telemetry is not None:
-            self._telemetry_seen = stats.telemetry_received
+        if loop.link.stats.telemetry_received != self._telemetry_seen and loop.link.telemetry is not None:
+            self._telemetry_seen = loop.link.stats.telemetry_received
             telemetry = asdict(loop.link.telemetry)
-        fields: dict[str, Any] = {
-            "tick": loop.counters.ticks - 1,  # this tick's number, from 0
-            "state": loop.supervisor.state.value,
-            "action": loop.last_action.value,
-            "frame_seq": None if frame is None else frame.seq,
-            "t_capture_ns": None if frame is None else frame.t_capture_ns,
-            "logits": None if inference is None else inference.logits[0].tolist(),
-            "class": None if inference is None or not inference.decision.finite else inference.decision.class_index,
-            "filtered": loop.decider.filtered,
-            "command": None if loop.last_asked is None else asdict(loop.last_asked),
-            "sent": None if command is None else asdict(command),
-            "stages_us": {k: v // 1000 for k, v in loop.last_tick.items() if v >= 0},
-        }
         record = TickRecord(
             self._clock() + self._offset_ns,
-            fields,
+            tick_fields(loop),
             None if frame is None else frame.pixels,
             0 if frame is None else frame.t_capture_ns + self._offset_ns,
             telemetry,
@@ -237,34 +222,20 @@ class Recorder:
 
     def _write(self, item: TickRecord | LogRecord) -> None:
         if isinstance(item, LogRecord):
-            self._add("log", item.log_ns, _log_message(item))
+            self._add("log", item.log_ns, log_message(item.log_ns, item.level, item.message, item.file, item.line))
             self.written["log_messages"] += 1
             return
         if item.pixels is not None:
             if self._image:
-                self._add("camera", item.t_capture_ns, self._image_message(item.pixels, item.t_capture_ns))
+                self._add("camera", item.t_capture_ns, image_message(item.pixels, item.t_capture_ns, self._codec))
             else:
-                self._add("raw_frame", item.t_capture_ns, _raw_message(item.pixels, item.t_capture_ns))
+                self._add("raw_frame", item.t_capture_ns, raw_message(item.pixels, item.t_capture_ns))
             self.written["frames"] += 1
         self._add("tick", item.log_ns, item.fields)
         self.written["ticks"] += 1
         if item.telemetry is not None:
             self._add("telemetry", item.log_ns, item.telemetry)
             self.written["telemetry"] += 1
-
-    def _image_message(self, pixels: np.ndarray, t_ns: int) -> dict[str, Any]:
-        if self._codec == "jpeg":
-            ok, data = cv2.imencode(".jpg", pixels, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        else:
-            ok, data = cv2.imencode(".png", pixels, [cv2.IMWRITE_PNG_COMPRESSION, 1])  # lossless, and fast
-        if not ok:
-            raise OSError(f"OpenCV could not encode a {pixels.dtype} {pixels.shape} frame as {self._codec}")
-        return {
-            "timestamp": _stamp(t_ns),
-            "frame_id": "camera",
-            "data": base64.b64encode(data.tobytes()).decode("ascii"),
-            "format": self._codec,
-        }
 
     def _register(self, channel: Channel) -> int:
         schema = self._writer.register_schema(channel.schema, "jsonschema", json.dumps(channel.json_schema).encode())
@@ -283,35 +254,6 @@ class _QueueHandler(logging.Handler):
 
     def emit(self, record: logging.LogRecord) -> None:
         self._recorder.offer_log(record)
-
-
-def _stamp(t_ns: int) -> dict[str, int]:
-    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
-
-
-# foxglove.Log's levels: 1 debug, 2 info, 3 warning, 4 error, 5 fatal.
-_LOG_LEVEL = {logging.DEBUG: 1, logging.INFO: 2, logging.WARNING: 3, logging.ERROR: 4, logging.CRITICAL: 5}
-
-
-def _log_message(item: LogRecord) -> dict[str, Any]:
-    return {
-        "timestamp": _stamp(item.log_ns),
-        "level": _LOG_LEVEL.get(item.level, 0),
-        "message": item.message,
-        "name": "navrun",
-        "file": item.file,
-        "line": item.line,
-    }
-
-
-def _raw_message(pixels: np.ndarray, t_ns: int) -> dict[str, Any]:
-    little = pixels.astype(pixels.dtype.newbyteorder("<"), copy=False)
-    return {
-        "timestamp": _stamp(t_ns),
-        "shape": list(pixels.shape),
-        "dtype": little.dtype.name,
-        "data": base64.b64encode(np.ascontiguousarray(little).tobytes()).decode("ascii"),
-    }
 
 
 def _as_png(path: Path) -> bytes:

@@ -13,7 +13,6 @@ their own (websockets' threading server), never the control thread.
 
 import hmac
 import http
-import ipaddress
 import json
 import logging
 import secrets
@@ -29,6 +28,7 @@ import numpy as np
 from profiles import Profile
 from runtime.loop import ControlLoop
 from runtime.teleop.operator import Intent, OperatorPanel
+from runtime.web import address
 from runtime.web.feed import PageFeed, Snapshot
 from runtime.web.view import jpeg, viewable
 
@@ -49,31 +49,18 @@ MAX_MESSAGE_BYTES = 4096  # what a browser sends is a few numbers
 
 
 def parse_address(spec: str) -> tuple[str, int]:
-    """--web [HOST:]PORT; port 0 takes a free one. ValueError in one line for anything else, and
-    where the web extra is not installed."""
+    """--web [HOST:]PORT; ValueError in one line for a malformed one, and where the web extra is not
+    installed."""
     try:
         import websockets.sync.server  # noqa: F401  (checked here, before anything starts)
     except ImportError:
         raise ValueError("--web needs websockets: pip install 'navrun[web]'") from None
-    host, _, port = spec.rpartition(":")
-    host = host.strip("[]") or "127.0.0.1"
-    if not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ValueError(f"--web {spec}: not [HOST:]PORT (8080, 0.0.0.0:8080)")
-    return host, int(port)
-
-
-def is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
+    return address.parse_address(spec, "--web")
 
 
 def token_for(profile: Profile, host: str, environ: dict[str, str]) -> str:
     """The token a client must show: none on localhost; else web.token, $NAVRUN_WEB_TOKEN, or a new one."""
-    if is_loopback(host):
+    if address.is_loopback(host):
         return ""
     return profile.web.token or environ.get(TOKEN_ENV, "") or secrets.token_urlsafe(16)
 
