@@ -160,6 +160,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=Path, help="PNG: per-stage histograms and the timeline (needs matplotlib)")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
     add_record_arguments(parser)
+    parser.add_argument("--web", metavar="[HOST:]PORT", help="serve the page while benchmarking (docs/own-robot.md)")
+    parser.add_argument("--live", metavar="[HOST:]PORT", help="publish to Foxglove live while benchmarking")
     parser.add_argument(
         "--compare",
         action="store_true",
@@ -200,6 +202,7 @@ def run(args: argparse.Namespace) -> int:
     duration_s = None if args.frames else (args.duration or DEFAULT_DURATION_S)
     options = _bench_options(args.profile, base, rate, args.frames, duration_s, args.report, args.quiet)
     options.record, options.record_codec = args.record, args.record_codec
+    options.web, options.live = args.web, args.live
     expected = args.frames or round((duration_s or 0) * rate)
     log = TickLog(expected, round(min(base.budget.total_ms, 1000 / rate) * 1e6), max_rate)
     options.observer = log
