@@ -9,6 +9,7 @@ import numpy as np
 
 from export.contracts import default_preprocess, steering_table
 from export.data import (
+    DatasetError,
     Sample,
     balance_small_angles,
     channel_stats,
@@ -22,6 +23,7 @@ from export.data import (
     write_dataset,
 )
 from export.models import ARCHITECTURES, config_for
+from export.recording_dataset import Rules, provenance, samples_from_recordings
 from export.sim_dataset import make_sim_dataset
 from profiles import load_profile
 from runtime.contract import ImagePreprocess
@@ -31,7 +33,9 @@ from sim.style import STYLE_CHOICES, load_style
 
 SIM_HELP = "record training frames in the simulated world: the expert, with perturbations (docs/sim.md)"
 
-HELP = "prepare datasets: sim, sharpness, subsample, synthesize, stats, preview, balance"
+FROM_RECORDING_HELP = "turn --record's drives (teleop or autonomous) into a training folder (docs/own-robot.md)"
+
+HELP = "prepare datasets: sim, from-recording, sharpness, subsample, synthesize, stats, preview, balance"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -69,6 +73,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sim.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
     sim.add_argument("--jobs", type=int, default=1, help="courses recorded at once, the same frames (default 1)")
     sim.add_argument("--seed", type=int, default=0, help="seed of the perturbations and the post-processing")
+    recorded = tools.add_parser("from-recording", help=FROM_RECORDING_HELP, description=FROM_RECORDING_HELP)
+    recorded.add_argument("recordings", nargs="+", type=Path, metavar="DRIVE.mcap", help="--record's files")
+    recorded.add_argument("--out", type=Path, required=True, help="folder for frames/, labels.csv and dataset.json")
+    recorded.add_argument(
+        "--min-speed", type=float, default=Rules.min_speed_mps, help="m/s below which the robot stands still"
+    )
+    recorded.add_argument(
+        "--after-stop", type=float, default=Rules.after_stop_s, help="seconds after a safe stop left out"
+    )
+    recorded.add_argument("--sharpness", action="store_true", help="then reject blurry frames, 1 s groups (eq. 4-5)")
+    recorded.add_argument("--fps-out", type=float, help="then keep this many random frames per second")
+    recorded.add_argument("--balance", action="store_true", help="then discard excess small-angle frames")
+    recorded.add_argument("--small-deg", type=float, default=1.0, help="with --balance: |steering| counted as small")
+    recorded.add_argument("--seed", type=int, default=0)
     sharp = tool("sharpness", "reject blurry frames by temporal relative sharpness (eq. 4-5)")
     sharp.add_argument("--group", type=int, default=60, help="frames compared together (default 60: 1 s at 60 fps)")
     sharp.add_argument("--threshold", type=float, default=0.9, help="keep frames at least this x average (0.9)")
@@ -93,6 +111,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.tool == "sim":
         return _simulated(args)
+    if args.tool == "from-recording":
+        return _from_recordings(args)
     samples = read_dataset(args.source)
     if args.tool == "sharpness":
         kept, _ = reject_blurry(samples, args.group, args.threshold)
@@ -133,6 +153,34 @@ def _simulated(args: argparse.Namespace) -> int:
         jobs=args.jobs,
     )
     print(f"wrote {args.out / 'labels.csv'}: {len(final)} frames from {recorded}")
+    return 0
+
+
+def _from_recordings(args: argparse.Namespace) -> int:
+    if args.min_speed < 0 or args.after_stop < 0:
+        raise ValueError("--min-speed and --after-stop must be 0 or more")
+    rules = Rules(args.min_speed, args.after_stop)
+    built = samples_from_recordings(args.recordings, args.out, rules)
+    samples, rate = built.samples, built.profile.rate_hz
+    depth = not built.profile.camera.frame_format.colour
+    steps: dict[str, object] = {}
+    if args.sharpness:
+        samples, _ = reject_blurry(samples, max(2, round(rate)), 0.9, load_depth if depth else load_image)
+        steps["sharpness"] = {"group": max(2, round(rate)), "threshold": 0.9, "kept": len(samples)}
+    if args.fps_out is not None:
+        samples = subsample(samples, rate, args.fps_out, args.seed)
+        steps["subsample"] = {"fps_in": rate, "fps_out": args.fps_out, "kept": len(samples)}
+    if args.balance:
+        samples = balance_small_angles(samples, built.profile.steering.classes_deg, args.small_deg, args.seed)
+        steps["balance"] = {"small_deg": args.small_deg, "kept": len(samples)}
+    if not samples:
+        raise DatasetError(f"no frame of {len(args.recordings)} recording(s) was driven: {dict(built.counts)}")
+    built.samples = samples
+    write_dataset(args.out, samples)
+    info = provenance(built, rules, steps)
+    (args.out / "dataset.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+    left = ", ".join(f"{n} {why}" for why, n in info["left_out"].items()) or "none"
+    print(f"wrote {args.out / 'labels.csv'}: {len(samples)} frames of {info['frames_seen']} (left out: {left})")
     return 0
 
 

@@ -6,7 +6,7 @@ import os
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import FrameType
 from typing import Any, Protocol
@@ -116,7 +116,16 @@ def drive(options: DriveOptions) -> int:
     watchdog = Watchdog(notifier, watchdog_interval_ns())
     with contextlib.ExitStack() as stack:
         stack.callback(notifier.close)
-        sources = open_sources(stack, profile, options.world, options.configs, options.sets, options.loop)
+        page = None
+        if web_address is not None:  # before the world, whose scripted operator drives through it
+            page = WebPage(profile, web_address, token_for(profile, web_address[0], dict(os.environ)),
+                           PageControls(None if hand is None else hand.panel))  # fmt: skip
+            stack.callback(page.close)
+            page.start()  # before realtime, as the recorder: its threads must not inherit SCHED_FIFO
+        world = options.world
+        if options.hand is not None and options.hand.scripted_operator:
+            world = replace(world, operator=_scripted_operator_url(page, profile))
+        sources = open_sources(stack, profile, world, options.configs, options.sets, options.loop)
         goal = aim(models, profile, sources.goal_image)
         warm_up(models, profile)
         camera, runner = sources.camera, models.pipeline
@@ -145,10 +154,8 @@ def drive(options: DriveOptions) -> int:
             observers.append(hand)
         phase_ns = camera_phase_ns(camera, STARTUP_TIMEOUT_S)
         loop = control_loop(profile, camera, phase_ns, clock, link, decider, None if hand is None else hand.panel)
-        if web_address is not None:
-            page = _web_page(profile, web_address, loop, hand, recorder)
-            stack.callback(page.close)
-            page.start()  # before realtime, as the recorder
+        if page is not None:
+            page.attach(lambda: setattr(loop, "stop_requested", True), recorder)  # the page's stop, as SIGINT's
             observers.append(page)
         if live_address is not None:
             live = LiveFeed(profile, live_address, clock.now_ns)
@@ -192,15 +199,10 @@ def drive(options: DriveOptions) -> int:
     return 0
 
 
-def _web_page(
-    profile: Profile, address: tuple[str, int], loop: ControlLoop, hand: HandControl | None, recorder: Recorder | None
-) -> WebPage:
-    def stop_run() -> None:
-        loop.stop_requested = True  # as SIGINT does: the next tick's safe stop ends the run
-
-    panel = None if hand is None else hand.panel
-    controls = PageControls(panel, stop_run, recorder if hand is not None else None)
-    return WebPage(profile, address, token_for(profile, address[0], dict(os.environ)), controls)
+def _scripted_operator_url(page: WebPage | None, profile: Profile) -> str:
+    if page is None or profile.camera.uri != SIM_URI:
+        raise ValueError("--sim-operator: the simulated world's expert drives through the page: add --sim and --web")
+    return page.operator_url
 
 
 @dataclass

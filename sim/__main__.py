@@ -47,6 +47,9 @@ def main() -> int:
         help="render where an autopilot reports itself (its MAVLink TCP port), not a simulated controller's plant",
     )
     parser.add_argument("--port", help="with --vehicle: the port navrun drives the vehicle on, said as the PTY line")
+    parser.add_argument(
+        "--operator", metavar="URL", help="the expert drives by hand through navrun's page at this ws:// URL"
+    )
     parser.add_argument("--config", type=Path, action="append", default=[])
     parser.add_argument("--set", action="append", default=[])
     args = parser.parse_args()
@@ -84,9 +87,16 @@ def main() -> int:
         print(f"PTY {world.controller.link_path}", flush=True)
     else:
         print(f"PTY {args.port}", flush=True)  # navrun's own link to the vehicle
+    operator = None
+    if args.operator:
+        from sim.operator import ScriptedOperator
+
+        operator = ScriptedOperator(profile, scene, world.body, args.operator, args.seed).start()
     try:
         world.run()
     finally:
+        if operator is not None:
+            operator.stop()
         world.save(args.dir / "summary.json")
         channel.close()
     return 0

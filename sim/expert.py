@@ -44,15 +44,17 @@ class Expert:
         self.sight_clearance_m = SIGHT_CLEARANCE_M.get(profile.world.kind)
 
     def class_at(self, x: float, y: float, yaw: float) -> int:
+        return int(np.abs(self.classes_deg - self.steering_deg(x, y, yaw)).argmin())
+
+    def steering_deg(self, x: float, y: float, yaw: float) -> float:
+        """The steering, before it is quantised to a class: a heading offset, or a handlebar angle."""
         place = self.track.locate(x, y)
         tx, ty = self.track.point_at(self.aim_s_m(x, y, place.s_m, abs(place.lateral_m)))
         bearing = wrap_rad(math.atan2(ty - y, tx - x) - yaw)
         plant = self.profile.plant
         if isinstance(plant, StepperHandlebarPlant):
-            target_deg = self._handlebar_deg(plant, bearing, max(NEAREST_AIM_M, math.hypot(tx - x, ty - y)))
-        else:
-            target_deg = math.degrees(bearing)
-        return int(np.abs(self.classes_deg - target_deg).argmin())
+            return self._handlebar_deg(plant, bearing, max(NEAREST_AIM_M, math.hypot(tx - x, ty - y)))
+        return math.degrees(bearing)
 
     def aim_s_m(self, x: float, y: float, s_m: float, off_centre_m: float) -> float:
         """Where along the course to aim from (x, y), nearest the centreline at s_m: LOOKAHEAD_M

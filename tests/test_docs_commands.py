@@ -53,6 +53,8 @@ NOT_RUN = {
     "navrun check --profile scooter --port 'mavlink:": "needs an autopilot: tests/mavlink checks ArduPilot's SITL",
     "navrun --profile scooter --port 'mavlink:": "needs an autopilot and a camera: tests/mavlink drives SITL",
     "navrun hil --profile scooter --port mavlink:": "needs a rover: tests/mavlink runs it against ArduPilot's SITL",
+    "navrun teleop": "waits for a person at the page: tests/runtime/web and tests/export/test_own_robot.py drive it",
+    "navrun dataset from-recording drive-1": "needs one's own drives: tests/export/test_recording_dataset.py has some",
 }
 # Placeholders a user fills in, and what stands in for them here.
 FILLED = {"VENDOR:PRODUCT": "0403:6001", "/opt/navrun/models/scooter-2.onnx": "scooter-2.onnx"}

@@ -4,7 +4,7 @@ shows a running robot as it shows a recording (the channels: schema.py, docs/rec
 
 import base64
 import logging
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import cv2
@@ -16,6 +16,35 @@ JPEG_QUALITY = 90
 
 # foxglove.Log's levels: 1 debug, 2 info, 3 warning, 4 error, 5 fatal.
 _LOG_LEVEL = {logging.DEBUG: 1, logging.INFO: 2, logging.WARNING: 3, logging.ERROR: 4, logging.CRITICAL: 5}
+
+
+COUNTED_AS = {"camera": "frames", "raw_frame": "frames", "tick": "ticks", "telemetry": "telemetry"}
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """What the control thread hands over: references and numbers, nothing encoded."""
+
+    log_ns: int
+    fields: dict[str, Any]
+    pixels: np.ndarray | None
+    t_capture_ns: int
+    telemetry: dict[str, Any] | None
+
+
+def tick_messages(record: TickRecord, codec: str) -> list[tuple[str, int, dict[str, Any]]]:
+    """A tick's messages as (channel, log time, message), in the order they are written: its frame
+    (codec png, jpeg, or raw for a frame that is no image), the tick, its new telemetry."""
+    messages = []
+    if record.pixels is not None:
+        if codec == "raw":
+            messages.append(("raw_frame", record.t_capture_ns, raw_message(record.pixels, record.t_capture_ns)))
+        else:
+            messages.append(("camera", record.t_capture_ns, image_message(record.pixels, record.t_capture_ns, codec)))
+    messages.append(("tick", record.log_ns, record.fields))
+    if record.telemetry is not None:
+        messages.append(("telemetry", record.log_ns, record.telemetry))
+    return messages
 
 
 def tick_fields(loop: ControlLoop) -> dict[str, Any]:

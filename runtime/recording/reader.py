@@ -64,6 +64,7 @@ class Cut:
 class RecordedTick:
     fields: dict[str, Any]
     pixels: np.ndarray | None  # the frame this tick inferred, decoded; None if it inferred none
+    telemetry: dict[str, Any] | None = None  # the controller's newest telemetry before the tick
 
 
 class Recording:
@@ -123,16 +124,22 @@ class Recording:
         return metadata, goals, Cut(records.readable_bytes, self.path.stat().st_size, ticks)
 
     def ticks(self) -> Iterator[RecordedTick]:
-        """Every recorded tick in order, with the frame it inferred."""
+        """Every recorded tick in order, with the frame it inferred and the telemetry read before it
+        (the recorder writes a tick's telemetry after the tick)."""
         frame: np.ndarray | None = None
-        for topic, data in self._messages({*FRAME_TOPICS, CHANNELS["tick"].topic}):
+        telemetry: dict[str, Any] | None = None
+        topics = {*FRAME_TOPICS, CHANNELS["tick"].topic, CHANNELS["telemetry"].topic}
+        for topic, data in self._messages(topics):
+            if topic == CHANNELS["telemetry"].topic:
+                telemetry = data
+                continue
             if topic in FRAME_TOPICS:
                 frame = _decode(topic, data, self.path)
                 continue
             inferred = data["frame_seq"] is not None
             if inferred and frame is None:
                 raise RecordingError(f"{self.path}: tick {data['tick']} inferred a frame that is not recorded")
-            yield RecordedTick(data, frame if inferred else None)
+            yield RecordedTick(data, frame if inferred else None, telemetry)
             frame = None
 
     def frames(self) -> Iterator[tuple[int, np.ndarray]]:

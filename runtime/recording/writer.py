@@ -35,7 +35,7 @@ from profiles import Profile
 from runtime.capture.camera import FrameSpec
 from runtime.loop import ControlLoop
 from runtime.pipeline import Pipeline
-from runtime.recording.messages import image_message, log_message, raw_message, tick_fields
+from runtime.recording.messages import COUNTED_AS, TickRecord, log_message, tick_fields, tick_messages
 from runtime.recording.schema import (
     CHANNELS,
     FRAME_CODECS,
@@ -50,17 +50,6 @@ QUEUE_BYTES = 64 * 1024 * 1024  # frames waiting to be written: 5.5 s of 202x202
 CLOSE_TIMEOUT_S = 10.0  # to write out a full queue: about 1.2 s of PNG encoding here
 SYNC_EVERY_S = 1.0  # the most of a recording a kill or a power cut can lose
 CHUNK_BYTES = 1024 * 1024  # a chunk is written out sooner once it holds this much
-
-
-@dataclass(frozen=True)
-class TickRecord:
-    """What the control thread hands over: references and numbers, nothing encoded."""
-
-    log_ns: int
-    fields: dict[str, Any]
-    pixels: np.ndarray | None
-    t_capture_ns: int
-    telemetry: dict[str, Any] | None
 
 
 @dataclass(frozen=True)
@@ -96,8 +85,7 @@ class Recorder:
             raise ValueError("--record-codec jpeg: only colour frames can be JPEG; depth is kept as 16-bit PNG")
         goal_png = None if goal_image is None else _as_png(goal_image)
         self.path = path
-        self._image = frames.recorded_as_image
-        self._codec = codec if self._image else "raw"
+        self._codec = codec if frames.recorded_as_image else "raw"
         self._clock = clock
         self._offset_ns = time.time_ns() - clock()
         self._stream = path.open("wb")
@@ -124,7 +112,7 @@ class Recorder:
         self._telemetry_seen = 0
         self.paused = False  # the page's record switch: no ticks are written while it is off
         self._error: str | None = None
-        self._log_handler = _QueueHandler(self)
+        self._log_handler = LogForwarder(self.offer_log)
         self._thread = threading.Thread(target=self._run, name="navrun-record", daemon=True)
 
     def start(self) -> None:
@@ -225,17 +213,9 @@ class Recorder:
             self._add("log", item.log_ns, log_message(item.log_ns, item.level, item.message, item.file, item.line))
             self.written["log_messages"] += 1
             return
-        if item.pixels is not None:
-            if self._image:
-                self._add("camera", item.t_capture_ns, image_message(item.pixels, item.t_capture_ns, self._codec))
-            else:
-                self._add("raw_frame", item.t_capture_ns, raw_message(item.pixels, item.t_capture_ns))
-            self.written["frames"] += 1
-        self._add("tick", item.log_ns, item.fields)
-        self.written["ticks"] += 1
-        if item.telemetry is not None:
-            self._add("telemetry", item.log_ns, item.telemetry)
-            self.written["telemetry"] += 1
+        for channel, log_ns, message in tick_messages(item, self._codec):
+            self._add(channel, log_ns, message)
+            self.written[COUNTED_AS[channel]] += 1
 
     def _register(self, channel: Channel) -> int:
         schema = self._writer.register_schema(channel.schema, "jsonschema", json.dumps(channel.json_schema).encode())
@@ -245,15 +225,16 @@ class Recorder:
         self._writer.add_message(self._channels[channel], log_ns, json.dumps(message).encode(), log_ns)
 
 
-class _QueueHandler(logging.Handler):
-    """navrun's log lines (supervisor transitions, faults) into the recording, without waiting."""
+class LogForwarder(logging.Handler):
+    """navrun's log lines (supervisor transitions, faults) at INFO and above, handed to offer,
+    which must not wait: the recording's queue, Foxglove live's channel."""
 
-    def __init__(self, recorder: Recorder) -> None:
+    def __init__(self, offer: Callable[[logging.LogRecord], None]) -> None:
         super().__init__(logging.INFO)
-        self._recorder = recorder
+        self._offer = offer
 
     def emit(self, record: logging.LogRecord) -> None:
-        self._recorder.offer_log(record)
+        self._offer(record)
 
 
 def _as_png(path: Path) -> bytes:

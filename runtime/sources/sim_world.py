@@ -67,6 +67,7 @@ class WorldOptions:
     style: str = "default"  # default, alt, or a style file
     lockstep: bool | None = None  # None: the profile's world.lockstep
     length_m: float | None = None  # None: the world's own course length
+    operator: str | None = None  # the page's ws:// URL, where the world's expert drives by hand (sim/operator.py)
 
 
 class SimWorld:
@@ -88,6 +89,7 @@ class SimWorld:
             "--fault", format_fault_spec(faults), "--fault-seed", str(fault_seed),
             *(["--lockstep"] if options.lockstep else []),
             *(["--length", str(options.length_m)] if options.length_m else []),
+            *(["--operator", options.operator] if options.operator else []),
             *(["--vehicle", vehicle_pose_address(link_url), "--port", link_url] if vehicle else []),
             *[arg for config in configs for arg in ("--config", str(config))],
             *[arg for assignment in sets for arg in ("--set", assignment)],

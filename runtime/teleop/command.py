@@ -18,6 +18,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="DEVICE",
         help="a pad: /dev/input/eventN, auto (the first gamepad), or replay:FILE.jsonl (a recorded one)",
     )
+    parser.add_argument(
+        "--sim-operator",
+        action="store_true",
+        help="the simulated world's expert drives, through the page (--sim --web): tests and training drives",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -28,4 +33,5 @@ def run(args: argparse.Namespace) -> int:
     options = drive_options(args)
     # The world keeps real time whatever the profile's world.lockstep says.
     real_time = replace(options.world, lockstep=False)
-    return drive(replace(options, world=real_time, hand=HandOptions(gamepad=args.gamepad)))
+    hand = HandOptions(gamepad=args.gamepad, scripted_operator=args.sim_operator)
+    return drive(replace(options, world=real_time, hand=hand))

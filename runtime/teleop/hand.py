@@ -23,6 +23,7 @@ AT_REST_MM_S = 20  # the controller's measured speed below which the robot is at
 @dataclass(frozen=True)
 class HandOptions:
     gamepad: str | None = None  # --gamepad: a device, auto, or replay:FILE
+    scripted_operator: bool = False  # --sim-operator: the simulated world's expert drives, through the page
 
 
 @dataclass(frozen=True, slots=True)

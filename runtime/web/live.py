@@ -14,29 +14,19 @@ import queue
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from typing import Any
-
-import numpy as np
 
 from profiles import Profile
 from runtime.loop import ControlLoop
-from runtime.recording.messages import image_message, log_message, raw_message, tick_fields
+from runtime.recording.messages import COUNTED_AS, TickRecord, log_message, tick_fields, tick_messages
 from runtime.recording.schema import CHANNELS
+from runtime.recording.writer import LogForwarder
 from runtime.web import address
 
 log = logging.getLogger("navrun")
 QUEUE_ITEMS = 256
 DEFAULT_PORT = 8765  # Foxglove's own default
-
-
-@dataclass(frozen=True)
-class _Tick:
-    log_ns: int
-    fields: dict[str, Any]
-    pixels: np.ndarray | None
-    t_capture_ns: int
-    telemetry: dict[str, Any] | None
 
 
 def parse_live(spec: str) -> tuple[str, int]:
@@ -59,13 +49,13 @@ class LiveFeed:
         self._frame_period_ns = round(1e9 / profile.web.page_fps)
         self._next_frame_ns = 0
         self._name = f"navrun {profile.name}"
-        self._queue: queue.Queue[_Tick | None] = queue.Queue(maxsize=QUEUE_ITEMS)
+        self._queue: queue.Queue[TickRecord | None] = queue.Queue(maxsize=QUEUE_ITEMS)
         self._server: Any = None
         self._channels: dict[str, Any] = {}
         self._telemetry_seen = 0
         self.published = dict.fromkeys(("ticks", "frames", "telemetry", "log_messages"), 0)
         self.dropped = 0
-        self._handler = _LiveLogHandler(self)
+        self._handler = LogForwarder(self.offer_log)
         self._thread = threading.Thread(target=self._run, name="live", daemon=True)
 
     def start(self) -> "LiveFeed":
@@ -122,7 +112,7 @@ class LiveFeed:
         if frame is not None and now >= self._next_frame_ns:
             self._next_frame_ns = max(self._next_frame_ns + self._frame_period_ns, now)
             pixels = frame.pixels
-        tick = _Tick(
+        tick = TickRecord(
             now + self._offset_ns,
             tick_fields(loop),
             pixels,
@@ -151,26 +141,6 @@ class LiveFeed:
             tick = self._queue.get()
             if tick is None:
                 return
-            if tick.pixels is not None:
-                if self._codec == "raw":
-                    self._log("raw_frame", raw_message(tick.pixels, tick.t_capture_ns), tick.t_capture_ns)
-                else:
-                    self._log("camera", image_message(tick.pixels, tick.t_capture_ns, self._codec), tick.t_capture_ns)
-                self.published["frames"] += 1
-            self._log("tick", tick.fields, tick.log_ns)
-            self.published["ticks"] += 1
-            if tick.telemetry is not None:
-                self._log("telemetry", tick.telemetry, tick.log_ns)
-                self.published["telemetry"] += 1
-
-    def _log(self, channel: str, message: dict[str, Any], log_ns: int) -> None:
-        self._channels[channel].log(message, log_time=log_ns)
-
-
-class _LiveLogHandler(logging.Handler):
-    def __init__(self, feed: LiveFeed) -> None:
-        super().__init__(logging.INFO)
-        self._feed = feed
-
-    def emit(self, record: logging.LogRecord) -> None:
-        self._feed.offer_log(record)
+            for channel, log_ns, message in tick_messages(tick, self._codec):
+                self._channels[channel].log(message, log_time=log_ns)
+                self.published[COUNTED_AS[channel]] += 1

@@ -124,12 +124,13 @@ class RecordSwitch(Protocol):
     paused: bool
 
 
-@dataclass(frozen=True)
+@dataclass
 class PageControls:
-    """What the page may do: drive by hand (the panel, teleop only), record, and stop."""
+    """What the page may do: drive by hand (the panel, teleop only), record, and stop. The page
+    starts before the loop is built, which attach() then gives it."""
 
     panel: OperatorPanel | None
-    stop_run: Callable[[], None]  # the network drives: the page's stop ends the run, as Ctrl-C does
+    stop_run: Callable[[], None] | None = None  # the network drives: the page's stop ends the run, as Ctrl-C does
     recorder: RecordSwitch | None = None  # teleop with --record: the page starts and stops it
 
 
@@ -159,12 +160,24 @@ class WebPage:
             "mode": "teleop" if controls.panel is not None else "watch",
             "classes_deg": list(profile.steering.classes_deg),
             "rate_hz": profile.rate_hz,
-            "recording_possible": controls.panel is not None and controls.recorder is not None,
+            "recording_possible": False,  # until attach() says otherwise
         }
 
     @property
     def port(self) -> int:
         return self._port
+
+    @property
+    def operator_url(self) -> str:
+        """Where a scripted operator on this machine reaches the page's WebSocket."""
+        query = f"?token={self.token}" if self.token else ""
+        return f"ws://127.0.0.1:{self._port}/ws{query}"
+
+    def attach(self, stop_run: Callable[[], None], recorder: RecordSwitch | None) -> None:
+        """The run's stop, and, driven by hand, the recorder the page switches."""
+        self.controls.stop_run = stop_run
+        self.controls.recorder = recorder if self.controls.panel is not None else None
+        self._hello["recording_possible"] = self.controls.recorder is not None
 
     @property
     def url(self) -> str:
@@ -294,7 +307,8 @@ class WebPage:
         if kind == "stop":
             log.warning("the page at %s asked for a stop", browser.source)
             if panel is None:
-                self.controls.stop_run()
+                if self.controls.stop_run is not None:
+                    self.controls.stop_run()
             else:
                 panel.request_stop()
         elif panel is None:

@@ -1,0 +1,118 @@
+"""`navrun dataset from-recording`: a recording's driven frames, each labelled with the class nearest
+the command sent; the frames that were not driven left out by why; one-line refusals."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from mcap.records import Chunk, Metadata
+from mcap.stream_reader import StreamReader
+
+from export.recording_dataset import nearest_class
+from profiles import load_profile
+
+NAVRUN = str(Path(sys.executable).with_name("navrun"))
+
+
+def record(path: Path, profile: str, frames: int) -> Path:
+    """The bundled model driving synthetic frames into the simulated controller, recorded."""
+    command = [NAVRUN, "--profile", profile, "--camera", "synthetic://", "--port", "sim://", "--quiet"]
+    result = subprocess.run(
+        [*command, "--frames", str(frames), "--record", str(path)], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    return path
+
+
+@pytest.fixture(scope="module")
+def scooter_drive(tmp_path_factory) -> Path:
+    return record(tmp_path_factory.mktemp("drives") / "scooter.mcap", "scooter", 120)
+
+
+def metadata_end(mcap: Path) -> int:
+    """Where the file's last metadata record ends: before the first chunk of messages."""
+    end = 0
+    with mcap.open("rb") as stream:
+        for record in StreamReader(stream, emit_chunks=True).records:
+            if isinstance(record, Chunk):
+                return end
+            if isinstance(record, Metadata):
+                end = stream.tell()
+    return end
+
+
+def dataset(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([NAVRUN, "dataset", "from-recording", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_the_nearest_class_of_a_command_sent():
+    scooter = load_profile("scooter")  # handlebar -5..5 in 1 degree steps
+    assert nearest_class(scooter, 2.4, 1.5, 0.0) == 7
+    assert nearest_class(scooter, -5.0, 1.5, 0.0) == 0
+    assert nearest_class(scooter, 0.5, 1.5, 0.0) == 5  # a tie turns less
+    goal = load_profile("goal")  # forward, back, left, right, turn left, turn right
+    assert nearest_class(goal, 0.0, 0.0, -0.2) == 3
+    assert nearest_class(goal, -30.0, 0.0, 0.0) == 5
+
+
+def test_a_drive_becomes_frames_labels_and_its_provenance(scooter_drive, tmp_path):
+    out = tmp_path / "data"
+    result = dataset(str(scooter_drive), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    rows = (out / "labels.csv").read_text().splitlines()
+    assert rows[0] == "frame,label,sequence,previous"
+    info = json.loads((out / "dataset.json").read_text())
+    assert info["profile"] == "scooter" and info["camera_format"] == "depth16_mm"
+    assert info["samples"] == len(rows) - 1 > 50
+    # The ticks before the controller armed, and those while the robot was still, are left out.
+    assert info["left_out"]["not armed"] > 0
+    assert info["frames_seen"] == info["samples"] + sum(info["left_out"].values())
+    [source] = info["recordings"]
+    assert len(source["sha256"]) == 64 and source["cut"] is None
+    assert f"{info['samples']} frames of {info['frames_seen']}" in result.stdout
+
+
+def test_recordings_of_two_profiles_are_refused_in_one_line(scooter_drive, tmp_path):
+    spherical = record(tmp_path / "spherical.mcap", "spherical", 20)
+    result = dataset(str(scooter_drive), str(spherical), "--out", str(tmp_path / "data"))
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        f"navrun dataset: {spherical}: a recording of profile 'spherical', and {scooter_drive} is of 'scooter'"
+    )
+
+
+def test_a_recording_cut_short_gives_what_it_has_and_says_so(scooter_drive, tmp_path):
+    cut = tmp_path / "cut.mcap"
+    data = scooter_drive.read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    result = dataset(str(cut), "--out", str(tmp_path / "data"))
+    assert result.returncode == 0, result.stderr
+    assert f"note: {cut} was cut short: read " in result.stderr
+    info = json.loads((tmp_path / "data" / "dataset.json").read_text())
+    assert info["recordings"][0]["cut"].startswith(f"{cut} was cut short") and info["samples"] > 0
+
+
+def test_a_recording_without_frames_or_not_a_recording_is_refused(scooter_drive, tmp_path):
+    header_only = tmp_path / "empty.mcap"
+    header_only.write_bytes(scooter_drive.read_bytes()[: metadata_end(scooter_drive)])  # no chunk of ticks
+    result = dataset(str(header_only), "--out", str(tmp_path / "a"))
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines()[-1] == (
+        f"navrun dataset: {header_only}: no frames in it (was it recorded with --record?)"
+    )
+    text = tmp_path / "notes.mcap"
+    text.write_text("not a recording")
+    result = dataset(str(text), "--out", str(tmp_path / "b"))
+    assert result.returncode == 2 and "not a readable MCAP file" in result.stderr
+
+
+def test_subsampling_and_balancing_apply_after_the_selection(scooter_drive, tmp_path):
+    shutil.rmtree(tmp_path / "data", ignore_errors=True)
+    result = dataset(str(scooter_drive), "--out", str(tmp_path / "data"), "--fps-out", "4")
+    assert result.returncode == 0, result.stderr
+    info = json.loads((tmp_path / "data" / "dataset.json").read_text())
+    assert info["steps"]["subsample"] == {"fps_in": 16.0, "fps_out": 4.0, "kept": info["samples"]}
+    assert info["samples"] <= 4 * (120 / 16) + 4
