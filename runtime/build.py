@@ -6,6 +6,7 @@ so each decides the way the robot does.
 """
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,7 +75,7 @@ def warm_up(models: Models, profile: Profile) -> None:
     models.pipeline.warm_up(models.preprocess(np.zeros(spec.shape, spec.dtype)).copy(), profile.model.warmup_runs)
 
 
-def decider_for(profile: Profile, runner: Runner, preprocess: FramePreprocessor) -> Decider:
+def decider_for(profile: Profile, runner: Runner, preprocess: Callable[[np.ndarray], np.ndarray]) -> Decider:
     """The decision step: the profile's filter and actuator after the runner."""
     actuator = Actuator(profile.steering, profile.actuation, 1.0 / profile.rate_hz)
     return Decider(preprocess, runner, filter_for(profile.filter), actuator)

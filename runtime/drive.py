@@ -28,6 +28,7 @@ from runtime.service.notify import Notifier, Watchdog, watchdog_interval_ns
 from runtime.sources.selection import Sources, camera_report, open_sources, port_report
 from runtime.sources.sim_port import is_sim_url
 from runtime.sources.sim_world import SIM_URI, WorldOptions
+from runtime.teleop.decider import NoModel, unprocessed
 from runtime.teleop.hand import HandControl, HandOptions
 from runtime.web.live import LiveFeed, parse_live
 from runtime.web.server import PageControls, WebPage, parse_address, token_for
@@ -108,8 +109,8 @@ def drive(options: DriveOptions) -> int:
     hand = None if options.hand is None else HandControl(options.hand, profile)
     web_address = None if options.web is None else parse_address(options.web)
     live_address = None if options.live is None else parse_live(options.live)
-    models = load_models(profile, options.model)
-    if options.hand is None:  # driven by hand, the model steers nothing
+    models = None if hand is not None and hand.without_model(options.model) else load_models(profile, options.model)
+    if models is not None and hand is None:  # driven by hand, the model steers nothing
         refuse_untrained(models, profile, simulated=is_sim_url(profile.link.url))
     # Read before any child process starts, so the world and controller never inherit them.
     notifier = Notifier.from_environment()
@@ -126,9 +127,11 @@ def drive(options: DriveOptions) -> int:
         if options.hand is not None and options.hand.scripted_operator:
             world = replace(world, operator=_scripted_operator_url(page, profile))
         sources = open_sources(stack, profile, world, options.configs, options.sets, options.loop)
-        goal = aim(models, profile, sources.goal_image)
-        warm_up(models, profile)
-        camera, runner = sources.camera, models.pipeline
+        goal = None if models is None else aim(models, profile, sources.goal_image)
+        if models is not None:
+            warm_up(models, profile)
+        pipeline = None if models is None else models.pipeline
+        camera, runner = sources.camera, NoModel() if pipeline is None else pipeline
         if options.wrap is not None:
             camera, runner = options.wrap(camera, runner)
         clock = sources.clock
@@ -143,11 +146,11 @@ def drive(options: DriveOptions) -> int:
         recorder = None
         if options.record is not None:
             # Closed after the shutdown's safe stop below: writing out the queue never delays it.
-            recorder = Recorder(options.record, profile, models.pipeline, options.record_codec, clock.now_ns, goal)
+            recorder = Recorder(options.record, profile, pipeline, options.record_codec, clock.now_ns, goal)
             stack.callback(recorder.close)
             recorder.start()  # before realtime: a thread started after would inherit SCHED_FIFO
             observers.append(recorder)
-        decider = decider_for(profile, runner, models.preprocess)
+        decider = decider_for(profile, runner, unprocessed if models is None else models.preprocess)
         if hand is not None:
             decider = hand.decider_for(decider)
             hand.start(stack, clock)
@@ -165,7 +168,7 @@ def drive(options: DriveOptions) -> int:
         # On SIGINT, SIGTERM or SIGHUP the next tick commands the safe stop; the loop ends after it.
         stack.callback(link.safe_stop, EstopReason.SHUTDOWN)
         realtime: dict[str, str] = {}  # what apply_realtime did, for the report
-        make_report = _report_builder(loop, profile, models.pipeline, sources, Service(notifier, watchdog), realtime)
+        make_report = _report_builder(loop, profile, pipeline, sources, Service(notifier, watchdog), realtime)
         publisher = ReportPublisher(make_report, options.report)
         stack.callback(publisher.close)
         publisher.start()  # before realtime too
@@ -219,7 +222,7 @@ class Service:
 def _report_builder(
     loop: ControlLoop,
     profile: Profile,
-    pipeline: Pipeline,
+    pipeline: Pipeline | None,
     sources: Sources,
     service: Service,
     realtime: dict[str, str],
@@ -233,13 +236,14 @@ def _report_builder(
             "arch": runner.contract.arch,
             "trained": runner.contract.provenance.trained,
         }
-        for name, runner in pipeline.models
+        for name, runner in ([] if pipeline is None else pipeline.models)
     ]
     fixed = {
         "profile": profile.name,
         "rate_hz": profile.rate_hz,
-        "provider": pipeline.last.providers[0],
-        "model": {k: v for k, v in models[-1].items() if k != "name"},  # the one that steers
+        "provider": "none" if pipeline is None else pipeline.last.providers[0],
+        # the one that steers; none in teleop before the profile has a model
+        "model": {k: v for k, v in models[-1].items() if k != "name"} if models else None,
         "realtime": realtime,
     }
     pipeline_section = {"pipeline": models} if len(models) > 1 else {}

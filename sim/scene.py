@@ -88,7 +88,7 @@ def build_scene(
     site: int | None = None,
 ) -> Scene:
     """kind is the profile's world kind: "trail" (spherical), "corridor" (scooter), "maze" or "room" (goal);
-    camera_px is the profile's camera width and height, which the fisheye and the maze camera take.
+    camera_px is the profile's camera width and height, which the fisheye, depth and maze cameras take.
     events: the maze camera is an event camera (docs/events.md), its sensor seeded by the seed.
     site: a taught route (teach and repeat): the maze is always this seed's, and the seed draws
     one repeat of it, with its own look, sensor noise and a start pose off the taught one."""
@@ -110,7 +110,8 @@ def build_scene(
                      trail.objects[:, :3], edges)  # fmt: skip
     if kind == "corridor":
         corridor = generate_corridor(seed, corners=6 if length_m is None else _corners_for(length_m))
-        renderer_d = DepthRenderer(corridor.walls, style.depth_model(seed), seed=seed)
+        depth_camera = replace(style.depth_model(seed), width=camera_px[0], height=camera_px[1])
+        renderer_d = DepthRenderer(corridor.walls, depth_camera, seed=seed)
         track = Track(corridor.centreline)
         x, y = track.point_at(START_M)
         return Scene(kind, seed, track, corridor.width_m / 2,

@@ -82,7 +82,8 @@ def replay(recording: Recording, pipeline: Pipeline) -> dict[str, Any]:
         if inference is not None:
             old, new = fields["filtered"], decider.filtered
             compared["changed_classes"] += old != new
-            confusion[classes if old is None else old][classes if new is None else new] += 1
+            row = classes if old is None or old < 0 else old  # none: not finite, or driven by hand with no model
+            confusion[row][classes if new is None else new] += 1
         if compared["ticks"] % PROGRESS_EVERY == 0:
             print(f"replay: {compared['ticks']} of {recording.tick_count} ticks", file=sys.stderr)
     return {
@@ -105,12 +106,16 @@ def _pipeline(recording: Recording, override: Path | None) -> Pipeline:
     """The models that drove, unchanged since (by sha256), or the one given instead."""
     profile = recording.profile
     if override is not None:
-        if len(recording.models) != 1:
+        if len(recording.models) > 1:
             names = ", ".join(m.name for m in recording.models)
             raise ModelError(f"--model replaces one model, and this drive ran a pipeline of {names}")
         if not override.is_file():
             raise ModelError(f"--model {override}: no such file")
-        return pipeline_of([(recording.models[0].name, override)], profile)
+        # A drive by hand before the profile had a model recorded none: the new one takes its place.
+        name = recording.models[0].name if recording.models else "model"
+        return pipeline_of([(name, override)], profile)
+    if not recording.models:
+        raise ModelError(f"{recording.path} was driven by hand with no model; pass --model to see what one would do")
     for model in recording.models:
         if not model.path.is_file():
             raise ModelError(f"{recording.path} was driven by {model.path}, which is not here; pass --model")

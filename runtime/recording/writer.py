@@ -68,7 +68,7 @@ class Recorder:
         self,
         path: Path,
         profile: Profile,
-        pipeline: Pipeline,
+        pipeline: Pipeline | None,
         codec: str,
         clock: Callable[[], int],
         goal_image: Path | None = None,
@@ -76,6 +76,7 @@ class Recorder:
     ) -> None:
         """clock: the loop's. Log times are on it, from the wall-clock time the recording began, so
         Foxglove shows the drive at the time it happened, and a lockstep run at its world's pace.
+        pipeline: None for a drive by hand with no model yet (runtime/teleop/decider.py).
         goal_image: the target view a goal model steers towards, attached so a replay has it.
         queue_bytes: how many frames' worth may wait for the writer."""
         if codec not in FRAME_CODECS:
@@ -93,7 +94,7 @@ class Recorder:
         self._writer.start(profile="", library="navrun")
         self._channels = {name: self._register(channel) for name, channel in CHANNELS.items()}
         self._writer.add_metadata(META_RUN, _run_metadata(profile, self._codec))
-        for name, runner in pipeline.models:
+        for name, runner in [] if pipeline is None else pipeline.models:
             self._writer.add_metadata(
                 f"{META_MODEL}{name}",
                 {"path": str(runner.path), "sha256": sha256_of(runner.path), "contract": runner.contract.to_json()},

@@ -6,10 +6,40 @@ that come with them, is the network's Decider's, so the hand never drives around
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from firmware_bridge.link import DriveCommand
-from runtime.decider import Decider
+from runtime.decider import Decider, Inference
+from runtime.infer import Decision
 from runtime.supervisor import Action
 from runtime.teleop.operator import OperatorPanel
+
+NO_CLASS = -1  # driven by hand with no model: a frame is in hand, and no class comes of it
+NO_LOGITS = np.zeros((1, 0), np.float32)
+
+
+class NoModel:
+    """No model yet: a new robot's profile, driven by hand to collect the data its first model is
+    trained on. Nothing infers; the loop, the supervisor and the link are the same."""
+
+    stage_names: tuple[str, ...] = ()
+
+    def run(self, tensor: np.ndarray) -> np.ndarray:
+        raise AssertionError("nothing infers without a model")
+
+    def stage_ns(self) -> list[int]:
+        return []
+
+    def reset_state(self) -> None:
+        pass
+
+    def feed_back(self, class_index: int) -> None:
+        pass
+
+
+def unprocessed(pixels: np.ndarray) -> np.ndarray:
+    """The preprocessing of a run without a model: none."""
+    return pixels
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,6 +61,13 @@ class OperatorDecider(Decider):
         self._strafes = strafes
         self.held = False  # this tick's command was the operator's
         self._let_gos: list[LetGo] = []  # since the last take_let_gos()
+
+    def infer(self, pixels: np.ndarray, now: Callable[[], int]) -> Inference:
+        if not isinstance(self.runner, NoModel):
+            return super().infer(pixels, now)
+        self.filtered = NO_CLASS
+        taken = now()
+        return Inference(NO_LOGITS, Decision(NO_CLASS, 0.0, True), NO_CLASS, taken, taken)
 
     def command_for(self, action: Action) -> DriveCommand | None:
         if action is not Action.DRIVE or self.filtered is None:

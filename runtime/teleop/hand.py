@@ -9,6 +9,7 @@ from typing import Any
 from profiles import Profile
 from profiles.schema import HolonomicPlant
 from runtime.decider import Decider
+from runtime.infer import model_path
 from runtime.loop import ControlLoop
 from runtime.run_clock import REAL_TIME, RunClock
 from runtime.teleop.decider import LetGo, OperatorDecider
@@ -48,6 +49,17 @@ class HandControl:
         self.decider: OperatorDecider | None = None
         self._waiting: list[LetGo] = []  # let-goes whose robot is not yet at rest
         self.stops: list[Stop] = []
+
+    def without_model(self, override: str | None) -> bool:
+        """A profile whose model does not exist yet drives by hand with none (runtime/teleop/decider.py:
+        NoModel), to collect the data for its first."""
+        if override is not None or self.profile.model.stages:
+            return False
+        path = model_path(self.profile)
+        if path.exists():
+            return False
+        log.info("no model at %s yet: driving by hand with none; the page shows no scores", path)
+        return True
 
     def start(self, stack: contextlib.ExitStack, clock: RunClock) -> None:
         if clock.lockstep:

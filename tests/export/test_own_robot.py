@@ -1,5 +1,5 @@
 """The own-robot loop of docs/own-robot.md, as a user runs it, on a profile of the user's own (the
-scooter's, copied, with another camera and other classes): a placeholder model, drives by hand
+scooter's, copied, with another camera and other classes) that has no model yet: drives by hand
 through the page while recording (the world's expert at the page, through the teleop input path),
 a dataset from the drives, training, a replay with the new model, and the new model driving."""
 
@@ -39,8 +39,6 @@ def own_profile(folder: Path) -> Path:
 
 def test_drive_by_hand_record_train_replay_and_drive_on_a_profile_of_ones_own(tmp_path):
     profile = str(own_profile(tmp_path))
-    navrun("export", "--untrained", "--arch", "scooter", "--classes", "7", "--profile", profile,
-           "--out", str(tmp_path / "myrobot.onnx"))  # fmt: skip
 
     def teleop(seed: int) -> dict:
         report = tmp_path / f"drive-{seed}.json"
@@ -52,7 +50,8 @@ def test_drive_by_hand_record_train_replay_and_drive_on_a_profile_of_ones_own(tm
     with ThreadPoolExecutor(2) as pool:
         drives = list(pool.map(teleop, (100, 101)))
     for report in drives:
-        assert report["profile"] == "myrobot" and report["supervisor"]["transitions"][0][0] == "ARMED"
+        assert report["profile"] == "myrobot" and report["model"] is None  # no model yet
+        assert report["supervisor"]["transitions"][0][0] == "ARMED" and report["malformed_frames"] == 0
         assert report["sim"]["distance_m"] > 5 and report["sim"]["collisions"] == 0
 
     recordings = [str(tmp_path / f"drive-{seed}.mcap") for seed in (100, 101)]
