@@ -110,7 +110,7 @@ def drive(options: DriveOptions) -> int:
     web_address = None if options.web is None else parse_address(options.web)
     live_address = None if options.live is None else parse_live(options.live)
     models = None if hand is not None and hand.without_model(options.model) else load_models(profile, options.model)
-    if models is not None and hand is None:  # driven by hand, the model steers nothing
+    if models is not None and hand is None:  # driven by hand, an untrained model may watch: it steers nothing
         refuse_untrained(models, profile, simulated=is_sim_url(profile.link.url))
     # Read before any child process starts, so the world and controller never inherit them.
     notifier = Notifier.from_environment()
@@ -120,7 +120,7 @@ def drive(options: DriveOptions) -> int:
         page = None
         if web_address is not None:  # before the world, whose scripted operator drives through it
             page = WebPage(profile, web_address, token_for(profile, web_address[0], dict(os.environ)),
-                           PageControls(None if hand is None else hand.panel))  # fmt: skip
+                           PageControls(None if hand is None else hand.panel), options.record is not None)  # fmt: skip
             stack.callback(page.close)
             page.start()  # before realtime, as the recorder: its threads must not inherit SCHED_FIFO
         world = options.world

@@ -137,7 +137,10 @@ class PageControls:
 class WebPage:
     """The page's server, its encoder, and the feed from the loop; a TickObserver (runtime/drive.py)."""
 
-    def __init__(self, profile: Profile, address: tuple[str, int], token: str, controls: PageControls) -> None:
+    def __init__(
+        self, profile: Profile, address: tuple[str, int], token: str, controls: PageControls, records: bool = False
+    ) -> None:
+        """records: the run has --record, which the page may switch (driven by hand) once attached."""
         self.profile = profile
         self.host, self._port = address
         self.token = token
@@ -160,7 +163,7 @@ class WebPage:
             "mode": "teleop" if controls.panel is not None else "watch",
             "classes_deg": list(profile.steering.classes_deg),
             "rate_hz": profile.rate_hz,
-            "recording_possible": False,  # until attach() says otherwise
+            "recording_possible": controls.panel is not None and records,
         }
 
     @property
@@ -171,13 +174,14 @@ class WebPage:
     def operator_url(self) -> str:
         """Where a scripted operator on this machine reaches the page's WebSocket."""
         query = f"?token={self.token}" if self.token else ""
-        return f"ws://127.0.0.1:{self._port}/ws{query}"
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "::") else self.host
+        host = f"[{host}]" if ":" in host else host
+        return f"ws://{host}:{self._port}/ws{query}"
 
     def attach(self, stop_run: Callable[[], None], recorder: RecordSwitch | None) -> None:
         """The run's stop, and, driven by hand, the recorder the page switches."""
         self.controls.stop_run = stop_run
         self.controls.recorder = recorder if self.controls.panel is not None else None
-        self._hello["recording_possible"] = self.controls.recorder is not None
 
     @property
     def url(self) -> str:
@@ -259,6 +263,9 @@ class WebPage:
             return connection.respond(http.HTTPStatus.UNAUTHORIZED, "navrun: this page needs its token (?token=)\n")
         path = urlsplit(request.path).path
         if path == "/ws":
+            if not _same_origin(request.headers):
+                self.refused_requests += 1
+                return connection.respond(http.HTTPStatus.FORBIDDEN, "navrun: a page from elsewhere may not drive\n")
             return None  # the WebSocket handshake goes on
         if path not in STATIC:
             return connection.respond(http.HTTPStatus.NOT_FOUND, "not found\n")
@@ -337,6 +344,14 @@ class WebPage:
                 browsers = list(self._browsers.values())
             for browser in browsers:
                 browser.offer(image, status)
+
+
+def _same_origin(headers: Any) -> bool:
+    """A browser says which page opens a WebSocket (Origin): only navrun's own may, so that another
+    site open in the operator's browser cannot reach the robot through it. A client that is no
+    browser sends no Origin."""
+    origin = headers.get("Origin")
+    return origin is None or urlsplit(origin).netloc == headers.get("Host", "")
 
 
 def _intent(data: dict[str, Any]) -> Intent:

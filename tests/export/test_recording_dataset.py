@@ -116,3 +116,10 @@ def test_subsampling_and_balancing_apply_after_the_selection(scooter_drive, tmp_
     info = json.loads((tmp_path / "data" / "dataset.json").read_text())
     assert info["steps"]["subsample"] == {"fps_in": 16.0, "fps_out": 4.0, "kept": info["samples"]}
     assert info["samples"] <= 4 * (120 / 16) + 4
+
+
+def test_the_sharpness_filter_and_balancing_apply_and_are_recorded(scooter_drive, tmp_path):
+    result = dataset(str(scooter_drive), "--out", str(tmp_path / "data"), "--sharpness", "--balance")
+    assert result.returncode == 0, result.stderr
+    steps = json.loads((tmp_path / "data" / "dataset.json").read_text())["steps"]
+    assert steps["sharpness"]["group"] == 16 and steps["balance"]["kept"] <= steps["sharpness"]["kept"]

@@ -35,11 +35,16 @@ class PadScript:
         return path
 
 
+# The replay's clock starts with the pad's thread, before the loop's first tick and the arming
+# handshake: the first hold comes this long after START, so that the robot is armed by then.
+ARMED_BY_S = 2.0
+
+
 def dead_man_trials(trials: int, start_s: float = 1.0, hold_s: float = 0.5, rest_s: float = 0.7) -> PadScript:
     """Arm with START, then trials times: hold the dead man's switch (BTN_TL) with the right trigger
     half in and the stick a little left, and let go of the switch with the trigger still in."""
     script = PadScript().press(start_s, "BTN_START")
-    t = start_s + 0.5
+    t = start_s + ARMED_BY_S
     for trial in range(trials):
         steer = 8000 if trial % 2 else -8000
         script.at(t, ("EV_KEY", "BTN_TL", 1), ("EV_ABS", "ABS_RZ", 128), ("EV_ABS", "ABS_X", steer))

@@ -12,7 +12,7 @@ from evdev import InputEvent, ecodes
 from profiles.schema import Teleop
 from runtime.teleop.gamepad import AxisRange, PadState, ReplaySource, layout_for
 from runtime.teleop.operator import Intent
-from tests.runtime.teleop.pad_recordings import XPAD_360, PadScript, dead_man_trials
+from tests.runtime.teleop.pad_recordings import ARMED_BY_S, XPAD_360, PadScript, dead_man_trials
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
 RANGES = {name: AxisRange(*values) for name, values in XPAD_360.items()}
@@ -112,8 +112,8 @@ def teleop(tmp_path: Path, script: PadScript, *extra: str) -> tuple[subprocess.C
 
 
 def test_the_dead_man_switch_let_go_20_times_asks_for_a_stop_each_time(tmp_path):
-    script = dead_man_trials(20, hold_s=0.4, rest_s=0.5)
-    result, report = teleop(tmp_path, script, "--duration", "20.5")
+    script = dead_man_trials(20, hold_s=0.4, rest_s=0.5)  # its last event at 21 s
+    result, report = teleop(tmp_path, script, "--duration", "22.5")
     assert result.returncode == 0, result.stderr
     hand = report["teleop"]
     assert hand["let_gos"] == 20
@@ -124,8 +124,9 @@ def test_the_dead_man_switch_let_go_20_times_asks_for_a_stop_each_time(tmp_path)
 
 
 def test_a_pad_gone_while_its_switch_is_held_lets_go(tmp_path):
-    script = PadScript().press(0.5, "BTN_START").at(1.0, ("EV_KEY", "BTN_TL", 1), ("EV_ABS", "ABS_RZ", 255))
-    result, report = teleop(tmp_path, script.at(2.5, ("EV_ABS", "ABS_X", 0)), "--duration", "4")
+    held = (("EV_KEY", "BTN_TL", 1), ("EV_ABS", "ABS_RZ", 255))
+    script = PadScript().press(0.5, "BTN_START").at(0.5 + ARMED_BY_S, *held)
+    result, report = teleop(tmp_path, script.at(4.5, ("EV_ABS", "ABS_X", 0)), "--duration", "6")
     assert result.returncode == 0, result.stderr
     assert "the recording ended; its dead man's switch is let go" in result.stderr
     assert report["teleop"]["let_gos"] == 1 and report["teleop"]["silent_inputs"] == 0

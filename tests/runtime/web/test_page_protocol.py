@@ -6,6 +6,8 @@ import subprocess
 import threading
 import time
 
+import pytest
+from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
 from tests.runtime.web.conftest import NAVRUN, serve
@@ -101,3 +103,32 @@ def test_a_malformed_web_address_exits_2_in_one_line():
     )
     assert result.returncode == 2
     assert result.stderr.strip() == "navrun: --web localhost:http: not [HOST:]PORT (8080, 0.0.0.0:8080)"
+
+
+def test_the_page_pauses_and_resumes_the_recording(tmp_path):
+    recording = tmp_path / "drive.mcap"
+    served = serve(tmp_path, "--profile", "scooter", "--web", "0", "--duration", "8", "--record", str(recording))
+    with connect(ws_url(served.base)) as page:
+        assert json.loads(page.recv())["recording_possible"] is True
+        statuses_until(page, lambda s: s.get("recording") is True)
+        page.send(json.dumps({"type": "record", "on": False}))
+        statuses_until(page, lambda s: s.get("recording") is False)
+        time.sleep(1.0)
+        page.send(json.dumps({"type": "record", "on": True}))
+        statuses_until(page, lambda s: s.get("recording") is True)
+    served.finish()
+    report = json.loads(served.report.read_text())
+    # The second it was paused is missing from the file, and nothing else.
+    assert 0 < report["record"]["written"]["ticks"] < report["frames"] - 10
+
+
+def test_a_page_from_another_site_may_not_open_the_websocket(tmp_path):
+    served = serve(tmp_path, "--profile", "scooter", "--web", "0", "--duration", "4")
+    with pytest.raises(InvalidStatus) as refused:
+        connect(ws_url(served.base), origin="http://evil.example")
+    assert refused.value.response.status_code == 403
+    port = served.base.rsplit(":", 1)[1].rstrip("/")
+    with connect(ws_url(served.base), origin=f"http://127.0.0.1:{port}") as page:  # the page's own
+        assert json.loads(page.recv())["type"] == "hello"
+    served.finish()
+    assert json.loads(served.report.read_text())["web"]["refused_requests"] == 1
