@@ -60,6 +60,7 @@ class OperatorDecider(Decider):
         self._clock = clock
         self._strafes = strafes
         self.held = False  # this tick's command was the operator's
+        self._holding = False  # the switch was held at the last tick
         self._let_gos: list[LetGo] = []  # since the last take_let_gos()
 
     def infer(self, pixels: np.ndarray, now: Callable[[], int]) -> Inference:
@@ -70,24 +71,24 @@ class OperatorDecider(Decider):
         return Inference(NO_LOGITS, Decision(NO_CLASS, 0.0, True), NO_CLASS, taken, taken)
 
     def command_for(self, action: Action) -> DriveCommand | None:
-        if action is not Action.DRIVE or self.filtered is None:
-            self.held = False  # the supervisor's hold or stop, not the operator's let-go
-            return super().command_for(action)
         now = self._clock()
         intent = self.panel.driving(now)
-        if intent is None:
-            self._end_hold(now)
-            return self.actuator.hold()
-        self.held = True
-        strafe = intent.strafe if self._strafes else 0.0
-        return self.actuator.by_hand(intent.steer, intent.throttle, strafe)
-
-    def _end_hold(self, now_ns: int) -> None:
-        if not self.held:
-            return
+        self._note_let_go(intent is not None, now)
+        if action is Action.DRIVE and self.filtered is not None and intent is not None:
+            self.held = True
+            strafe = intent.strafe if self._strafes else 0.0
+            return self.actuator.by_hand(intent.steer, intent.throttle, strafe)
         self.held = False
+        if action is Action.DRIVE:
+            return self.actuator.hold()  # let go, or no fresh frame: never the model's command
+        return super().command_for(action)  # the supervisor's hold, arming or safe stop, with its resets
+
+    def _note_let_go(self, holding: bool, now_ns: int) -> None:
+        """The operator's hand, seen at every tick whatever the supervisor does: a let-go is the
+        tick the switch is first seen let go, or its input silent."""
+        was_holding, self._holding = self._holding, holding
         hand = self.panel.hand
-        if hand is not None:
+        if was_holding and not holding and hand is not None:
             self._let_gos.append(LetGo(hand.at_ns, now_ns, silent=hand.intent.held))
 
     def take_let_gos(self) -> list[LetGo]:
