@@ -6,19 +6,54 @@ from pathlib import Path
 from typing import get_args
 
 from export.augment import Augmentation
-from export.data import read_dataset
+from export.data import DatasetError, read_dataset, split_by_sequence
+from export.goal_data import pairs_from_dataset, require_goals
+from export.goal_train import GoalTrainOptions, train_goal_model
 from export.models import ARCHITECTURES
 from export.train import DEFAULT_LR, TrainOptions, train
+from profiles import load_profile
 from profiles.schema import Standardise
 
 HELP = "train a network on a dataset folder (frames + labels.csv); writes a checkpoint and the ONNX model"
+GOAL_ARCH = "goal"
+
+
+def _train_goal(args: argparse.Namespace) -> int:
+    """The goal profile's network, on dataset folders of drives towards goal views (from-recording's)."""
+    infos = [_dataset_info(folder) for folder in args.data]
+    profile = load_profile(args.profile or infos[0]["profile"])
+    goals = {name: folder / path for folder, info in zip(args.data, infos, strict=True)
+             for name, path in info.get("goals", {}).items()}  # fmt: skip
+    samples = [sample for folder in args.data for sample in read_dataset(folder)]
+    require_goals(samples, goals)
+    train_part, held_out_part = split_by_sequence(samples, args.val_fraction, args.seed)
+    train_pairs, held_out_pairs = (pairs_from_dataset(part, goals, profile) for part in (train_part, held_out_part))
+    options = GoalTrainOptions(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr or GoalTrainOptions.lr,
+                               seed=args.seed, mirror=args.mirror)  # fmt: skip
+    model = train_goal_model(train_pairs, held_out_pairs, profile, options, args.out, {"folders": infos})
+    print(f"held-out accuracy {model.metrics['held_out_accuracy']:.3f} (best epoch {model.metrics['best_epoch']})")
+    print(f"wrote {model.path}")
+    return 0
+
+
+def _dataset_info(folder: Path) -> dict:
+    path = folder / "dataset.json"
+    if not path.is_file():
+        raise DatasetError(f"{folder}: no dataset.json; --arch {GOAL_ARCH} trains on `navrun dataset from-recording`'s")
+    return json.loads(path.read_text(encoding="utf-8"))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--data", type=Path, action="append", required=True, help="dataset folder with labels.csv (repeatable)"
     )
-    parser.add_argument("--arch", choices=ARCHITECTURES, required=True)
+    parser.add_argument(
+        "--arch",
+        choices=(*ARCHITECTURES, GOAL_ARCH),
+        required=True,
+        help=f"the network; {GOAL_ARCH}: the goal profile's, on drives towards goal views (docs/own-robot.md)",
+    )
+    parser.add_argument("--profile", help=f"with --arch {GOAL_ARCH}: the profile (default: the dataset's)")
     parser.add_argument("--classes", type=int, help="output classes (spherical: 3, 5 or 7; default 7 / 11)")
     parser.add_argument("--out", type=Path, required=True, help="folder for checkpoint.pt and model.onnx")
     parser.add_argument("--epochs", type=int, default=30, help="total epochs, counting resumed ones (default 30)")
@@ -83,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--epochs and --batch-size must be at least 1")
     if not 0 < args.val_fraction < 1:
         raise ValueError("--val-fraction must be between 0 and 1")
+    if args.arch == GOAL_ARCH:
+        return _train_goal(args)
     options = TrainOptions(
         arch=args.arch,
         classes=args.classes,

@@ -13,13 +13,14 @@ and driving see the same pixels. Rooms are drawn by seed; evaluation seeds are n
 import math
 import random
 import sys
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from export.data import DatasetError, Sample, load_image
 from firmware_bridge.simulator.plants import plant_for
 from profiles import Profile
 from profiles.schema import ImagePreprocess
@@ -78,6 +79,28 @@ class Pairs:
     def load(folder: Path) -> "Pairs":
         with np.load(folder / "pairs.npz") as data:
             return Pairs(data["views"], data["goals"], data["goal_of"], data["labels"])
+
+
+def require_goals(samples: Sequence[Sample], folder_goals: dict[str, Path]) -> None:
+    missing = sorted({sample.sequence for sample in samples} - set(folder_goals))
+    if missing:
+        raise DatasetError(f"no goal view for the frames of {', '.join(missing)}: were they driven towards one?")
+
+
+def pairs_from_dataset(samples: Sequence[Sample], folder_goals: dict[str, Path], profile: Profile) -> Pairs:
+    """A dataset folder's frames (`navrun dataset from-recording` of a goal profile's drives), each
+    paired with its recording's goal view, through the runtime's preprocessing."""
+    require_goals(samples, folder_goals)
+    grey = GreyViews(profile)
+    order = sorted(folder_goals)
+    progress = tqdm(samples, desc="views", unit="frame", file=sys.stderr, disable=None)
+    views = [grey(load_image(sample.frame)) for sample in progress]
+    return Pairs(
+        np.array(views),
+        np.array([grey(load_image(folder_goals[name])) for name in order]),
+        np.array([order.index(s.sequence) for s in samples]),
+        np.array([s.label for s in samples]),
+    )
 
 
 class GreyViews:

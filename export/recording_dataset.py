@@ -6,7 +6,9 @@ wire (`nearest_class`). A frame is left out, and counted by why, when the robot 
 driven: the supervisor was not ARMED or held (no DRIVE), the command was a stop (speed 0), the
 controller said the robot stood still, or it came within after_stop_s of a safe stop. Every
 recording must be of one profile and camera format; one cut short is read up to its last complete
-record, and the dataset says how much of it that was.
+record, and the dataset says how much of it that was. A drive that steered towards a goal view (the
+goal profile's) has it in the recording; it is written as goals/<recording>.png, the goal of that
+recording's frames, which `navrun train --arch goal` pairs them with.
 """
 
 import hashlib
@@ -26,6 +28,7 @@ from profiles import Profile
 from runtime.recording.reader import Recording, RecordingError
 
 FRAMES = "frames"
+GOALS = "goals"
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,7 @@ class Built:
     counts: Counter[str]
     recordings: list[dict[str, Any]]
     profile: Profile
+    goals: dict[str, str]  # sequence -> its goal view, relative to the dataset folder
 
 
 def samples_from_recordings(paths: Sequence[Path], out: Path, rules: Rules) -> Built:
@@ -73,6 +77,7 @@ def samples_from_recordings(paths: Sequence[Path], out: Path, rules: Rules) -> B
     counts: Counter[str] = Counter()
     samples: list[Sample] = []
     described = []
+    goals = {}
     total = sum(r.tick_count for r in recordings)
     with tqdm(total=total, unit="tick", desc="dataset", disable=None) as progress:
         for recording in recordings:
@@ -81,7 +86,12 @@ def samples_from_recordings(paths: Sequence[Path], out: Path, rules: Rules) -> B
             if counts["frames"] == frames_before:
                 raise DatasetError(f"{recording.path}: no frames in it (was it recorded with --record?)")
             described.append(_described(recording, len(samples) - before))
-    return Built(samples, counts, described, profile)
+            if recording.goal_png is not None:
+                goal = Path(GOALS) / f"{recording.path.stem}.png"
+                (out / GOALS).mkdir(exist_ok=True)
+                (out / goal).write_bytes(recording.goal_png)
+                goals[recording.path.stem] = str(goal)
+    return Built(samples, counts, described, profile, goals)
 
 
 def _open(path: Path) -> Recording:
@@ -125,7 +135,7 @@ def _samples(recording: Recording, out: Path, rules: Rules, counts: Counter[str]
         sent = fields.get("sent")
         since_stop_s = 0.0 if fields["action"] == "SAFE_STOP" else since_stop_s + period_s
         label = -1 if sent is None else nearest_class(profile, **_command(sent))
-        why = _left_out(fields, tick.telemetry, sent, since_stop_s, rules)
+        why = _left_out(fields, tick.telemetry, sent, since_stop_s, rules, _turning_in_place(profile, sent))
         if tick.pixels is not None:
             counts["frames"] += 1
             if why:
@@ -143,23 +153,39 @@ def _command(sent: dict[str, Any]) -> dict[str, float]:
     return {"steer_deg": sent["steer_deg"], "speed_mps": sent["speed_mps"], "lateral_mps": sent["lateral_mps"]}
 
 
+def _turning_in_place(profile: Profile, sent: dict[str, Any] | None) -> bool:
+    """The command turns the robot on the spot, as a class of a base that can (goal's) does: no
+    speed either way, and a steering at least half the smallest such class's."""
+    if sent is None or sent["speed_mps"] or sent["lateral_mps"]:
+        return False
+    forward, lateral = profile.steering.speed_shares
+    turns = [abs(deg) for deg, f, s in zip(profile.steering.classes_deg, forward, lateral, strict=True)
+             if deg and not f and not s]  # fmt: skip
+    return bool(turns) and abs(sent["steer_deg"]) >= min(turns) / 2
+
+
 def _left_out(
     fields: dict[str, Any],
     telemetry: dict[str, Any] | None,
     sent: dict[str, Any] | None,
     since_stop_s: float,
     rules: Rules,
+    turning_in_place: bool,
 ) -> str:
-    """Why this tick's frame makes no sample ('' if it makes one)."""
+    """Why this tick's frame makes no sample ('' if it makes one). A turn on the spot moves the robot
+    without speed, so neither it nor the controller's speed then says it stands still."""
     if fields["state"] != "ARMED":
         return "not armed"
     if fields["action"] != "DRIVE" or sent is None:
         return "held"
     if since_stop_s < rules.after_stop_s:
         return "after a safe stop"
-    if sent["speed_mps"] <= 0:
+    if turning_in_place:
+        return ""
+    if sent["speed_mps"] <= 0 and not sent["lateral_mps"]:
         return "held"  # the operator let go: the command was a stop
-    if telemetry is not None and abs(telemetry["speed_mm_s"]) / 1000 < rules.min_speed_mps:
+    moving_mm_s = 0 if telemetry is None else math.hypot(telemetry["speed_mm_s"], telemetry.get("lateral_mm_s", 0))
+    if telemetry is not None and moving_mm_s / 1000 < rules.min_speed_mps:
         return "standing still"
     return ""
 
@@ -190,4 +216,5 @@ def provenance(built: Built, rules: Rules, steps: dict[str, Any]) -> dict[str, A
         "samples": len(built.samples),
         "classes": dict(sorted(Counter(s.label for s in built.samples).items())),
         "steering_deg": list(built.profile.steering.classes_deg),
+        "goals": built.goals,
     }

@@ -18,6 +18,7 @@ from runtime.build import aim, control_loop, decider_for, load_models, refuse_un
 from runtime.capture.camera import Camera, first_frame
 from runtime.decider import Runner
 from runtime.events import EventLog
+from runtime.goal import recorded_goal
 from runtime.loop import ControlLoop
 from runtime.pipeline import Pipeline
 from runtime.realtime import apply_realtime
@@ -127,7 +128,8 @@ def drive(options: DriveOptions) -> int:
         if options.hand is not None and options.hand.scripted_operator:
             world = replace(world, operator=_scripted_operator_url(page, profile))
         sources = open_sources(stack, profile, world, options.configs, options.sets, options.loop)
-        goal = None if models is None else aim(models, profile, sources.goal_image)
+        given = sources.goal_image
+        goal = recorded_goal(profile, given) if models is None else aim(models, profile, given)
         if models is not None:
             warm_up(models, profile)
         pipeline = None if models is None else models.pipeline

@@ -16,6 +16,16 @@ def goal_path(profile: Profile) -> Path:
     return path if path.is_absolute() else Path(profile.source).parent / path
 
 
+def recorded_goal(profile: Profile, given: Path | None) -> Path | None:
+    """The goal view a drive with no model steers by hand towards, for its recording: the world's
+    (given), else the profile's model.goal_image if it has one."""
+    if given is not None:
+        return given
+    if profile.model.goal_image and goal_path(profile).is_file():
+        return goal_path(profile)
+    return None
+
+
 def set_goal_from_profile(
     pipeline: Pipeline,
     profile: Profile,

@@ -123,3 +123,38 @@ def test_the_sharpness_filter_and_balancing_apply_and_are_recorded(scooter_drive
     assert result.returncode == 0, result.stderr
     steps = json.loads((tmp_path / "data" / "dataset.json").read_text())["steps"]
     assert steps["sharpness"]["group"] == 16 and steps["balance"]["kept"] <= steps["sharpness"]["kept"]
+
+
+def test_drives_towards_a_goal_keep_their_goal_view_and_train_the_goal_network(tmp_path):
+    drives = [record(tmp_path / f"goal-{n}.mcap", "goal", 50) for n in (1, 2)]
+    result = dataset(*map(str, drives), "--out", str(tmp_path / "data"))
+    assert result.returncode == 0, result.stderr
+    info = json.loads((tmp_path / "data" / "dataset.json").read_text())
+    assert info["goals"] == {"goal-1": "goals/goal-1.png", "goal-2": "goals/goal-2.png"}
+    # Turns on the spot move the robot without speed: they are driven frames, not holds.
+    assert "held" not in info["left_out"] and info["samples"] > 50
+    model = tmp_path / "model"
+    trained = subprocess.run(
+        [NAVRUN, "train", "--data", str(tmp_path / "data"), "--arch", "goal", "--epochs", "1", "--out", str(model)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert trained.returncode == 0, trained.stderr
+    driven = subprocess.run(
+        [NAVRUN, "--profile", "goal", "--model", str(model / "model.onnx"), "--camera", "synthetic://",
+         "--port", "sim://", "--frames", "20", "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert driven.returncode == 0, driven.stderr
+
+
+def test_a_goal_network_is_not_trained_on_frames_without_their_goal(scooter_drive, tmp_path):
+    dataset(str(scooter_drive), "--out", str(tmp_path / "data"))
+    result = subprocess.run(
+        [NAVRUN, "train", "--data", str(tmp_path / "data"), "--arch", "goal", "--profile", "goal", "--out",
+         str(tmp_path / "model")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert "no goal view for the frames of scooter: were they driven towards one?" in result.stderr
