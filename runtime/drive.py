@@ -108,6 +108,9 @@ def drive(options: DriveOptions) -> int:
     check_writable_folder("--report", options.report)
     check_writable_folder("--record", options.record)
     hand = None if options.hand is None else HandControl(options.hand, profile)
+    scripted = options.hand is not None and options.hand.scripted_operator
+    if scripted:
+        _check_scripted_operator(options, profile)
     web_address = None if options.web is None else parse_address(options.web)
     live_address = None if options.live is None else parse_live(options.live)
     models = None if hand is not None and hand.without_model(options.model) else load_models(profile, options.model)
@@ -125,8 +128,8 @@ def drive(options: DriveOptions) -> int:
             stack.callback(page.close)
             page.start()  # before realtime, as the recorder: its threads must not inherit SCHED_FIFO
         world = options.world
-        if options.hand is not None and options.hand.scripted_operator:
-            world = replace(world, operator=_scripted_operator_url(page, profile))
+        if scripted and page is not None:
+            world = replace(world, operator=page.operator_url)
         sources = open_sources(stack, profile, world, options.configs, options.sets, options.loop)
         given = sources.goal_image
         goal = recorded_goal(profile, given) if models is None else aim(models, profile, given)
@@ -204,10 +207,12 @@ def drive(options: DriveOptions) -> int:
     return 0
 
 
-def _scripted_operator_url(page: WebPage | None, profile: Profile) -> str:
-    if page is None or profile.camera.uri != SIM_URI:
+def _check_scripted_operator(options: DriveOptions, profile: Profile) -> None:
+    """--sim-operator's needs, before anything starts."""
+    if options.web is None or profile.camera.uri != SIM_URI:
         raise ValueError("--sim-operator: the simulated world's expert drives through the page: add --sim and --web")
-    return page.operator_url
+    if profile.world.kind == "room":
+        raise ValueError("--sim-operator: the world's expert follows a course, and a room (world.kind room) has none")
 
 
 @dataclass

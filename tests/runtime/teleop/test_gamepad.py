@@ -148,6 +148,7 @@ def test_nothing_arms_until_the_operator_presses_arm(tmp_path):
         ((), "navrun teleop needs an input to drive by: --web PORT (the page), or --gamepad auto"),
         (("--gamepad", "replay:/nowhere.jsonl"), "--gamepad replay:/nowhere.jsonl: not a recorded pad"),
         (("--gamepad", "auto", "--lockstep"), "--lockstep: a person drives in real time"),
+        (("--web", "0", "--sim-operator", "--profile", "goal"), "a room (world.kind room) has none"),
     ],
 )
 def test_teleop_without_a_usable_input_exits_2_in_one_line(extra, says):
