@@ -170,6 +170,7 @@ class MotorLink:
         self._sent_ns = [0] * 256
         self._acked_seq: int | None = None
         self._flush_hold_until_ns = 0
+        self._keeps_output = False  # keep_output()
         self._rx_seq: int | None = None
         self._uptime_ms: int | None = None
         self._counters: tuple[int, int, int, int] | None = None
@@ -482,7 +483,15 @@ class MotorLink:
             self._flush_output()
             self._flush_hold_until_ns = now_ns + self.config.ack_timeout_ms * MS
 
+    def keep_output(self) -> None:
+        """Never discard what was written: for a lockstep world, which reads all of it before its
+        time goes on, and counts the bytes to know that it has. A discarded byte would make every
+        later count fall short, and each advance wait out its limit."""
+        self._keeps_output = True
+
     def _flush_output(self) -> None:
+        if self._keeps_output:
+            return
         self.stats.stale_flushes += 1
         try:
             self._ports.port.discard_output()

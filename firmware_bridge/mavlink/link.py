@@ -278,6 +278,9 @@ class MavlinkLink:
         """An autopilot never refuses a target as late: its guard stops the vehicle instead."""
         return ""
 
+    def keep_output(self) -> None:
+        """An autopilot is never a lockstep world's, and nothing here discards output."""
+
     def counters(self) -> dict[str, int]:
         return {**asdict(self.stats), **asdict(self.vehicle_stats)}
 

@@ -129,8 +129,10 @@ class SimWorld:
         return self.channel.now_ns()
 
     def keep_in_step(self, link: ControllerLink) -> None:
-        """In lockstep, the link's pty is kept in step with the world's time (sleep())."""
+        """In lockstep, the link's pty is kept in step with the world's time (sleep()), and nothing
+        written on it is ever discarded."""
         self._link = link
+        link.keep_output()
 
     def sleep(self, seconds: float) -> None:
         """In lockstep, the world lives through the time instead of navrun waiting for it. A world

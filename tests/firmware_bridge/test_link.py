@@ -329,6 +329,26 @@ def test_unacknowledged_commands_are_flushed_not_queued(pty, clock):
         assert ports[0].flushes == 1  # at most one flush per ack timeout
 
 
+def test_a_link_kept_in_step_never_discards_what_it_wrote(pty, clock):
+    """A lockstep world counts the bytes written: a flush would leave every later count short."""
+    ports = []
+
+    def opener(url, **kwargs):
+        ports.append(_CountingFlushes(serial.serial_for_url(url, **kwargs)))
+        return ports[-1]
+
+    controller = Controller(pty)
+    with MotorLink(LinkConfig(url=str(pty.link_path)), clock=clock, opener=opener) as link:
+        link.keep_output()
+        sync(link, controller)
+        for _ in range(5):
+            link.send(DriveCommand(0.0, 0.0, 50))
+            clock.advance(10)
+        clock.advance(100)  # stale, as in the test above
+        link.send(DriveCommand(1.0, 0.0, 50))
+        assert ports[0].flushes == link.stats.stale_flushes == 0
+
+
 def test_acknowledged_commands_are_not_flushed(link, pty, clock):
     controller = Controller(pty)
     sync(link, controller)

@@ -7,6 +7,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -81,40 +82,54 @@ def _children(pid: int) -> list[int]:
     return [int(p) for p in out.split()]
 
 
+class _Lines:
+    """A process's stderr lines as they come, read on a thread of their own."""
+
+    def __init__(self, stream) -> None:
+        self.lines: list[str] = []
+        self._thread = threading.Thread(target=lambda: self.lines.extend(iter(stream.readline, "")), daemon=True)
+        self._thread.start()
+
+    def count(self, text: str) -> int:
+        return sum(text in line for line in list(self.lines))
+
+    def joined(self) -> str:
+        self._thread.join(timeout=10)
+        return "".join(self.lines)
+
+
+def _until(condition, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.1)
+    return False
+
+
 def test_killing_the_simulated_controller_mid_run(tmp_path):
+    """Judged by what the run did, not by when: armed, the controller killed, re-armed by itself."""
     report_path = tmp_path / "r.json"
     proc = subprocess.Popen(
-        [
-            NAVRUN,
-            "--profile",
-            "scooter",
-            "--camera",
-            SYNTHETIC,
-            "--duration",
-            "9",
-            "--report",
-            str(report_path),
-            "--quiet",
-        ],
-        stdout=subprocess.PIPE,
+        [NAVRUN, "--profile", "scooter", "--camera", SYNTHETIC, "--report", str(report_path), "--quiet"],
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.monotonic() + 20
-    while not _children(proc.pid) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    # Margins: from the simulator's start, arming takes about 1 s on an idle machine (3 s allowed);
-    # after the kill, restart 0.5 s + reconnect + 1 s of healthy ticks + 0.5 s arming is about 2.5 s,
-    # and the run has 6 s left.
-    time.sleep(3.0)
-    for child in _children(proc.pid):
-        os.kill(child, signal.SIGKILL)
-    _, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 0, stderr
+    log = _Lines(proc.stderr)
+    try:
+        assert _until(lambda: log.count("armed, driving") >= 1, 60), "never armed"
+        for child in _children(proc.pid):
+            os.kill(child, signal.SIGKILL)
+        assert _until(lambda: log.count("armed, driving") >= 2, 60), "never armed again"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=60)
+    assert proc.returncode == 0, log.joined()
     report = json.loads(report_path.read_text())
     assert report["port"]["simulator_restarts"] >= 1
     assert report["safe_stops"] >= 1 and report["link"]["reconnects"] >= 1
-    assert report["supervisor"]["state"] == "ARMED"  # it drove again
+    states = [state for state, _ in report["supervisor"]["transitions"]]
+    assert states[:2] == ["ARMED", "DEGRADED"] and states.count("ARMED") >= 2  # it drove again
 
 
 def test_sigterm_commands_a_safe_stop_before_exit(tmp_path):
