@@ -7,6 +7,7 @@ text and sends its COMMAND_ACK at once, so the reason for a refusal can come aft
 """
 
 import logging
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -17,6 +18,7 @@ CHUNK_CHARS = 50
 MAX_CHUNKS = 8  # bounded: a sender that never ends its text cannot grow the buffer
 CHUNK_WAIT_NS = 500 * MS  # a text whose last chunk was lost is said as it stands after this
 REASON_WAIT_NS = 300 * MS  # a refusal waits this long for the text that says why
+HEARD_KEPT = 8  # the latest texts, among which a reason said before its refusal is looked for
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,7 +93,7 @@ class Refusals:
     def __init__(self) -> None:
         self.latest = ""
         self._said: set[str] = set()
-        self._heard: list[tuple[str, int]] = []  # (text, when): the last few, for a reason said first
+        self._heard: deque[tuple[str, int]] = deque(maxlen=HEARD_KEPT)  # (text, when), for a reason said first
         self._pending: _Pending | None = None
 
     def clear(self) -> None:
@@ -120,7 +122,7 @@ class Refusals:
         self._pending = _Pending(line, explains, now_ns)
 
     def heard(self, text: str, now_ns: int) -> None:
-        self._heard = [*self._heard[-7:], (text, now_ns)]
+        self._heard.append((text, now_ns))
         pending = self._pending
         if pending is not None and pending.explains(text):
             self._pending = None

@@ -306,14 +306,20 @@ class _CountingFlushes:
         return getattr(self._port, name)
 
 
-def test_unacknowledged_commands_are_flushed_not_queued(pty, clock):
-    """A controller that stops consuming never gets a backlog of stale commands."""
-    ports = []
+def _counting_opener():
+    """An opener for MotorLink whose ports count their output flushes, and the ports it opened."""
+    ports: list[_CountingFlushes] = []
 
     def opener(url, **kwargs):
         ports.append(_CountingFlushes(serial.serial_for_url(url, **kwargs)))
         return ports[-1]
 
+    return opener, ports
+
+
+def test_unacknowledged_commands_are_flushed_not_queued(pty, clock):
+    """A controller that stops consuming never gets a backlog of stale commands."""
+    opener, ports = _counting_opener()
     controller = Controller(pty)
     with MotorLink(LinkConfig(url=str(pty.link_path)), clock=clock, opener=opener) as link:
         sync(link, controller)
@@ -331,12 +337,7 @@ def test_unacknowledged_commands_are_flushed_not_queued(pty, clock):
 
 def test_a_link_kept_in_step_never_discards_what_it_wrote(pty, clock):
     """A lockstep world counts the bytes written: a flush would leave every later count short."""
-    ports = []
-
-    def opener(url, **kwargs):
-        ports.append(_CountingFlushes(serial.serial_for_url(url, **kwargs)))
-        return ports[-1]
-
+    opener, ports = _counting_opener()
     controller = Controller(pty)
     with MotorLink(LinkConfig(url=str(pty.link_path)), clock=clock, opener=opener) as link:
         link.keep_output()

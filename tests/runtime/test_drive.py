@@ -11,6 +11,8 @@ import threading
 import time
 from pathlib import Path
 
+from tests.waiting import wait_until
+
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
 SYNTHETIC = "synthetic://"
 REPORT_KEYS = [
@@ -98,15 +100,6 @@ class _Lines:
         return "".join(self.lines)
 
 
-def _until(condition, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.1)
-    return False
-
-
 def test_killing_the_simulated_controller_mid_run(tmp_path):
     """Judged by what the run did, not by when: armed, the controller killed, re-armed by itself."""
     report_path = tmp_path / "r.json"
@@ -117,10 +110,10 @@ def test_killing_the_simulated_controller_mid_run(tmp_path):
     )
     log = _Lines(proc.stderr)
     try:
-        assert _until(lambda: log.count("armed, driving") >= 1, 60), "never armed"
+        assert wait_until(lambda: log.count("armed, driving") >= 1, 60), "never armed"
         for child in _children(proc.pid):
             os.kill(child, signal.SIGKILL)
-        assert _until(lambda: log.count("armed, driving") >= 2, 60), "never armed again"
+        assert wait_until(lambda: log.count("armed, driving") >= 2, 60), "never armed again"
     finally:
         proc.terminate()
         proc.wait(timeout=60)

@@ -2,24 +2,15 @@
 Space holds the dead man's switch, stops it when the switch is let go, and is refused without its token."""
 
 import json
-import time
 import urllib.error
 import urllib.request
 
 import pytest
 
 from tests.runtime.web.conftest import serve
+from tests.waiting import wait_until
 
 TRIALS = 20
-
-
-def wait_until(condition, timeout: float = 20.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def test_the_page_drives_the_robot_only_while_the_dead_man_switch_is_held(tmp_path, chromium):
