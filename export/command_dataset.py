@@ -23,9 +23,9 @@ from export.data import (
     write_dataset,
 )
 from export.models import ARCHITECTURES, config_for
-from export.recording_dataset import Rules, provenance, samples_from_recordings
+from export.recording_dataset import Rules, open_recordings, provenance, samples_from_recordings
 from export.sim_dataset import make_sim_dataset
-from profiles import load_profile
+from profiles import Profile, load_profile
 from runtime.contract import ImagePreprocess
 from runtime.preprocess import preprocessor_for
 from sim.seeds import parse_seeds
@@ -160,7 +160,9 @@ def _from_recordings(args: argparse.Namespace) -> int:
     if args.min_speed < 0 or args.after_stop < 0:
         raise ValueError("--min-speed and --after-stop must be 0 or more")
     rules = Rules(args.min_speed, args.after_stop)
-    built = samples_from_recordings(args.recordings, args.out, rules)
+    recordings = open_recordings(args.recordings)
+    _refuse_cuts_of_event_drives(args, recordings[0].profile)
+    built = samples_from_recordings(recordings, args.out, rules)
     samples, rate = built.samples, built.profile.rate_hz
     depth = not built.profile.camera.frame_format.colour
     steps: dict[str, object] = {}
@@ -182,6 +184,17 @@ def _from_recordings(args: argparse.Namespace) -> int:
     left = ", ".join(f"{n} {why}" for why, n in info["left_out"].items()) or "none"
     print(f"wrote {args.out / 'labels.csv'}: {len(samples)} frames of {info['frames_seen']} (left out: {left})")
     return 0
+
+
+def _refuse_cuts_of_event_drives(args: argparse.Namespace, profile: Profile) -> None:
+    """The event profile's path stage learns a route from whole drives in tick order, its memory
+    carried from tick to tick: thinning them out would teach it a route it never drove."""
+    steps = [flag for flag, asked in (("--sharpness", args.sharpness), ("--fps-out", args.fps_out is not None),
+                                      ("--balance", args.balance)) if asked]  # fmt: skip
+    if steps and profile.camera.frame_format.events:
+        raise DatasetError(
+            f"{', '.join(steps)}: an event camera's drives are kept whole, in tick order, for the path stage's memory"
+        )
 
 
 def _written(out: Path, samples: list[Sample], total: int) -> int:

@@ -7,6 +7,8 @@ from typing import get_args
 
 from export.augment import Augmentation
 from export.data import DatasetError, read_dataset, split_by_sequence
+from export.event_path_train import depth_stage_model, train_path_stage
+from export.event_train import EventTrainOptions
 from export.goal_data import pairs_from_dataset, require_goals
 from export.goal_train import GoalTrainOptions, train_goal_model
 from export.models import ARCHITECTURES
@@ -16,11 +18,12 @@ from profiles.schema import Standardise
 
 HELP = "train a network on a dataset folder (frames + labels.csv); writes a checkpoint and the ONNX model"
 GOAL_ARCH = "goal"
+EVENT_PATH_ARCH = "event-path"
 
 
 def _train_goal(args: argparse.Namespace) -> int:
     """The goal profile's network, on dataset folders of drives towards goal views (from-recording's)."""
-    infos = [_dataset_info(folder) for folder in args.data]
+    infos = [_dataset_info(folder, GOAL_ARCH) for folder in args.data]
     profile = load_profile(args.profile or infos[0]["profile"])
     goals = {name: folder / path for folder, info in zip(args.data, infos, strict=True)
              for name, path in info.get("goals", {}).items()}  # fmt: skip
@@ -36,10 +39,25 @@ def _train_goal(args: argparse.Namespace) -> int:
     return 0
 
 
-def _dataset_info(folder: Path) -> dict:
+def _train_event_path(args: argparse.Namespace) -> int:
+    """The event profile's path stage, on recordings of the route driven (from-recording's)."""
+    infos = [_dataset_info(folder, EVENT_PATH_ARCH) for folder in args.data]
+    profile = load_profile(args.profile or infos[0]["profile"])
+    depth_model = args.depth_model or depth_stage_model(profile)
+    samples = [sample for folder in args.data for sample in read_dataset(folder)]
+    options = EventTrainOptions(path_epochs=args.epochs, lr=args.lr or EventTrainOptions.lr, seed=args.seed)
+    path, metrics, _ = train_path_stage(samples, profile, depth_model, options, args.val_fraction, args.out,
+                                        {"folders": infos})  # fmt: skip
+    print(f"held-out tick accuracy {metrics['held_out_accuracy']:.3f} (best epoch {metrics['best_epoch']}), "
+          f"{metrics['drives']} drives trained on, {metrics['held_out_drives']} held out")  # fmt: skip
+    print(f"wrote {path}: drive it with --model path={path}")
+    return 0
+
+
+def _dataset_info(folder: Path, arch: str) -> dict:
     path = folder / "dataset.json"
     if not path.is_file():
-        raise DatasetError(f"{folder}: no dataset.json; --arch {GOAL_ARCH} trains on `navrun dataset from-recording`'s")
+        raise DatasetError(f"{folder}: no dataset.json; --arch {arch} trains on `navrun dataset from-recording`'s")
     return json.loads(path.read_text(encoding="utf-8"))
 
 
@@ -49,11 +67,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--arch",
-        choices=(*ARCHITECTURES, GOAL_ARCH),
+        choices=(*ARCHITECTURES, GOAL_ARCH, EVENT_PATH_ARCH),
         required=True,
-        help=f"the network; {GOAL_ARCH}: the goal profile's, on drives towards goal views (docs/own-robot.md)",
+        help=f"the network; {GOAL_ARCH}: the goal profile's, on drives towards goal views; {EVENT_PATH_ARCH}: "
+        "the event profile's path stage, on drives of the route (docs/own-robot.md)",
     )
-    parser.add_argument("--profile", help=f"with --arch {GOAL_ARCH}: the profile (default: the dataset's)")
+    parser.add_argument(
+        "--profile", help=f"with --arch {GOAL_ARCH} or {EVENT_PATH_ARCH}: the profile (default: the dataset's)"
+    )
+    parser.add_argument(
+        "--depth-model",
+        type=Path,
+        metavar="ONNX",
+        help=f"with --arch {EVENT_PATH_ARCH}: the depth stage the path stage learns from (default: the profile's)",
+    )
     parser.add_argument("--classes", type=int, help="output classes (spherical: 3, 5 or 7; default 7 / 11)")
     parser.add_argument("--out", type=Path, required=True, help="folder for checkpoint.pt and model.onnx")
     parser.add_argument("--epochs", type=int, default=30, help="total epochs, counting resumed ones (default 30)")
@@ -120,6 +147,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--val-fraction must be between 0 and 1")
     if args.arch == GOAL_ARCH:
         return _train_goal(args)
+    if args.arch == EVENT_PATH_ARCH:
+        return _train_event_path(args)
     options = TrainOptions(
         arch=args.arch,
         classes=args.classes,

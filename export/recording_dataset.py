@@ -2,18 +2,24 @@
 a network) as a training folder for `navrun train`: frames, labels.csv and dataset.json.
 
 Each label is what was actually sent: the class of the profile nearest the command that went on the
-wire (`nearest_class`). A frame is left out, and counted by why, when the robot was not being
-driven: the supervisor was not ARMED or held (no DRIVE), the command was a stop (speed 0), the
-controller said the robot stood still, or it came within after_stop_s of a safe stop. Every
-recording must be of one profile and camera format; one cut short is read up to its last complete
-record, and the dataset says how much of it that was. A drive that steered towards a goal view (the
-goal profile's) has it in the recording; it is written as goals/<recording>.png, the goal of that
-recording's frames, which `navrun train --arch goal` pairs them with.
+wire (runtime/actuate.py: nearest_class). A frame is left out, and counted by why, when the robot
+was not being driven: the supervisor was not ARMED or held (no DRIVE), the command was a stop
+(speed 0), the controller said the robot stood still, or it came within after_stop_s of a safe
+stop. Every recording must be of one profile and camera format; one cut short is read up to its
+last complete record, and the dataset says how much of it that was. A drive that steered towards a
+goal view (the goal profile's) has it in the recording; it is written as goals/<recording>.png,
+the goal of that recording's frames, which `navrun train --arch goal` pairs them with.
+
+A frame is named <recording>_<part>_<tick>: a part is a stretch of driving that no left-out frame
+breaks (a tick without a new frame does not: the network skipped it too). An event camera's frames,
+the voxel grids capture binned, are kept as .npz; `navrun train --arch event-path` trains the
+path stage on each part in tick order (export/event_path_train.py).
 """
 
 import hashlib
 import math
 import sys
+import zipfile
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -21,14 +27,18 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import numpy as np
 from tqdm import tqdm
 
 from export.data import DatasetError, Sample
 from profiles import Profile
+from profiles.camera_format import CameraFormat
+from runtime.actuate import nearest_class
 from runtime.recording.reader import Recording, RecordingError
 
 FRAMES = "frames"
 GOALS = "goals"
+VOXEL_KEY = "grid"  # the array's name in an event frame's .npz
 
 
 @dataclass(frozen=True)
@@ -37,21 +47,6 @@ class Rules:
 
     min_speed_mps: float = 0.05  # the controller's measured speed below this is standing still
     after_stop_s: float = 1.0  # frames this soon after a safe stop are left out: the robot is recovering
-
-
-def nearest_class(profile: Profile, steer_deg: float, speed_mps: float, lateral_mps: float) -> int:
-    """The class whose steering (as a share of the profile's hardest turn) and speeds (as shares of
-    its speed_mps) lie nearest the command's; of two equally near, the one that turns less."""
-    hardest = max(abs(v) for v in profile.steering.classes_deg) or 1.0
-    speed = profile.actuation.speed_mps or 1.0
-    forward, lateral = profile.steering.speed_shares
-    command = (steer_deg / hardest, speed_mps / speed, lateral_mps / speed)
-
-    def distance(index: int) -> tuple[float, float]:
-        point = (profile.steering.classes_deg[index] / hardest, forward[index], lateral[index])
-        return math.dist(point, command), abs(profile.steering.classes_deg[index])
-
-    return min(range(len(profile.steering.classes_deg)), key=distance)
 
 
 @dataclass
@@ -63,16 +58,21 @@ class Built:
     goals: dict[str, str]  # sequence -> its goal view, relative to the dataset folder
 
 
-def samples_from_recordings(paths: Sequence[Path], out: Path, rules: Rules) -> Built:
-    """Every usable frame of the recordings, written under out/frames, each with the class sent on
-    the tick before (labels.csv's previous, for a network that takes it; -1 after a stop)."""
+def open_recordings(paths: Sequence[Path]) -> list[Recording]:
+    """The recordings, all of one profile and camera format; a cut one says so and is kept."""
     if not paths:
         raise DatasetError("no recordings given")
     recordings = [_open(path) for path in paths]
-    reference = recordings[0]
     for recording in recordings[1:]:
-        _check_same(reference, recording)
-    profile = reference.profile
+        _check_same(recordings[0], recording)
+    return recordings
+
+
+def samples_from_recordings(recordings: Sequence[Recording], out: Path, rules: Rules) -> Built:
+    """Every usable frame of the recordings (open_recordings'), written under out/frames, each with
+    the class sent on the tick before (labels.csv's previous, for a network that takes it; -1 after
+    a stop)."""
+    profile = recordings[0].profile
     (out / FRAMES).mkdir(parents=True, exist_ok=True)
     counts: Counter[str] = Counter()
     samples: list[Sample] = []
@@ -99,11 +99,6 @@ def _open(path: Path) -> Recording:
         recording = Recording(path)
     except RecordingError as exc:
         raise DatasetError(str(exc)) from None
-    if recording.profile.camera.frame_format.events or recording.profile.camera.format == "depth32f_m":
-        raise DatasetError(
-            f"{path}: camera.format {recording.profile.camera.format}: datasets from recordings are of "
-            "colour and 16-bit depth frames"
-        )
     if recording.cut is not None:
         tqdm.write(f"note: {recording.cut.line(path)}; keeping what it has", file=sys.stderr)
     return recording
@@ -128,25 +123,59 @@ def _samples(recording: Recording, out: Path, rules: Rules, counts: Counter[str]
     period_s = 1.0 / profile.rate_hz
     since_stop_s = math.inf
     previous = -1
+    frames = profile.camera.frame_format
+    part, part_begun = 0, False  # a left-out frame ends a stretch of driving that has begun
     samples = []
     for tick in recording.ticks():
         progress.update()
         fields = tick.fields
         sent = fields.get("sent")
         since_stop_s = 0.0 if fields["action"] == "SAFE_STOP" else since_stop_s + period_s
-        label = -1 if sent is None else nearest_class(profile, **_command(sent))
+        label = -1 if sent is None else nearest_class(profile.steering, profile.actuation, **_command(sent))
         why = _left_out(fields, tick.telemetry, sent, since_stop_s, rules, _turning_in_place(profile, sent))
         if tick.pixels is not None:
             counts["frames"] += 1
             if why:
                 counts[why] += 1
+                part, part_begun = part + part_begun, False
             else:
-                frame = out / FRAMES / f"{sequence}_{fields['tick']:07d}.png"
-                if not cv2.imwrite(str(frame), tick.pixels):
-                    raise DatasetError(f"{frame}: could not be written")
-                samples.append(Sample(frame, label, sequence, previous))
+                frame = out / FRAMES / f"{sequence}_{part:03d}_{fields['tick']:07d}"
+                samples.append(Sample(write_frame(frame, tick.pixels, frames), label, sequence, previous))
+                part_begun = True
         previous = label if sent is not None and sent["speed_mps"] > 0 else -1
     return samples
+
+
+def write_frame(stem: Path, pixels: np.ndarray, frames: CameraFormat) -> Path:
+    """An image as PNG; float32 depth in metres as .npy; an event camera's voxel grid, as capture
+    binned it, as compressed .npz (read_voxel_grid): its voxels are mostly empty, and a quarter of
+    an hour of drives is 4 GB of them uncompressed, 150 MB compressed."""
+    if frames.events:
+        path = stem.with_suffix(".npz")
+        # np.savez_compressed stamps the time into the archive; a fixed stamp keeps the dataset's
+        # sha256 the same for the same recordings.
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+            member = zipfile.ZipInfo(f"{VOXEL_KEY}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            member.compress_type = zipfile.ZIP_DEFLATED
+            with archive.open(member, "w") as stream:
+                np.lib.format.write_array(stream, pixels, allow_pickle=False)
+    elif not frames.recorded_as_image:
+        path = stem.with_suffix(".npy")
+        np.save(path, pixels)
+    else:
+        path = stem.with_suffix(".png")
+        if not cv2.imwrite(str(path), pixels):
+            raise DatasetError(f"{path}: could not be written")
+    return path
+
+
+def read_voxel_grid(path: Path) -> np.ndarray:
+    """A voxel grid that write_frame wrote; DatasetError naming the file if it is none."""
+    try:
+        with np.load(path) as archive:
+            return archive[VOXEL_KEY]
+    except (OSError, ValueError, KeyError) as exc:
+        raise DatasetError(f"{path}: not a voxel grid written by `navrun dataset from-recording` ({exc})") from None
 
 
 def _command(sent: dict[str, Any]) -> dict[str, float]:

@@ -281,6 +281,10 @@ class Teleop:
     # How long the operator's latest input drives after it came; 0: actuation.ttl_ms less one period,
     # so that a robot whose operator lets go or falls silent is told to stop within its TTL.
     input_timeout_ms: float = 0.0
+    # Drive the class nearest the hand's steering, as the network will drive it, rather than the
+    # steering itself: for a few coarse classes (the event profile's -45, 0, +45), where drives
+    # steered finely teach a network that drives in classes little (docs/own-robot.md).
+    steer_in_classes: bool = False
     # The gamepad's layout (runtime/teleop/gamepad.py): standard (the kernel's gamepad mapping: Xbox,
     # DualShock, DualSense, 8BitDo in X mode), sticks (a pad without analog triggers); and any of its
     # controls replaced by an evdev code name; an axis's name after "-" is read reversed.

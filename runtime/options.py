@@ -19,7 +19,7 @@ def add_profile_arguments(parser: argparse.ArgumentParser, required: bool) -> No
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one key")
     parser.add_argument("--camera", help="camera URI (synthetic://, /dev/video0, 0, a file, a folder, gst:...)")
     parser.add_argument("--port", help="controller port URL (sim://, /dev/ttyUSB0, socket://host:port)")
-    parser.add_argument("--model", help="ONNX model, instead of the profile's")
+    parser.add_argument("--model", help="ONNX model, instead of the profile's; of a pipeline, NAME=FILE replaces one")
 
 
 def add_record_arguments(parser: argparse.ArgumentParser) -> None:

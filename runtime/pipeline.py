@@ -70,15 +70,31 @@ class Pipeline:
 
 
 def load_pipeline(profile: Profile, override: str | None = None) -> Pipeline:
-    """The profile's model, or its model.stages, each checked against its contract and its place."""
+    """The profile's model, or its model.stages, each checked against its contract and its place.
+    override: the model instead of the profile's, or for a pipeline NAME=FILE, one stage's."""
     stages = profile.model.stages
     if not stages:
+        if override is not None and not Path(override).is_file():
+            raise ModelError(f"--model {override}: no such file")
         return Pipeline([("model", ModelRunner(model_path(profile, override), profile))])
-    if override:
-        raise ModelError(f"--model replaces one model, and profile {profile.name} runs a pipeline of {len(stages)}")
     base = Path(profile.source).parent
-    return pipeline_of([(stage.name, Path(stage.path) if Path(stage.path).is_absolute() else base / stage.path)
-                        for stage in stages], profile)  # fmt: skip
+    files = [(stage.name, Path(stage.path) if Path(stage.path).is_absolute() else base / stage.path)
+             for stage in stages]  # fmt: skip
+    return pipeline_of(with_stage_replaced(files, override), profile)
+
+
+def with_stage_replaced(files: list[tuple[str, Path]], override: str | None) -> list[tuple[str, Path]]:
+    """A pipeline's named files with --model NAME=FILE's stage replaced (none replaced without one)."""
+    if override is None:
+        return files
+    names = [name for name, _ in files]
+    name, equals, file = override.partition("=")
+    if not equals or name not in names:
+        raise ModelError(f"--model {override}: this pipeline's models are {', '.join(names)}; replace one with "
+                         f"--model NAME=FILE, such as --model {names[-1]}=new.onnx")  # fmt: skip
+    if not Path(file).is_file():
+        raise ModelError(f"--model {override}: no such file {file}")
+    return [(stage, Path(file) if stage == name else path) for stage, path in files]
 
 
 def pipeline_of(models: list[tuple[str, Path]], profile: Profile) -> Pipeline:

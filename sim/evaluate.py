@@ -17,6 +17,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from profiles import Profile, load_profile
+from runtime.pipeline import load_pipeline
 from runtime.processes import NAVRUN
 from sim.course_map import draw_course_map
 from sim.scene import scene_for
@@ -36,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", default="0..19", help="course seeds, e.g. 0..19 (default), never trained on")
     parser.add_argument("--style", default="default", help=STYLE_CHOICES)
     parser.add_argument("--jobs", type=int, default=1, help="courses driven at once (default 1)")
-    parser.add_argument("--model", help="ONNX model, instead of the profile's")
+    parser.add_argument("--model", help="ONNX model, instead of the profile's; of a pipeline, NAME=FILE replaces one")
     parser.add_argument("--sim-length", type=float, help="course length in metres (default: the world's own)")
     parser.add_argument("--out", type=Path, help="folder for summary.json, reports and maps (default eval-P-STYLE)")
 
@@ -47,8 +48,8 @@ def run(args: argparse.Namespace) -> int:
     seeds = parse_seeds(args.seeds)
     if args.jobs < 1:
         raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
-    if args.model and not Path(args.model).is_file():  # else every course would fail on its own
-        raise ValueError(f"--model {args.model}: no such file")
+    if args.model:  # checked once here, else every course would fail on its own
+        load_pipeline(profile, args.model)
     out = args.out or Path(f"eval-{profile.name}-{Path(args.style).stem}")
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress(len(seeds), sys.stderr)

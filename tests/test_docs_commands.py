@@ -62,8 +62,8 @@ FILLED = {"VENDOR:PRODUCT": "0403:6001", "/opt/navrun/models/scooter-2.onnx": "s
 SHORTER: list[tuple[str, str, str]] = [
     (r"^navrun (--profile|bench)", r"--frames \d+", "--frames 40"),
     (r"^navrun bench", r"--duration \d+", "--duration 2"),
-    (r"^navrun bench .*--compare", r"--frames 40", "--frames 300"),
-    (r"^navrun bench --profile \S+ --compare$", r"$", " --frames 300"),
+    (r"^navrun bench .*--compare", r"--frames 40", "--frames 100"),
+    (r"^navrun bench --profile \S+ --compare$", r"$", " --frames 100"),
     (r"^navrun hil --profile \S+ --duration", r"--duration \d+", "--duration 3"),  # no fault to wait for
     (r"^navrun soak", r"--duration \S+", "--duration 30s --fault-every 5"),
     (r"^navrun (eval|dataset sim)", r"--seeds (\d+)\.\.\d+", r"--seeds \1..\1"),

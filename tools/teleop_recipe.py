@@ -3,6 +3,10 @@ expert as the operator at the page: drive by hand while recording, turn the driv
 train on it, see where the new model differs on a drive, and evaluate it on unseen courses.
 
     python tools/teleop_recipe.py --profile scooter --seeds 100..119 --out runs/teleop
+    python tools/teleop_recipe.py --profile event --out runs/teach   # the route, taught by hand
+
+For the event profile the drives teach its route (12 repeats of it, as its own recipe's), and
+`navrun train --arch event-path` trains the path stage on them, behind the profile's depth stage.
 
 Every step is the navrun command a user runs (printed as it starts); each drive is a real-time
 `navrun teleop --sim-operator` session on one training course, JOBS at once. Writes OUT/recipe.json
@@ -21,7 +25,8 @@ from typing import Any
 from sim.seeds import parse_seeds
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
-ARCH = {"scooter": "scooter", "spherical": "model2"}
+ARCH = {"scooter": "scooter", "spherical": "model2", "event": "event-path"}
+EVENT_DEFAULTS = ("100..109,190,191", "0..19", 10)  # the route's teach drives (two held out), repeats, epochs
 
 
 def step(name: str, command: list[str], times: dict[str, float]) -> None:
@@ -44,12 +49,14 @@ def drive(profile: str, seed: int, drives: Path) -> dict[str, Any]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--profile", default="scooter", choices=sorted(ARCH))
-    parser.add_argument("--seeds", default="100..119", help="training courses to drive by hand")
-    parser.add_argument("--eval-seeds", default="0..9", help="unseen courses to evaluate on")
-    parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--seeds", help="training courses to drive by hand (default 100..119; event: its route's 12)")
+    parser.add_argument("--eval-seeds", help="unseen courses to evaluate on (default 0..9; event: repeats 0..19)")
+    parser.add_argument("--epochs", type=int, help="default 30; event: 10")
     parser.add_argument("--jobs", type=int, default=2, help="drives at once (default 2)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
+    seeds, eval_seeds, epochs = EVENT_DEFAULTS if args.profile == "event" else ("100..119", "0..9", 30)
+    args.seeds, args.eval_seeds, args.epochs = args.seeds or seeds, args.eval_seeds or eval_seeds, args.epochs or epochs
     drives, data, model = args.out / "drives", args.out / "data", args.out / "model"
     drives.mkdir(parents=True, exist_ok=True)
     times: dict[str, float] = {}
@@ -62,8 +69,13 @@ def main() -> int:
     recordings = sorted(str(p) for p in drives.glob("*.mcap"))
     step("dataset", [NAVRUN, "dataset", "from-recording", *recordings, "--out", str(data)], times)
     train = [NAVRUN, "train", "--data", str(data), "--arch", ARCH[args.profile], "--out", str(model)]
-    step("train", [*train, "--epochs", str(args.epochs), "--batch-size", "64", "--lr", "0.01"], times)
-    onnx = str(model / "model.onnx")
+    train += ["--epochs", str(args.epochs)]
+    if args.profile == "event":  # the path stage alone, Adam as its recipe; the profile's depth stage
+        step("train", train, times)
+        onnx = f"path={model / 'path.onnx'}"
+    else:
+        step("train", [*train, "--batch-size", "64", "--lr", "0.01"], times)
+        onnx = str(model / "model.onnx")
     step("replay", [NAVRUN, "replay", recordings[0], "--model", onnx], times)
     evaluation = args.out / "eval"
     evaluate = [NAVRUN, "eval", "--profile", args.profile, "--model", onnx, "--seeds", args.eval_seeds]

@@ -20,7 +20,7 @@ from runtime.build import Models, aim, decider_for
 from runtime.decider import Inference
 from runtime.drive import check_writable_folder
 from runtime.errors import ModelError
-from runtime.pipeline import Pipeline, pipeline_of
+from runtime.pipeline import Pipeline, pipeline_of, with_stage_replaced
 from runtime.recording.reader import Recording
 from runtime.recording.schema import GOAL_ATTACHMENT
 from runtime.report import sha256_of, write_report
@@ -33,7 +33,10 @@ PROGRESS_EVERY = 1000  # ticks
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", type=Path, help="a navrun --record FILE.mcap")
-    parser.add_argument("--model", type=Path, help="ONNX model to replay with (default: the one that drove)")
+    parser.add_argument(
+        "--model",
+        help="ONNX model to replay with (default: the one that drove); of a pipeline, NAME=FILE replaces one",
+    )
     parser.add_argument("--report", type=Path, help="write the comparison as JSON here")
 
 
@@ -102,26 +105,27 @@ def _no_clock() -> int:
     return 0
 
 
-def _pipeline(recording: Recording, override: Path | None) -> Pipeline:
-    """The models that drove, unchanged since (by sha256), or the one given instead."""
+def _pipeline(recording: Recording, override: str | None) -> Pipeline:
+    """The models that drove, unchanged since (by sha256), or the one given instead (of a
+    pipeline, NAME=FILE: that stage's instead, the others as they drove)."""
     profile = recording.profile
-    if override is not None:
-        if len(recording.models) > 1:
-            names = ", ".join(m.name for m in recording.models)
-            raise ModelError(f"--model replaces one model, and this drive ran a pipeline of {names}")
-        if not override.is_file():
+    if override is not None and len(recording.models) <= 1:
+        if not Path(override).is_file():
             raise ModelError(f"--model {override}: no such file")
         # A drive by hand before the profile had a model recorded none: the new one takes its place.
         name = recording.models[0].name if recording.models else "model"
-        return pipeline_of([(name, override)], profile)
+        return pipeline_of([(name, Path(override))], profile)
     if not recording.models:
         raise ModelError(f"{recording.path} was driven by hand with no model; pass --model to see what one would do")
-    for model in recording.models:
+    files = with_stage_replaced([(m.name, m.path) for m in recording.models], override)
+    for model, (_, path) in zip(recording.models, files, strict=True):
+        if path != model.path:
+            continue
         if not model.path.is_file():
             raise ModelError(f"{recording.path} was driven by {model.path}, which is not here; pass --model")
         if sha256_of(model.path) != model.sha256:
             raise ModelError(f"{model.path} has changed since {recording.path} was recorded; pass --model to use it")
-    return pipeline_of([(m.name, m.path) for m in recording.models], profile)
+    return pipeline_of(files, profile)
 
 
 def _summary(result: dict[str, Any]) -> str:

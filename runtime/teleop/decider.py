@@ -53,12 +53,16 @@ class LetGo:
 
 
 class OperatorDecider(Decider):
-    def __init__(self, decider: Decider, panel: OperatorPanel, clock: Callable[[], int], strafes: bool) -> None:
-        """strafes: the plant moves sideways (a holonomic one); otherwise the operator's strafe is 0."""
+    def __init__(
+        self, decider: Decider, panel: OperatorPanel, clock: Callable[[], int], strafes: bool, in_classes: bool = False
+    ) -> None:
+        """strafes: the plant moves sideways (a holonomic one); otherwise the operator's strafe is 0.
+        in_classes: the hand drives the class nearest its steering (teleop.steer_in_classes)."""
         super().__init__(decider.preprocess, decider.runner, decider.class_filter, decider.actuator)
         self.panel = panel
         self._clock = clock
         self._strafes = strafes
+        self._in_classes = in_classes
         self.held = False  # this tick's command was the operator's
         self._holding = False  # the switch was held at the last tick
         self._let_gos: list[LetGo] = []  # since the last take_let_gos()
@@ -77,7 +81,7 @@ class OperatorDecider(Decider):
         if action is Action.DRIVE and self.filtered is not None and intent is not None:
             self.held = True
             strafe = intent.strafe if self._strafes else 0.0
-            return self.actuator.by_hand(intent.steer, intent.throttle, strafe)
+            return self.actuator.by_hand(intent.steer, intent.throttle, strafe, self._in_classes)
         self.held = False
         if action is Action.DRIVE:
             return self.actuator.hold()  # let go, or no fresh frame: never the model's command

@@ -70,7 +70,8 @@ class HandControl:
 
     def decider_for(self, decider: Decider) -> OperatorDecider:
         strafes = isinstance(self.profile.plant, HolonomicPlant)
-        self.decider = OperatorDecider(decider, self.panel, self._clock.now_ns, strafes)
+        in_classes = self.profile.teleop.steer_in_classes
+        self.decider = OperatorDecider(decider, self.panel, self._clock.now_ns, strafes, in_classes)
         return self.decider
 
     # -- a TickObserver: each let-go, until the controller reports the robot at rest -----------------

@@ -11,8 +11,7 @@ import pytest
 from mcap.records import Chunk, Metadata
 from mcap.stream_reader import StreamReader
 
-from export.recording_dataset import nearest_class
-from profiles import load_profile
+from export.recording_dataset import read_voxel_grid
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
 
@@ -46,16 +45,6 @@ def metadata_end(mcap: Path) -> int:
 
 def dataset(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([NAVRUN, "dataset", "from-recording", *args], capture_output=True, text=True, timeout=120)
-
-
-def test_the_nearest_class_of_a_command_sent():
-    scooter = load_profile("scooter")  # handlebar -5..5 in 1 degree steps
-    assert nearest_class(scooter, 2.4, 1.5, 0.0) == 7
-    assert nearest_class(scooter, -5.0, 1.5, 0.0) == 0
-    assert nearest_class(scooter, 0.5, 1.5, 0.0) == 5  # a tie turns less
-    goal = load_profile("goal")  # forward, back, left, right, turn left, turn right
-    assert nearest_class(goal, 0.0, 0.0, -0.2) == 3
-    assert nearest_class(goal, -30.0, 0.0, 0.0) == 5
 
 
 def test_a_drive_becomes_frames_labels_and_its_provenance(scooter_drive, tmp_path):
@@ -158,3 +147,41 @@ def test_a_goal_network_is_not_trained_on_frames_without_their_goal(scooter_driv
     )  # fmt: skip
     assert result.returncode == 2
     assert "no goal view for the frames of scooter: were they driven towards one?" in result.stderr
+
+
+def test_drives_of_an_event_camera_teach_the_path_stage_that_then_drives(tmp_path):
+    drives = [record(tmp_path / f"route-{n}.mcap", "event", 80) for n in (1, 2)]
+    thinned = dataset(*map(str, drives), "--out", str(tmp_path / "thinned"), "--fps-out", "5", "--balance")
+    assert thinned.returncode == 2 and not (tmp_path / "thinned").exists()
+    assert thinned.stderr.strip() == (
+        "navrun dataset: --fps-out, --balance: an event camera's drives are kept whole, in tick order, "
+        "for the path stage's memory"
+    )
+    result = dataset(*map(str, drives), "--out", str(tmp_path / "data"))
+    assert result.returncode == 0, result.stderr
+    frames = sorted((tmp_path / "data" / "frames").iterdir())
+    assert frames and all(frame.suffix == ".npz" for frame in frames)
+    assert read_voxel_grid(frames[0]).shape == (5, 96, 128)  # the voxel grid as capture binned it
+    model = tmp_path / "model"
+    trained = subprocess.run(
+        [NAVRUN, "train", "--data", str(tmp_path / "data"), "--arch", "event-path", "--epochs", "1", "--out",
+         str(model)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert trained.returncode == 0, trained.stderr
+    assert f"drive it with --model path={model / 'path.onnx'}" in trained.stdout
+    # The recorded depth stage, unchanged since, with the new path stage after it.
+    replayed = subprocess.run([NAVRUN, "replay", str(drives[0]), "--model", f"path={model / 'path.onnx'}"],
+                              capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert replayed.returncode == 0, replayed.stderr
+    assert replayed.stdout.startswith(f"replayed 80 ticks (80 frames) of {drives[0]}")
+    report = tmp_path / "report.json"
+    driven = subprocess.run(
+        [NAVRUN, "--profile", "event", "--model", f"path={model / 'path.onnx'}", "--camera", "synthetic://",
+         "--port", "sim://", "--frames", "20", "--quiet", "--report", str(report)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert driven.returncode == 0, driven.stderr
+    depth, path = json.loads(report.read_text())["pipeline"]
+    assert depth["name"] == "depth" and depth["path"].endswith("profiles/event-depth.onnx")
+    assert path["name"] == "path" and path["path"] == str(model / "path.onnx") and path["trained"]

@@ -3,7 +3,7 @@ import pytest
 
 from profiles import load_profile
 from profiles.schema import Filter
-from runtime.actuate import Actuator
+from runtime.actuate import Actuator, nearest_class
 from runtime.filters import MedianFilter, ModeFilter, filter_for
 from runtime.timing import LatencyRecord
 
@@ -69,6 +69,27 @@ def test_actuator_maps_classes_to_steering_with_a_slew_limit():
     actuator.command(0)
     actuator.reset()  # an ESTOP: the controller centred the steering itself
     assert actuator.hold().steer_deg == 0.0
+
+
+def test_the_nearest_class_of_a_command_sent():
+    scooter = load_profile("scooter")  # handlebar -5..5 in 1 degree steps
+    nearest = lambda *command: nearest_class(scooter.steering, scooter.actuation, *command)  # noqa: E731
+    assert nearest(2.4, 1.5, 0.0) == 7
+    assert nearest(-5.0, 1.5, 0.0) == 0
+    assert nearest(0.5, 1.5, 0.0) == 5  # a tie turns less
+    goal = load_profile("goal")  # forward, back, left, right, turn left, turn right
+    assert nearest_class(goal.steering, goal.actuation, 0.0, 0.0, -0.2) == 3
+    assert nearest_class(goal.steering, goal.actuation, -30.0, 0.0, 0.0) == 5
+
+
+def test_a_hand_in_classes_drives_the_nearest_class_and_a_stick_at_rest_stops():
+    event = load_profile("event")  # -45, 0, +45 at 0.5 m/s
+    actuator = Actuator(event.steering, event.actuation, 1 / event.rate_hz)
+    assert actuator.by_hand(0.6, 1.0, 0.0, in_classes=True) == actuator.command(2)
+    assert actuator.by_hand(0.3, 0.5, 0.0, in_classes=True) == actuator.command(1)
+    stop = actuator.by_hand(0.9, 0.0, 0.0, in_classes=True)  # no throttle: a stop, its steering as asked
+    assert (stop.steer_deg, stop.speed_mps, stop.lateral_mps) == (pytest.approx(40.5), 0.0, 0.0)
+    assert actuator.by_hand(0.2, 1.0, 0.0).steer_deg == pytest.approx(9.0)  # finely, without
 
 
 def test_latency_percentiles_are_exact_to_the_microsecond_over_the_whole_run():

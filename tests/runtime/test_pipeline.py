@@ -119,8 +119,24 @@ def test_models_that_do_not_fit_together_are_refused_at_start(tmp_path):
     _depth_stage(tmp_path), _policy_stage(tmp_path, preprocess=SCOOTER.preprocess)
     with pytest.raises(ContractError, match="takes depth input, the model before it in the pipeline gives tensor"):
         load_pipeline(profile)
-    with pytest.raises(ModelError, match="--model replaces one model"):
+    with pytest.raises(ModelError, match="this pipeline's models are depth, policy; replace one with --model NAME="):
         load_pipeline(profile, "other.onnx")
+
+
+def test_model_name_equals_file_replaces_one_stage_of_a_pipeline(tmp_path):
+    _depth_stage(tmp_path), _policy_stage(tmp_path)
+    profile = load_profile(str(_pipeline_profile(tmp_path)))
+    other = tmp_path / "other-policy.onnx"
+    other.write_bytes((tmp_path / "policy.onnx").read_bytes())
+    pipeline = load_pipeline(profile, f"policy={other}")
+    assert [(name, runner.path) for name, runner in pipeline.models] == [
+        ("depth", tmp_path / "depth.onnx"),
+        ("policy", other),
+    ]
+    with pytest.raises(ModelError, match=f"--model policy={tmp_path}/none.onnx: no such file"):
+        load_pipeline(profile, f"policy={tmp_path}/none.onnx")
+    with pytest.raises(ModelError, match="this pipeline's models are depth, policy"):
+        load_pipeline(profile, f"path={other}")
 
 
 def test_a_pipeline_drives_and_reports_a_budget_line_per_model(tmp_path):

@@ -27,13 +27,13 @@ class Clock:
         return self.ns
 
 
-def rig() -> tuple[Clock, OperatorPanel, OperatorDecider]:
-    profile = load_profile("scooter")
+def rig(name: str = "scooter") -> tuple[Clock, OperatorPanel, OperatorDecider]:
+    profile = load_profile(name)
     clock = Clock()
     panel = OperatorPanel(clock, TIMEOUT)
     actuator = Actuator(profile.steering, profile.actuation, 1 / profile.rate_hz)
     base = Decider(unprocessed, NoModel(), filter_for(profile.filter), actuator)
-    decider = OperatorDecider(base, panel, clock, strafes=False)
+    decider = OperatorDecider(base, panel, clock, strafes=False, in_classes=profile.teleop.steer_in_classes)
     decider.infer(np.zeros((2, 2), np.uint16), clock)  # a frame in hand
     return clock, panel, decider
 
@@ -103,3 +103,16 @@ def test_the_supervisors_stop_is_never_overridden_by_the_hand():
     panel.update(HELD, "web:1")
     assert decider.command_for(Action.SAFE_STOP) is None
     assert decider.command_for(Action.ARM).speed_mps == 0.0
+
+
+def test_a_profile_that_steers_in_classes_drives_the_hand_as_its_nearest_class():
+    _, panel, decider = rig("event")  # teleop.steer_in_classes: -45, 0, +45
+    panel.update(HELD, "web:1")  # half the hardest turn, full throttle
+    assert decider.command_for(Action.DRIVE).steer_deg == 0.0  # a tie turns less
+    panel.update(Intent(steer=0.6, throttle=1.0, held=True), "web:1")
+    command = decider.command_for(Action.DRIVE)
+    assert (command.steer_deg, command.speed_mps) == (45.0, 0.5)
+    _, panel, decider = rig("scooter")
+    panel.update(Intent(steer=0.6, throttle=1.0, held=True), "web:1")
+    # Finely, towards 0.6 of 5 degrees at the handlebar's 20 deg/s: no class of 1 degree steps.
+    assert decider.command_for(Action.DRIVE).steer_deg == 1.25
