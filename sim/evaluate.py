@@ -20,6 +20,7 @@ from profiles import Profile, load_profile
 from runtime.pipeline import load_pipeline
 from runtime.processes import NAVRUN
 from sim.course_map import draw_course_map
+from sim.intervals import bootstrap_mean_interval, wilson_interval
 from sim.scene import scene_for
 from sim.seeds import parse_seeds
 from sim.style import STYLE_CHOICES, Style, load_style
@@ -123,6 +124,7 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
             }
         )
     completions = [c["completion"] for c in courses]
+    finished = sum(c["result"] == "finished" for c in courses)
     reached = sum(c.get("junctions_reached", 0) for c in courses)
     passed = sum(c.get("junctions_passed", 0) for c in courses)
     return {
@@ -130,7 +132,11 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
         "style": style,
         "seeds": [c["seed"] for c in courses],
         "mean_completion": round(float(np.mean(completions)), 4),
-        "finished": sum(c["result"] == "finished" for c in courses),
+        # A percentile bootstrap over the courses (sim/intervals.py)
+        "mean_completion_95": [round(v, 4) for v in bootstrap_mean_interval(completions)],
+        "finished": finished,
+        "finish_rate": round(finished / len(courses), 4),
+        "finish_rate_95": [round(v, 4) for v in wilson_interval(finished, len(courses))],  # Wilson's
         "collisions": sum(c.get("collisions", 0) for c in courses),
         # Of the junctions the robot came to, the share it left by the course's way: the measure of
         # "Depth Estimation in Sparse Path Networks"
@@ -153,9 +159,12 @@ def format_table(summary: dict[str, Any]) -> str:
         selection = f", path selection {choice['accuracy']:.3f} ({choice['passed']} of {choice['reached']} junctions)"
     columns = ["seed", "result", "completion", *(["junctions passed"] if junctions else []), "distance m",
                "heading error deg", "collisions", "deadline misses"]  # fmt: skip
+    completion_low, completion_high = summary["mean_completion_95"]
+    finish_low, finish_high = summary["finish_rate_95"]
     lines = [
-        f"{summary['profile']}, style {summary['style']}: mean completion {summary['mean_completion']:.3f}, "
-        f"{summary['finished']}/{len(summary['courses'])} finished, {summary['collisions']} collisions{selection}",
+        f"{summary['profile']}, style {summary['style']}: mean completion {summary['mean_completion']:.3f} "
+        f"(95 %: {completion_low:.3f} to {completion_high:.3f}), {summary['finished']}/{len(summary['courses'])} "
+        f"finished (95 %: {finish_low:.3f} to {finish_high:.3f}), {summary['collisions']} collisions{selection}",
         "",
         "| " + " | ".join(columns) + " |",
         "|---:|---|" + "---:|" * (len(columns) - 2),

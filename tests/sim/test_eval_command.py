@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 
 from sim.evaluate import format_table
+from sim.intervals import wilson_interval
 from sim.seeds import parse_seeds
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
@@ -26,7 +27,11 @@ def test_eval_drives_each_seed_and_writes_the_summary_and_maps(tmp_path):
     assert all(c["result"] in {"finished", "collision", "off_course", "timeout"} for c in summary["courses"])
     mean = sum(c["completion"] for c in summary["courses"]) / 2
     assert abs(summary["mean_completion"] - mean) < 1e-3
-    assert f"mean completion {summary['mean_completion']:.3f}" in result.stdout
+    low, high = summary["mean_completion_95"]
+    assert low <= summary["mean_completion"] <= high
+    assert f"mean completion {summary['mean_completion']:.3f} (95 %: {low:.3f} to {high:.3f})" in result.stdout
+    finished = sum(c["result"] == "finished" for c in summary["courses"])
+    assert summary["finish_rate_95"] == [round(v, 4) for v in wilson_interval(finished, 2)]
     assert result.stdout.count("\n| 3 |") + result.stdout.count("\n| 4 |") == 2
     assert "courses [" in result.stderr and "2/2" in result.stderr  # the progress, one line per course off a tty
     for seed in (3, 4):
@@ -65,8 +70,9 @@ def _table(courses: list[dict]) -> list[str]:
     reached = sum(c["junctions_reached"] for c in courses)
     passed = sum(c["junctions_passed"] for c in courses)
     choice = {"reached": reached, "passed": passed, "accuracy": passed / reached if reached else None}
-    summary = {"profile": "p", "style": "default", "mean_completion": 1.0, "finished": len(courses), "collisions": 0,
-               "path_selection": choice, "courses": courses}  # fmt: skip
+    summary = {"profile": "p", "style": "default", "mean_completion": 1.0, "mean_completion_95": [1.0, 1.0],
+               "finished": len(courses), "finish_rate_95": list(wilson_interval(len(courses), len(courses))),
+               "collisions": 0, "path_selection": choice, "courses": courses}  # fmt: skip
     return format_table(summary).splitlines()
 
 
@@ -78,7 +84,10 @@ def test_the_junctions_column_shows_only_where_a_course_came_to_one():
     )
     assert corridor[4] == "| 0 | finished | 1.000 | 10.0 | 5.0 | 0 | 0 |"
     maze = _table([_course(0, 2, 2), _course(1, 0, 0)])
-    assert maze[0].endswith("path selection 1.000 (2 of 2 junctions)")
+    assert maze[0] == (
+        "p, style default: mean completion 1.000 (95 %: 1.000 to 1.000), 2/2 finished (95 %: 0.342 to 1.000), "
+        "0 collisions, path selection 1.000 (2 of 2 junctions)"
+    )
     assert "junctions passed" in maze[2] and maze[2].count("|") == maze[3].count("|") == maze[4].count("|")
     assert maze[4] == "| 0 | finished | 1.000 | 2/2 | 10.0 | 5.0 | 0 | 0 |"
     assert maze[5] == "| 1 | finished | 1.000 | 0/0 | 10.0 | 5.0 | 0 | 0 |"
