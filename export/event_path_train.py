@@ -34,6 +34,7 @@ from export.sim_dataset import tick_of
 from profiles import Profile
 from profiles.schema import VoxelPreprocess
 from runtime.infer import ModelRunner
+from runtime.pipeline import stage_files
 from runtime.preprocess import VoxelPreprocessor
 
 DEPTH_STAGE = "depth"
@@ -41,10 +42,9 @@ DEPTH_STAGE = "depth"
 
 def depth_stage_model(profile: Profile) -> Path:
     """The profile's own stage 1, which the path stage is taught to follow."""
-    for stage in profile.model.stages:
-        if stage.name == DEPTH_STAGE:
-            path = Path(stage.path)
-            return path if path.is_absolute() else Path(profile.source).parent / path
+    for name, path in stage_files(profile):
+        if name == DEPTH_STAGE:
+            return path
     raise DatasetError(f"profile {profile.name} has no model stage named {DEPTH_STAGE!r} to give the path stage depth")
 
 

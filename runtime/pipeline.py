@@ -77,10 +77,14 @@ def load_pipeline(profile: Profile, override: str | None = None) -> Pipeline:
         if override is not None and not Path(override).is_file():
             raise ModelError(f"--model {override}: no such file")
         return Pipeline([("model", ModelRunner(model_path(profile, override), profile))])
+    return pipeline_of(with_stage_replaced(stage_files(profile), override), profile)
+
+
+def stage_files(profile: Profile) -> list[tuple[str, Path]]:
+    """Each model.stages entry's name and file, a relative path taken from the profile's folder."""
     base = Path(profile.source).parent
-    files = [(stage.name, Path(stage.path) if Path(stage.path).is_absolute() else base / stage.path)
-             for stage in stages]  # fmt: skip
-    return pipeline_of(with_stage_replaced(files, override), profile)
+    return [(stage.name, Path(stage.path) if Path(stage.path).is_absolute() else base / stage.path)
+            for stage in profile.model.stages]  # fmt: skip
 
 
 def with_stage_replaced(files: list[tuple[str, Path]], override: str | None) -> list[tuple[str, Path]]:
