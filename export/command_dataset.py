@@ -28,6 +28,7 @@ from export.sim_dataset import make_sim_dataset
 from profiles import Profile, load_profile
 from runtime.contract import ImagePreprocess
 from runtime.preprocess import preprocessor_for
+from sim.ray_tasks import RAY_HELP
 from sim.seeds import parse_seeds
 from sim.style import STYLE_CHOICES, load_style
 
@@ -72,6 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     sim.add_argument("--length", type=float, help="course length in metres (default: the world's own)")
     sim.add_argument("--jobs", type=int, default=1, help="courses recorded at once, the same frames (default 1)")
+    sim.add_argument("--ray", nargs="?", const="", metavar="ADDRESS", help=RAY_HELP)
     sim.add_argument("--seed", type=int, default=0, help="seed of the perturbations and the post-processing")
     recorded = tools.add_parser("from-recording", help=FROM_RECORDING_HELP, description=FROM_RECORDING_HELP)
     recorded.add_argument("recordings", nargs="+", type=Path, metavar="DRIVE.mcap", help="--record's files")
@@ -151,6 +153,7 @@ def _simulated(args: argparse.Namespace) -> int:
         length_m=args.length,
         driver=args.driver,
         jobs=args.jobs,
+        ray_address=args.ray,
     )
     print(f"wrote {args.out / 'labels.csv'}: {len(final)} frames from {recorded}")
     return 0

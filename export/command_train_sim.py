@@ -196,6 +196,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="courses recorded at once (default: one per CPU); the frames are the same",
     )
     parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="record the courses as tasks on a Ray cluster: its head's ADDRESS, or none for the cluster this "
+        "machine is part of (training stays here); not for goal, whose views and rollouts are made here",
+    )
+    parser.add_argument(
         "--arch",
         choices=ARCHITECTURES,
         help="train this architecture with the profile's recipe instead of its own (maze: maze, image only)",
@@ -208,6 +216,8 @@ def run(args: argparse.Namespace) -> int:
         if args.arch:
             raise ValueError(f"--arch: profile {args.profile} trains its own networks, not one of {ARCHITECTURES}")
         if args.profile in GOAL_RECIPES:
+            if args.ray is not None:
+                raise ValueError(f"--ray: profile {args.profile} records no courses; it makes its views here")
             return _run_goal(GOAL_RECIPES[args.profile], style, args)
         return _run_event(EVENT_RECIPES[args.profile], style, args)
     recipe = RECIPES[args.profile]
@@ -218,7 +228,14 @@ def run(args: argparse.Namespace) -> int:
     steps = StepTimer()
     folders = [out / "data-expert"]
     make_sim_dataset(
-        profile, style, parse_seeds(recipe.seeds), folders[0], every=recipe.every, seed=args.seed, jobs=args.jobs
+        profile,
+        style,
+        parse_seeds(recipe.seeds),
+        folders[0],
+        every=recipe.every,
+        seed=args.seed,
+        jobs=args.jobs,
+        ray_address=args.ray,
     )
     steps.done("expert data")
     model = _train(recipe, profile, folders, out / "model-0", recipe.epochs[0], args.seed, recipe.augmentation_of(0))
@@ -234,6 +251,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             driver=[model],
             jobs=args.jobs,
+            ray_address=args.ray,
         )
         steps.done(f"DAgger data {round_}")
         augmentation = recipe.augmentation_of(round_)
@@ -287,7 +305,8 @@ def _run_event(recipe: EventRecipe, style: Style, args: argparse.Namespace) -> i
     began = start = time.monotonic()
     folders = {"teach": out / "data-teach", "held_out": out / "data-held-out"}
     for name, seeds in (("teach", recipe.seeds), ("held_out", recipe.held_out_seeds)):
-        make_sim_dataset(profile, style, parse_seeds(seeds), folders[name], every=1, seed=args.seed, jobs=args.jobs)
+        make_sim_dataset(profile, style, parse_seeds(seeds), folders[name], every=1, seed=args.seed, jobs=args.jobs,
+                         ray_address=args.ray)  # fmt: skip
     timings["drives"] = round(time.monotonic() - start, 1)
     start = time.monotonic()
     models = train_event_pipeline([folders["teach"]], [folders["held_out"]], profile, options, out / "models")

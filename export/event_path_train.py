@@ -30,7 +30,7 @@ from export.event_models import PathConfig
 from export.event_train import Drives, EventTrainOptions, train_path
 from export.onnx_export import ParityResult, export_checked
 from export.recording_dataset import read_voxel_grid
-from export.sim_dataset import tick_of
+from export.sim_recording import tick_of
 from profiles import Profile
 from profiles.schema import VoxelPreprocess
 from runtime.infer import ModelRunner

@@ -1,7 +1,7 @@
 """Training the event pipeline of "Depth Estimation in Sparse Path Networks" from recorded drives of a taught route.
 
 A recorded tick is an event file (the events of the 50 ms before it) with the depth the camera saw
-beside it (export/sim_dataset.py). Both stages see their input as driving will give it:
+beside it (export/sim_recording.py). Both stages see their input as driving will give it:
 - stage 1, EventDepthNet, learns depth from the voxel grid capture bins those events into, through
   the runtime's own preprocessing. The loss is the mean absolute error of depth over
   `max_depth_m`; the measure is the RMSE in metres on drives held out;
@@ -28,7 +28,8 @@ from export.contracts import depth_contract, path_contract, provenance
 from export.data import Sample, by_sequence, dataset_sha256, load_depth, read_dataset
 from export.event_models import EventDepthConfig, EventDepthNet, PathConfig, PathNet
 from export.onnx_export import ParityResult, export_checked
-from export.sim_dataset import depth_path, read_provenance, tick_of, tick_time_ns
+from export.sim_dataset import read_provenance
+from export.sim_recording import depth_path, tick_of, tick_time_ns
 from profiles import Profile
 from profiles.schema import VoxelPreprocess
 from runtime.capture.event_format import read_event_file

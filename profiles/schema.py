@@ -97,6 +97,32 @@ class Steering:
     def speed_shares(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         return speed_shares(len(self.classes_deg), self.classes_forward, self.classes_lateral)
 
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        """What each class does, in words, for legends: "forward", "left 30 deg", "strafe left",
+        "rotate CCW". Plain ASCII, as OpenCV's fonts draw no degree sign. Derived from the class's
+        steering and speed shares, so a profile of one's own is named as the bundled ones are."""
+        forward, lateral = self.speed_shares
+        return tuple(
+            _class_name(degrees, ahead, sideways)
+            for degrees, ahead, sideways in zip(self.classes_deg, forward, lateral, strict=True)
+        )
+
+
+def _class_name(degrees: float, forward: float, lateral: float) -> str:
+    turn = "left" if degrees > 0 else "right"
+    if forward == 0 and lateral == 0:
+        return ("rotate CCW" if degrees > 0 else "rotate CW") if degrees else "stop"
+    if forward == 0:
+        motion = "strafe left" if lateral > 0 else "strafe right"
+    else:
+        motion = "forward" if forward > 0 else "backward"
+    if degrees == 0:
+        return motion
+    if motion == "forward":  # the usual case reads as the turn alone
+        return f"{turn} {abs(degrees):g} deg"
+    return f"{motion}, {turn} {abs(degrees):g} deg"
+
 
 @dataclass(frozen=True)
 class Actuation:

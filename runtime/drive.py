@@ -23,7 +23,15 @@ from runtime.loop import ControlLoop
 from runtime.pipeline import Pipeline
 from runtime.realtime import apply_realtime
 from runtime.recording.writer import Recorder
-from runtime.report import StatusLine, build_report, service_status, sha256_of, summary_line, write_report
+from runtime.report import (
+    StatusLine,
+    build_report,
+    course_line,
+    service_status,
+    sha256_of,
+    summary_line,
+    write_report,
+)
 from runtime.report_publisher import ReportPublisher
 from runtime.service.notify import Notifier, Watchdog, watchdog_interval_ns
 from runtime.sources.selection import Sources, camera_report, open_sources, port_report
@@ -195,6 +203,8 @@ def drive(options: DriveOptions) -> int:
     if sources.world is not None:
         report["sim"] = sources.sim_section
     log.info("%s", summary_line(report))
+    if sources.world is not None:
+        log.info("%s", course_line(report["sim"]))
     if options.report:
         try:
             write_report(report, options.report)

@@ -215,7 +215,7 @@ class ControlLoop:
             # A release that never ran is a deadline missed too: a hang of k periods is k misses.
             misses=self._missed + releases_skipped,
             stop_requested=self.stop_requested,
-            source_ended=self.camera.ended and frame is None,
+            source_ended=self.camera.end_reason if self.camera.ended and frame is None else "",
             operator_stop=self.operator is not None and not self.operator.armed_wanted,
         )
 

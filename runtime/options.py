@@ -1,6 +1,7 @@
 """Command-line options shared by `navrun --profile`, `navrun teleop`, `navrun check` and `navrun bench`."""
 
 import argparse
+import tempfile
 from pathlib import Path
 
 from profiles import available_profiles
@@ -60,10 +61,23 @@ def add_drive_arguments(parser: argparse.ArgumentParser, required: bool) -> None
     world.add_argument("--sim-style", help="default, varied, alt, or a style file (.toml) (default: default)")
     world.add_argument("--sim-length", type=float, help="course length in metres (default: the world's own)")
     world.add_argument(
+        "--sim-map",
+        type=Path,
+        help="write the course's map, with the path driven, here (default: beside --report as .png, else in the "
+        "system's temporary folder)",
+    )
+    world.add_argument(
         "--lockstep",
         action=argparse.BooleanOptionalAction,
         help="the world skips idle time and runs as fast as it can (default: the profile's world.lockstep)",
     )
+
+
+def course_map_path(report: Path | None, profile: str, seed: int) -> Path:
+    """A simulated run's map: beside its report, else where it litters no working folder."""
+    if report is not None:
+        return report.with_suffix(".png")
+    return Path(tempfile.gettempdir()) / f"navrun-{Path(profile).stem}-seed{seed}.png"
 
 
 def drive_options(args: argparse.Namespace) -> DriveOptions:
@@ -75,6 +89,7 @@ def drive_options(args: argparse.Namespace) -> DriveOptions:
         ("--sim-seed", args.sim_seed),
         ("--sim-style", args.sim_style),
         ("--sim-length", args.sim_length),
+        ("--sim-map", args.sim_map),
         ("--lockstep/--no-lockstep", args.lockstep),
     )
     return DriveOptions(
@@ -90,7 +105,13 @@ def drive_options(args: argparse.Namespace) -> DriveOptions:
         quiet=args.quiet,
         loop=args.loop,
         sim=args.sim,
-        world=WorldOptions(args.sim_seed or 0, args.sim_style or "default", args.lockstep, args.sim_length),
+        world=WorldOptions(
+            args.sim_seed or 0,
+            args.sim_style or "default",
+            args.lockstep,
+            args.sim_length,
+            map_path=args.sim_map or course_map_path(args.report, args.profile, args.sim_seed or 0),
+        ),
         world_flags=tuple(flag for flag, value in world_flags if value is not None),
         record=args.record,
         record_codec=args.record_codec,

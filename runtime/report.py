@@ -107,6 +107,26 @@ def summary_line(report: dict[str, Any]) -> str:
     )
 
 
+RESULT_WORDS = {"off_course": "off course", "running": "not over (stopped before its end)"}
+
+
+def course_line(sim: dict[str, Any]) -> str:
+    """How a simulated course went, the run's last line: the world's verdict, not the camera's end."""
+    if "result" not in sim:
+        return f"course seed {sim.get('seed')}: no result ({sim.get('error', 'the world left none')})"
+    junctions = ""
+    if sim.get("junctions"):
+        junctions = f", junctions passed {sim['junctions_passed']} of {sim['junctions_reached']} reached"
+    where = f"map {sim['map']}" if sim.get("map") else "no map written"
+    result = RESULT_WORDS.get(sim["result"], sim["result"])
+    return (
+        f"course seed {sim['seed']}, style {Path(sim['style']).stem}: {result}, "
+        f"completion {sim['completion']:.3f}, {sim['collisions']} collision{'' if sim['collisions'] == 1 else 's'}"
+        f"{junctions}, "
+        f"{sim['distance_m']:.1f} m in {sim['time_s']:.1f} s of world time; {where}"
+    )
+
+
 class StatusLine:
     """One line, rewritten in place about once a second, only on a terminal.
 

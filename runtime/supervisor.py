@@ -56,7 +56,7 @@ class TickStatus:
     outputs_finite: bool
     misses: int  # deadline misses since the last tick: the previous tick's, plus releases skipped
     stop_requested: bool = False
-    source_ended: bool = False  # a file or folder camera has no more frames
+    source_ended: str = ""  # why the camera has no more frames (a file's end, a course over); empty while it has
     operator_stop: bool = False  # teleop: the operator has not armed the robot, or has stopped it
 
 
@@ -88,7 +88,7 @@ class Supervisor:
             self.finished = True
             if already_stopped:
                 return Action.HOLD
-            return self._stop_for_good("shutdown requested" if s.stop_requested else "the camera source ended")
+            return self._stop_for_good("shutdown requested" if s.stop_requested else s.source_ended)
         if self.state is State.STOPPED:
             if not self.stopped_by_operator or s.operator_stop:
                 return Action.HOLD

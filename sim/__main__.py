@@ -3,8 +3,8 @@
 It prints 'PTY <path>' once its controller's pty and its frame channel (DIR/frames) exist (with
 --vehicle, an autopilot's pose in place of the controller: 'PTY <the --port navrun drives it on>'), and,
 in a world with a goal, DIR/goal.png, the target view; it runs until SIGTERM, and then writes
-DIR/summary.json (the run's result and driven path) and DIR/history.jsonl (the simulated
-controller's history).
+DIR/summary.json (the run's result and driven path), DIR/course.png (its map) and
+DIR/history.jsonl (the simulated controller's history).
 """
 
 from firmware_bridge.child_process import outlive_unit_wide_signals
@@ -21,7 +21,7 @@ import cv2
 
 from firmware_bridge.faults import parse_fault_spec
 from firmware_bridge.simulator.history import SimHistory
-from firmware_bridge.simulator.process import GOAL_IMAGE, HISTORY
+from firmware_bridge.simulator.process import COURSE_MAP, GOAL_IMAGE, HISTORY
 from profiles import load_profile
 from runtime.capture.frame_channel import FrameChannel, event_shape, shape_of
 from sim.process import World
@@ -97,7 +97,7 @@ def main() -> int:
     finally:
         if operator is not None:
             operator.stop()
-        world.save(args.dir / "summary.json")
+        world.save(args.dir / "summary.json", args.dir / COURSE_MAP)
         channel.close()
     return 0
 

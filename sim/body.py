@@ -13,7 +13,10 @@ class Body:
         self._start_yaw = yaw_rad
         self.x = x
         self.y = y
-        self.commanded_steer_deg = 0.0  # what the controller last asked of the plant
+        # What the controller last asked of the plant
+        self.commanded_steer_deg = 0.0
+        self.commanded_speed_mps = 0.0
+        self.commanded_lateral_mps = 0.0
         self.strafes = plant.strafes
 
     @property
@@ -28,6 +31,8 @@ class Body:
         self, steer_target_deg: float, speed_target_mps: float, dt_s: float, lateral_target_mps: float = 0.0
     ) -> None:
         self.commanded_steer_deg = steer_target_deg
+        self.commanded_speed_mps = speed_target_mps
+        self.commanded_lateral_mps = lateral_target_mps
         plant = self._plant
         yaw_before, speed_before, lateral_before = self.yaw_rad, plant.speed_mps, plant.lateral_mps
         plant.step(steer_target_deg, speed_target_mps, dt_s, lateral_target_mps)

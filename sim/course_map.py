@@ -1,4 +1,4 @@
-"""A top-down PNG of a course and the path driven on it, coloured by the steering class commanded."""
+"""A top-down PNG of a course and the path driven on it, coloured by the class commanded."""
 
 from collections.abc import Sequence
 from pathlib import Path
@@ -6,6 +6,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from profiles import Profile
+from runtime.actuate import nearest_class
 from sim.scene import Scene
 
 SIZE_PX = 900
@@ -14,6 +16,9 @@ BACKGROUND = (245, 245, 245)
 OUTLINE = (90, 90, 90)
 OBSTACLE = (60, 120, 60)
 FAILURE = (0, 0, 220)
+HELD = (160, 160, 160)
+LEGEND_ROW_PX = 18
+LEGEND_COLUMN_PX = 170
 
 
 def class_colours(count: int) -> list[tuple[int, int, int]]:
@@ -22,20 +27,34 @@ def class_colours(count: int) -> list[tuple[int, int, int]]:
     return [tuple(int(c) for c in colour) for colour in ramp]
 
 
+def commanded_class(profile: Profile, steer_deg: float, speed_mps: float, lateral_mps: float) -> int | None:
+    """The class a command drove, by the one rule for it (runtime/actuate.py); None for a hold
+    (no speed at all), unless the profile has classes that turn on the spot, as goal's rotate."""
+    turns_on_the_spot = any(f == 0 and s == 0 for f, s in zip(*profile.steering.speed_shares, strict=True))
+    if speed_mps == 0 and lateral_mps == 0 and not (turns_on_the_spot and steer_deg != 0):
+        return None
+    return nearest_class(profile.steering, profile.actuation, steer_deg, speed_mps, lateral_mps)
+
+
 def draw_course_map(
     scene: Scene,
-    path: Sequence[tuple[float, float, float]],
-    classes_deg: Sequence[float],
+    path: Sequence[Sequence[float]],
+    profile: Profile,
     failure_at: tuple[float, float] | None,
     title: str,
     out: Path,
 ) -> None:
-    """path: (x, y, commanded steering in degrees) points; written to out as PNG."""
+    """path: (x, y, commanded steering in degrees, speed in m/s, sideways speed in m/s) points, as
+    the world's report holds them; written to out as PNG."""
+    names = profile.steering.class_names
+    legend_columns = 5
+    legend_rows = -(-(len(names) + 1) // legend_columns)  # the classes and the hold
     points = np.concatenate([scene.track.points, *scene.outline])
     low, high = points.min(axis=0) - MARGIN_M, points.max(axis=0) + MARGIN_M
     scale = (SIZE_PX - 40) / float((high - low).max())
-    height = int((high[1] - low[1]) * scale) + 60
-    width = max(int((high[0] - low[0]) * scale) + 20, 700)  # room for the legend
+    top = 32 + legend_rows * LEGEND_ROW_PX
+    height = int((high[1] - low[1]) * scale) + top + 10
+    width = max(int((high[0] - low[0]) * scale) + 20, legend_columns * LEGEND_COLUMN_PX + 10)
     image = np.full((height, width, 3), BACKGROUND, np.uint8)
 
     def px(xy: np.ndarray) -> np.ndarray:
@@ -50,11 +69,11 @@ def draw_course_map(
     if scene.kind == "trail":
         for x, y, radius in scene.obstacles:
             cv2.circle(image, tuple(px(np.array([x, y]))[0]), max(2, int(radius * scale)), OBSTACLE, -1, cv2.LINE_AA)
-    colours = class_colours(len(classes_deg))
-    table = np.asarray(classes_deg)
-    xy = px(np.array([(x, y) for x, y, _ in path])) if path else np.zeros((0, 2), np.int32)
+    colours = class_colours(len(names))
+    xy = px(np.array([point[:2] for point in path])) if path else np.zeros((0, 2), np.int32)
     for i in range(1, len(path)):
-        colour = colours[int(np.abs(table - path[i][2]).argmin())]
+        drove = commanded_class(profile, *path[i][2:5])
+        colour = HELD if drove is None else colours[drove]
         cv2.line(image, tuple(xy[i - 1]), tuple(xy[i]), colour, 3, cv2.LINE_AA)
     start = px(scene.track.points[0])[0]
     finish = px(scene.track.points[-1])[0]
@@ -65,9 +84,10 @@ def draw_course_map(
         for arm in (np.array([10, 10]), np.array([10, -10])):
             cv2.line(image, tuple(centre - arm), tuple(centre + arm), FAILURE, 3)
     cv2.putText(image, title, (10, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
-    for i, (degrees, colour) in enumerate(zip(classes_deg, colours, strict=True)):
-        x0 = 10 + i * 62
-        cv2.rectangle(image, (x0, 32), (x0 + 14, 46), colour, -1)
-        cv2.putText(image, f"{degrees:+g}", (x0 + 17, 45), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    for i, (name, colour) in enumerate(zip([*names, "held (no speed)"], [*colours, HELD], strict=True)):
+        x0 = 10 + (i % legend_columns) * LEGEND_COLUMN_PX
+        y0 = 32 + (i // legend_columns) * LEGEND_ROW_PX
+        cv2.rectangle(image, (x0, y0), (x0 + 14, y0 + 14), colour, -1)
+        cv2.putText(image, name, (x0 + 18, y0 + 12), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
     if not cv2.imwrite(str(out), image):
         raise OSError(f"could not write {out}")

@@ -2,15 +2,19 @@
 
 Each course is one `navrun --profile P --sim --lockstep` run in its own process, so what is scored
 is exactly what a user runs: the real loop, the real serial protocol, the world's own referee.
+`--compare A B` drives two models (or profiles) on the same seeds and tests them pair by pair
+(sim/paired.py); `--ray` drives the courses on a Ray cluster instead of this machine
+(sim/ray_courses.py).
 """
 
 import argparse
 import json
-import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -18,91 +22,146 @@ import numpy as np
 
 from profiles import Profile, load_profile
 from runtime.pipeline import load_pipeline
-from runtime.processes import NAVRUN
-from sim.course_map import draw_course_map
+from sim.course_run import Course, drive_course
+from sim.eval_figure import draw_summary_figure
 from sim.intervals import bootstrap_mean_interval, wilson_interval
-from sim.scene import scene_for
+from sim.paired import format_comparison, paired_comparison
+from sim.ray_courses import drive_on_ray
+from sim.ray_tasks import RAY_HELP
 from sim.seeds import parse_seeds
-from sim.style import STYLE_CHOICES, Style, load_style
+from sim.style import STYLE_CHOICES, load_style
 
 HELP = "drive simulated courses with the real loop; prints a table and the mean completion"
-COURSE_TIMEOUT_S = 1800.0  # a course that takes longer than this has hung
+
+
+@dataclass(frozen=True)
+class Contender:
+    """What one evaluation drives: a profile, with its own model or --model's."""
+
+    profile_arg: str  # as given: a bundled name or a .toml
+    profile: Profile
+    model: str | None
+    label: str  # its name in tables and its folder under a comparison's
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--profile",
-        required=True,
         help="a bundled profile (spherical, scooter, maze, event, goal) or a profile .toml with a [world]",
     )
     parser.add_argument("--seeds", default="0..19", help="course seeds, e.g. 0..19 (default), never trained on")
     parser.add_argument("--style", default="default", help=STYLE_CHOICES)
     parser.add_argument("--jobs", type=int, default=1, help="courses driven at once (default 1)")
     parser.add_argument("--model", help="ONNX model, instead of the profile's; of a pipeline, NAME=FILE replaces one")
+    parser.add_argument(
+        "--compare",
+        nargs=2,
+        metavar=("A", "B"),
+        help="drive two models of --profile (FILE.onnx or NAME=FILE), or two profiles, on the same seeds and "
+        "test them pair by pair (exact McNemar)",
+    )
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help=RAY_HELP,
+    )
     parser.add_argument("--sim-length", type=float, help="course length in metres (default: the world's own)")
-    parser.add_argument("--out", type=Path, help="folder for summary.json, reports and maps (default eval-P-STYLE)")
+    parser.add_argument(
+        "--out", type=Path, help="folder for summary.json, reports and maps (default eval-P-STYLE, or compare-P-STYLE)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    profile = load_profile(args.profile)
-    style = load_style(args.style)  # a bad style is one line now, not one per course
+    contenders = _contenders(args)
+    load_style(args.style)  # a bad style is one line now, not one per course
     seeds = parse_seeds(args.seeds)
     if args.jobs < 1:
         raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
-    if args.model:  # checked once here, else every course would fail on its own
-        load_pipeline(profile, args.model)
-    out = args.out or Path(f"eval-{profile.name}-{Path(args.style).stem}")
-    out.mkdir(parents=True, exist_ok=True)
-    progress = Progress(len(seeds), sys.stderr)
-    with ThreadPoolExecutor(args.jobs) as pool:
-        rows = list(pool.map(lambda seed: progress.done(_drive(args, seed, out)), seeds))
+    comparing = len(contenders) == 2
+    first = contenders[0].profile.name
+    out = args.out or Path(f"{'compare' if comparing else 'eval'}-{first}-{Path(args.style).stem}")
+    folders = [out / c.label if comparing else out for c in contenders]
+    courses = [
+        (Course(c.profile_arg, args.style, c.model, args.sim_length, seed), folder)
+        for c, folder in zip(contenders, folders, strict=True)
+        for seed in seeds
+    ]
+    for folder in folders:
+        folder.mkdir(parents=True, exist_ok=True)
+    progress = Progress(len(courses), sys.stderr)
+    rows = _drive_all(courses, args.jobs, args.ray, progress)
     progress.close()
-    for row in rows:
-        if row["report"] is not None:
-            _draw(profile, style, args.sim_length, row, out)
-    summary = _summary(profile.name, args.style, rows)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
-    print(format_table(summary))
-    print(f"wrote {out / 'summary.json'} and a map per course in {out}/")
+    summaries = []
+    for index, (contender, folder) in enumerate(zip(contenders, folders, strict=True)):
+        own = rows[index * len(seeds) : (index + 1) * len(seeds)]
+        summaries.append(_write_evaluation(contender, args.style, own, folder))
+    if comparing:
+        comparison = paired_comparison(*summaries)
+        (out / "compare.json").write_text(json.dumps(comparison, indent=2), encoding="utf-8")
+        print(format_comparison(comparison, *summaries))
+        print(f"wrote {out / 'compare.json'}, and each evaluation in {folders[0]}/ and {folders[1]}/")
     return 0 if all(row["report"] is not None for row in rows) else 1
 
 
-def _drive(args: argparse.Namespace, seed: int, out: Path) -> dict[str, Any]:
-    report_path, log_path = out / f"seed{seed}.json", out / f"seed{seed}.log"
-    report_path.unlink(missing_ok=True)
-    command = [
-        sys.executable, "-m", NAVRUN, "--profile", args.profile, "--sim", "--lockstep", "--quiet",
-        "--sim-seed", str(seed), "--sim-style", args.style, "--report", str(report_path),
-        *(["--model", args.model] if args.model else []),
-        *(["--sim-length", str(args.sim_length)] if args.sim_length else []),
-    ]  # fmt: skip
-    began = time.monotonic()
-    with log_path.open("w", encoding="utf-8") as log:
-        try:
-            code = subprocess.run(command, stdout=log, stderr=log, stdin=subprocess.DEVNULL,
-                                  timeout=COURSE_TIMEOUT_S, check=False).returncode  # fmt: skip
-        except subprocess.TimeoutExpired:
-            code = None
-    report = json.loads(report_path.read_text(encoding="utf-8")) if report_path.exists() else None
-    return {"seed": seed, "exit": code, "wall_s": round(time.monotonic() - began, 1), "report": report,
-            "log": str(log_path)}  # fmt: skip
+def _contenders(args: argparse.Namespace) -> list[Contender]:
+    """The one evaluation asked for, or --compare's two; each model checked here, once, through
+    the loader that drives it, since else every course would fail on its own."""
+    if args.compare is None:
+        if args.profile is None:
+            raise ValueError("--profile is needed (or --compare A B with two profiles)")
+        profile = load_profile(args.profile)
+        if args.model:
+            load_pipeline(profile, args.model)
+        return [Contender(args.profile, profile, args.model, profile.name)]
+    if args.model:
+        raise ValueError("--compare A B names both models; it takes no --model")
+    sides = []
+    for side in args.compare:
+        if side.endswith(".onnx") or "=" in side:
+            if args.profile is None:
+                raise ValueError(f"--compare {side}: a model needs --profile, the profile it drives")
+            profile = load_profile(args.profile)
+            load_pipeline(profile, side)
+            sides.append(Contender(args.profile, profile, side, Path(side.partition("=")[2] or side).stem))
+        else:
+            profile = load_profile(side)
+            sides.append(Contender(side, profile, None, profile.name))
+    if args.profile is not None and all(side.model is None for side in sides):
+        raise ValueError("--compare A B of two profiles takes no --profile: each profile drives its own model")
+    if sides[0].label == sides[1].label:  # two files of one name, from two folders
+        sides = [Contender(c.profile_arg, c.profile, c.model, f"{c.label}-{n}") for n, c in enumerate(sides, 1)]
+    return sides
 
 
-def _draw(profile: Profile, style: Style, length_m: float | None, row: dict[str, Any], out: Path) -> None:
-    sim = row["report"]["sim"]
-    scene = scene_for(profile, row["seed"], style, length_m)
-    title = f"{profile.name} seed {row['seed']} {sim['style']}: {sim['result']}, completion {sim['completion']:.2f}"
-    draw_course_map(scene, sim["path"], profile.steering.classes_deg, sim["failure_at"], title,
-                    out / f"seed{row['seed']}.png")  # fmt: skip
+def _drive_all(
+    courses: Sequence[tuple[Course, Path]], jobs: int, ray_address: str | None, progress: "Progress"
+) -> list[dict[str, Any]]:
+    """Every course's row, in the order given."""
+    if ray_address is not None:
+        return drive_on_ray(courses, ray_address, progress.done)
+    with ThreadPoolExecutor(jobs) as pool:
+        return list(pool.map(lambda item: progress.done(drive_course(*item)), courses))
 
 
-def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
+def _write_evaluation(contender: Contender, style: str, rows: list[dict[str, Any]], out: Path) -> dict[str, Any]:
+    """Its summary.json and figure, from the courses' rows; each course's world drew its own map."""
+    summary = _summary(contender, style, rows)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    draw_summary_figure(summary, out, out / "summary.png")
+    print(format_table(summary))
+    print(f"wrote {out / 'summary.json'}, {out / 'summary.png'} and a map per course in {out}/")
+    return summary
+
+
+def _summary(contender: Contender, style: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     courses = []
     for row in rows:
         report = row["report"]
         if report is None or "result" not in report.get("sim", {}):
             courses.append({"seed": row["seed"], "result": "no_report", "completion": 0.0, "exit": row["exit"],
-                            "log": row["log"]})  # fmt: skip
+                            "log": row["log"], "attempts": row["attempts"]})  # fmt: skip
             continue
         sim = report["sim"]
         courses.append(
@@ -121,6 +180,7 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
                 "safe_stops": report["safe_stops"],
                 "e2e_p99_ms": report["latency_ms"]["end_to_end"]["p99"],
                 "wall_s": row["wall_s"],
+                "attempts": row["attempts"],  # more than 1: a Ray worker died under it (sim/ray_courses.py)
             }
         )
     completions = [c["completion"] for c in courses]
@@ -128,7 +188,9 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
     reached = sum(c.get("junctions_reached", 0) for c in courses)
     passed = sum(c.get("junctions_passed", 0) for c in courses)
     return {
-        "profile": profile,
+        "profile": contender.profile.name,
+        "label": contender.label,
+        "model": contender.model,
         "style": style,
         "seeds": [c["seed"] for c in courses],
         "mean_completion": round(float(np.mean(completions)), 4),
@@ -138,6 +200,7 @@ def _summary(profile: str, style: str, rows: list[dict[str, Any]]) -> dict[str, 
         "finish_rate": round(finished / len(courses), 4),
         "finish_rate_95": [round(v, 4) for v in wilson_interval(finished, len(courses))],  # Wilson's
         "collisions": sum(c.get("collisions", 0) for c in courses),
+        "retries": sum(c["attempts"] - 1 for c in courses),
         # Of the junctions the robot came to, the share it left by the course's way: the measure of
         # "Depth Estimation in Sparse Path Networks"
         "path_selection": {
@@ -164,7 +227,8 @@ def format_table(summary: dict[str, Any]) -> str:
     lines = [
         f"{summary['profile']}, style {summary['style']}: mean completion {summary['mean_completion']:.3f} "
         f"(95 %: {completion_low:.3f} to {completion_high:.3f}), {summary['finished']}/{len(summary['courses'])} "
-        f"finished (95 %: {finish_low:.3f} to {finish_high:.3f}), {summary['collisions']} collisions{selection}",
+        f"finished (95 %: {finish_low:.3f} to {finish_high:.3f}), {summary['collisions']} collisions{selection}"
+        + _retried(summary.get("retries", 0)),
         "",
         "| " + " | ".join(columns) + " |",
         "|---:|---|" + "---:|" * (len(columns) - 2),
@@ -180,6 +244,12 @@ def format_table(summary: dict[str, Any]) -> str:
                       str(c["deadline_misses"])]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _retried(retries: int) -> str:
+    if not retries:
+        return ""
+    return f", {retries} {'course' if retries == 1 else 'courses'} driven again after a Ray worker died under it"
 
 
 class Progress:

@@ -32,6 +32,7 @@ from profiles import Profile
 from runtime.capture.frame_channel import WIRE_WAIT_S, FrameChannel
 from sim.body import Body
 from sim.course import Result
+from sim.course_map import draw_course_map
 from sim.scene import Scene, referee_for
 
 if TYPE_CHECKING:  # the vehicle's pose needs pymavlink, the mavlink extra: only a run with a vehicle loads it
@@ -50,7 +51,10 @@ IDLE_WAIT_S = 0.02  # in lockstep, between navrun's requests: how often to look 
 class PathPoint:
     x: float
     y: float
-    steer_deg: float  # the steering the controller was commanding there
+    # What the controller was commanding there
+    steer_deg: float
+    speed_mps: float
+    lateral_mps: float
 
 
 @dataclass
@@ -183,7 +187,8 @@ class World:
         referee.observe(now - self._start_ns, body.x, body.y, body.yaw_rad, collided)
         last = record.path[-1] if record.path else None
         if was_running and (last is None or np.hypot(body.x - last.x, body.y - last.y) >= PATH_STEP_M):
-            record.path.append(PathPoint(body.x, body.y, body.commanded_steer_deg))
+            record.path.append(PathPoint(body.x, body.y, body.commanded_steer_deg, body.commanded_speed_mps,
+                                         body.commanded_lateral_mps))  # fmt: skip
         self.channel.progress = referee.completion
         if was_running and referee.result is not Result.RUNNING:
             if referee.result is not Result.FINISHED:
@@ -238,10 +243,19 @@ class World:
             # An event camera's events beyond a window's capacity, the oldest, never published
             "dropped_events": None if self.scene.event_sensor is None else self.scene.event_sensor.dropped_events,
             "failure_at": record.failure_at,
-            "path": [(round(p.x, 3), round(p.y, 3), round(p.steer_deg, 2)) for p in record.path],
+            "path": [
+                (round(p.x, 3), round(p.y, 3), round(p.steer_deg, 2), round(p.speed_mps, 3), round(p.lateral_mps, 3))
+                for p in record.path
+            ],
         }
 
-    def save(self, summary_path: Path) -> None:
-        summary_path.write_text(json.dumps(self.summary()), encoding="utf-8")
+    def save(self, summary_path: Path, map_path: Path) -> None:
+        """The summary, and the course's map with the path driven on it."""
+        summary = self.summary()
+        summary_path.write_text(json.dumps(summary), encoding="utf-8")
+        look = Path(summary["style"]).stem
+        title = (f"{self.profile.name} seed {summary['seed']} {look}: {summary['result']}, "
+                 f"completion {summary['completion']:.2f}")  # fmt: skip
+        draw_course_map(self.scene, summary["path"], self.profile, summary["failure_at"], title, map_path)
         if self.controller is not None:
             self.controller.history.close()

@@ -196,6 +196,17 @@ def load_style(name_or_path: str) -> Style:
     return _style_from(data, path)
 
 
+def style_files(name_or_path: str) -> list[Path]:
+    """The files a style is made of: none for a built-in style; a style file and its textures,
+    which it names relative to its own folder."""
+    if name_or_path in STYLES:
+        return []
+    load_style(name_or_path)  # a bad style is its one line here too
+    path = Path(name_or_path)
+    textures = toml.loads(path.read_text(encoding="utf-8")).get("textures", {})
+    return [path, *(path.parent / value for value in textures.values())]
+
+
 def _style_from(data: dict[str, Any], path: Path) -> Style:
     for section, value in data.items():
         if section not in SECTIONS:

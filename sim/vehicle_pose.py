@@ -40,7 +40,10 @@ class VehiclePose:
         self._reported = 0.0  # when the position was last reported, on clock
         self._attitude_seen = False
         self.x, self.y, self.yaw_rad = start
-        self.commanded_steer_deg = 0.0  # not known on an autopilot: its steering is its own
+        # Not known on an autopilot, whose controllers are its own: the map shows the path as held.
+        self.commanded_steer_deg = 0.0
+        self.commanded_speed_mps = 0.0
+        self.commanded_lateral_mps = 0.0
         self.reports = 0
         for message_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             self._mav.command_long_send(

@@ -15,6 +15,7 @@ from firmware_bridge.simulator.firmwares import DEFAULT_FIRMWARE
 START_TIMEOUT_S = 15.0
 HISTORY = "history.jsonl"  # in the workdir of a simulator or world process
 GOAL_IMAGE = "goal.png"  # in a world process's workdir: the target view of a world with a goal
+COURSE_MAP = "course.png"  # in a world process's workdir, at its end: the course and the path driven on it
 
 
 def simulator_command(

@@ -55,6 +55,7 @@ class Camera(ABC):
 
     dropped = 0  # frames captured but never handed out, because a newer one replaced them
     ended = False  # the source has no more frames (end of a file, or a failed device)
+    end_reason = "the camera source ended"  # the supervisor's words for why it stopped for good
     error: str | None = None  # why a device failed, for the report
     reopens = 0  # times a failed device was opened again
     # What t_capture_ns is, for the report: "arrival" (the host's clock when the frame reached

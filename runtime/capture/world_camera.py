@@ -39,6 +39,7 @@ class WorldCamera(Camera):
     def read_latest(self) -> Frame | None:
         if self._channel.finished:
             self.ended = True
+            self.end_reason = "the simulated course is over"
             return None
         newest = self._channel.newest(self._last_seq)
         if newest is None:

@@ -89,6 +89,10 @@ class InjectedCamera(Camera):
         return self.inner.ended
 
     @property
+    def end_reason(self) -> str:  # type: ignore[override]
+        return self.inner.end_reason
+
+    @property
     def error(self) -> str | None:  # type: ignore[override]
         return self.inner.error
 

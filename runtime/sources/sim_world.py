@@ -21,7 +21,7 @@ from firmware_bridge.link import DriveCommand
 from firmware_bridge.mavlink.url import is_mavlink_url, parse_mavlink_url
 from firmware_bridge.port_io import await_arrival, pty_number
 from firmware_bridge.simulator.history import SimHistory
-from firmware_bridge.simulator.process import GOAL_IMAGE, HISTORY, SimulatorProcess
+from firmware_bridge.simulator.process import COURSE_MAP, GOAL_IMAGE, HISTORY, SimulatorProcess
 from profiles.schema import Camera as CameraConfig
 from runtime.capture.frame_channel import ADVANCE_TIMEOUT_S, WIRE_WAIT_S, FrameChannel
 from runtime.capture.world_camera import WorldCamera
@@ -68,6 +68,7 @@ class WorldOptions:
     lockstep: bool | None = None  # None: the profile's world.lockstep
     length_m: float | None = None  # None: the world's own course length
     operator: str | None = None  # the page's ws:// URL, where the world's expert drives by hand (sim/operator.py)
+    map_path: Path | None = None  # where the course's map goes at the end (None: nowhere)
 
 
 class SimWorld:
@@ -189,6 +190,7 @@ class SimWorld:
                 "style": self.options.style,
             }
         summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        summary["map"] = self._keep_map()
         if not history_path.stat().st_size:  # an autopilot drove: no simulated controller to audit
             return {**summary, "vehicle": "mavlink"}
         audit = audit_commands(self.sent, SimHistory.load(history_path))
@@ -201,6 +203,19 @@ class SimWorld:
             "max_stop_latency_ms": audit.max_stop_latency_ms if audit.stop_trials else None,
             "stops_on_silence": len(audit.stop_trials),
         }
+
+    def _keep_map(self) -> str | None:
+        """The world's map of the course, copied out of its folder (which close() removes)."""
+        drawn, wanted = self.workdir / COURSE_MAP, self.options.map_path
+        if wanted is None or not drawn.exists():
+            return None
+        try:
+            wanted.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(drawn, wanted)
+        except OSError as exc:  # the drive went as it went; only its picture is lost
+            log.error("could not write the course map %s: %s", wanted, exc.strerror or exc)
+            return None
+        return str(wanted)
 
     def close(self) -> None:
         self.process.stop()

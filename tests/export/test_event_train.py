@@ -8,7 +8,8 @@ import pytest
 
 from export.event_models import EventDepthConfig
 from export.event_train import EventTrainOptions, load_drives, train_event_pipeline
-from export.sim_dataset import make_sim_dataset, tick_of
+from export.sim_dataset import make_sim_dataset
+from export.sim_recording import tick_of
 from profiles import load_profile
 from runtime.infer import ModelRunner
 from runtime.pipeline import Pipeline

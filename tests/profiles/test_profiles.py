@@ -4,6 +4,7 @@ import pytest
 
 from profiles import ProfileError, available_profiles, load_profile
 from profiles.loader import PROFILE_DIR
+from profiles.schema import Steering
 
 
 def test_bundled_profiles():
@@ -155,6 +156,15 @@ def test_each_class_speed_share_is_checked_and_only_a_holonomic_base_strafes(tmp
     assert "steering.classes_forward needs one value per class (6) in -1..1, got [1.0, -1.0]" in message
     message = _error(_replace(tmp_path, 'kind = "holonomic"', 'kind = "unicycle"', "goal"))
     assert "steering.classes_lateral moves the base sideways, and plant.kind 'unicycle' cannot" in message
+
+
+def test_each_class_is_named_by_what_it_does():
+    assert load_profile("goal").steering.class_names == (
+        "forward", "backward", "strafe left", "strafe right", "rotate CCW", "rotate CW",
+    )  # fmt: skip
+    assert load_profile("maze").steering.class_names == ("right 45 deg", "forward", "left 45 deg")
+    mixed = Steering((10.0, 0.0, -20.0, 0.0), (-1.0, 0.0, 0.0, 0.0), (0.0, 1.0, -1.0, 0.0))
+    assert mixed.class_names == ("backward, left 10 deg", "strafe left", "strafe right, right 20 deg", "stop")
 
 
 def test_layers_apply_in_order_and_later_wins(tmp_path):

@@ -100,6 +100,9 @@ def test_a_run_under_systemd_is_ready_pings_reports_and_stops_safely_on_sigterm(
             assert time.monotonic() < deadline and proc.poll() is None
             time.sleep(0.05)
         assert json.loads(report_path.read_text())["profile"] == "spherical"
+        # Before the signal: navrun's STOPPING and its safe stop both come after this. (The time the
+        # listener gets STOPPING is no bound: on a loaded machine it can be late by a second.)
+        terminated_ns = time.monotonic_ns()
         proc.send_signal(signal.SIGTERM)
         _, stderr = proc.communicate(timeout=30)
     finally:
@@ -118,12 +121,11 @@ def test_a_run_under_systemd_is_ready_pings_reports_and_stops_safely_on_sigterm(
     assert "so far, spherical:" in stderr  # SIGUSR1's summary line
     assert "navrun: spherical:" in stderr and "ticks in" in stderr  # and the final one
 
-    # The safe stop reached the controller after STOPPING=1, and the report says so.
+    # The safe stop reached the controller after SIGTERM, and the report says so.
     controller_proc.send_signal(signal.SIGTERM)
     assert controller_proc.wait(timeout=10) == 0
-    stopping_ns = listener.messages[stopping][0]
     stops = [e for e in SimHistory.load(history_path).of_kind("stop") if e["reason"] == "ESTOP"]
-    assert any(e["t_ns"] >= stopping_ns for e in stops), (stopping_ns, stops)
+    assert any(e["t_ns"] >= terminated_ns for e in stops), (terminated_ns, stops)
     report = json.loads(report_path.read_text())
     assert report["supervisor"]["transitions"][-1] == ["STOPPED", "shutdown requested"]
     assert report["service"]["notify"]["errors"] == 0 and report["service"]["watchdog_pings"] >= 3

@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import pytest
 
 NAVRUN = str(Path(sys.executable).with_name("navrun"))
@@ -37,7 +38,13 @@ def test_the_bundled_model_finishes_a_short_course_in_lockstep(tmp_path, profile
     # kept in step on every advance, with no wait given up.
     assert sim["in_step_advances"] > 100 and sim["late_host_bytes"] == 0 and sim["late_world_bytes"] == 0
     assert report["model"]["trained"] is True
-    assert report["supervisor"]["stopped_because"] == "the camera source ended"  # the course is over
+    assert report["supervisor"]["stopped_because"] == "the simulated course is over"
+    # The last line says how the drive went, and where its map is: beside the report.
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("navrun: course seed 0, style default: finished, completion 1.000, 0 collisions")
+    assert last.endswith(f"; map {tmp_path / 'r.png'}") and sim["map"] == str(tmp_path / "r.png")
+    course_map = cv2.imread(sim["map"])
+    assert course_map is not None and course_map.shape[0] > 300
 
 
 def test_a_lockstep_run_repeats_exactly_even_beside_a_busy_loop(tmp_path):

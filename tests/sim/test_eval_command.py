@@ -37,6 +37,46 @@ def test_eval_drives_each_seed_and_writes_the_summary_and_maps(tmp_path):
     for seed in (3, 4):
         image = cv2.imread(str(out / f"seed{seed}.png"))
         assert image is not None and image.shape[0] > 300
+    figure = cv2.imread(str(out / "summary.png"))
+    assert figure is not None and figure.shape[1] == 1200
+
+
+def test_compare_drives_both_models_on_the_same_seeds_and_tests_them_pair_by_pair(tmp_path):
+    """One model against a copy of itself: the same courses, so no course tells them apart."""
+    copy = tmp_path / "elsewhere" / "scooter.onnx"
+    copy.parent.mkdir()
+    copy.write_bytes((Path(__file__).parents[2] / "profiles" / "scooter.onnx").read_bytes())
+    out = tmp_path / "cmp"
+    result = subprocess.run(
+        [NAVRUN, "eval", "--profile", "scooter", "--compare", "profiles/scooter.onnx", str(copy), "--seeds", "3..4",
+         "--sim-length", "12", "--jobs", "2", "--out", str(out)],
+        capture_output=True, text=True, timeout=300, cwd=Path(__file__).parents[2],
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    comparison = json.loads((out / "compare.json").read_text())
+    assert (comparison["first"], comparison["second"]) == ("scooter-1", "scooter-2")  # one name, two folders
+    assert comparison["courses"] == 2 and comparison["only_first"] == comparison["only_second"] == []
+    assert comparison["mcnemar_exact_p"] == 1.0 and comparison["mean_completion_difference"] == 0.0
+    first, second = (json.loads((out / side / "summary.json").read_text()) for side in ("scooter-1", "scooter-2"))
+    assert [c["completion"] for c in first["courses"]] == [c["completion"] for c in second["courses"]]
+    assert first["model"] == "profiles/scooter.onnx" and second["model"] == str(copy)
+    assert "no course was finished by one and not the other" in result.stdout
+    assert "4/4" in result.stderr  # one bar through both models' courses
+
+
+def test_compare_refuses_in_one_line_what_it_cannot_drive(tmp_path):
+    for args, message in (
+        (["--compare", "a.onnx", "b.onnx"], "--compare a.onnx: a model needs --profile, the profile it drives"),
+        (["--profile", "scooter", "--model", "x.onnx", "--compare", "scooter", "maze"],
+         "--compare A B names both models; it takes no --model"),
+        ([], "--profile is needed (or --compare A B with two profiles)"),
+        (["--profile", "maze", "--compare", "scooter", "maze"],
+         "--compare A B of two profiles takes no --profile: each profile drives its own model"),
+    ):  # fmt: skip
+        result = subprocess.run([NAVRUN, "eval", *args, "--out", str(tmp_path / "never")], capture_output=True,
+                                text=True, timeout=60)  # fmt: skip
+        assert result.returncode == 2 and result.stderr.strip() == f"navrun eval: {message}"
+    assert not (tmp_path / "never").exists()
 
 
 def test_bad_seeds_are_one_line():

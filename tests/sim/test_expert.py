@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from export.sim_dataset import Wander, depth_path, record_course
+from export.sim_recording import Wander, depth_path, record_course
 from profiles import load_profile
 from runtime.capture.event_format import read_event_file
 from sim.course import Result, Track
