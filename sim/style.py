@@ -35,6 +35,8 @@ TEXTURE_CONTRAST = (10.0, 50.0)  # default's is 25, alt's 40
 # A trail is a trail because it can be seen: its colour is drawn again until it differs from the
 # grass by at least this CIE76 colour difference (default's differ by about 50, alt's by 32 and 54).
 MIN_TRAIL_CONTRAST = 20.0
+WALL_SV = ((0.0, 0.8), (0.3, 0.9))  # a random maze's walls
+MIN_ARROW_CONTRAST = 40.0  # CIE76 between a random maze's arrows and its walls (default's differ by about 60)
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,9 @@ class Style:
 
     def maze_look(self, seed: int) -> MazeLook:
         rng = self._rng(seed)
+        # Drawn only where a share is set, so that default's and alt's draws stay as they were.
+        if self.random_look and rng.random() < self.random_look:
+            return _random_maze_look(rng, self.maze, rng.uniform(*self.illumination))
         jitter = self._jitter(rng)
         look = self.maze
         return replace(
@@ -117,6 +122,32 @@ def _random_look(rng: random.Random, look: Look, illumination: float) -> Look:
         sky_horizon=colour(SKY_SV),
         objects=tuple(colour(OBJECT_SV) for _ in look.objects),
         texture_contrast=rng.uniform(*TEXTURE_CONTRAST),
+        illumination=illumination,
+    )
+
+
+def _random_maze_look(rng: random.Random, look: MazeLook, illumination: float) -> MazeLook:
+    """Every surface of the maze any hue, its walls bricks or planks; the arrows any colour that
+    stands out from the wall by MIN_ARROW_CONTRAST, so a turn stays marked."""
+
+    def colour(sv: tuple[tuple[float, float], tuple[float, float]]) -> BGR:
+        r, g, b = colorsys.hsv_to_rgb(rng.random(), rng.uniform(*sv[0]), rng.uniform(*sv[1]))
+        return (round(b * 255), round(g * 255), round(r * 255))
+
+    wall = colour(WALL_SV)
+    shade = rng.choice([rng.uniform(0.45, 0.75), rng.uniform(1.25, 1.6)])  # joints darker or lighter
+    joint: BGR = tuple(min(255, round(c * shade)) for c in wall)  # type: ignore[assignment]
+    arrow = colour(OBJECT_SV)
+    while colour_difference(arrow, wall) < MIN_ARROW_CONTRAST:
+        arrow = colour(OBJECT_SV)
+    return replace(
+        look,
+        wall=wall,
+        joint=joint,
+        pattern=rng.choice(["bricks", "planks"]),
+        floor=colour(GROUND_SV),
+        ceiling=colour(SKY_SV),
+        arrow=arrow,
         illumination=illumination,
     )
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from sim.fisheye_camera import FisheyeRenderer
-from sim.style import MIN_TRAIL_CONTRAST, colour_difference, load_style
+from sim.maze_camera import MazeLook
+from sim.style import MIN_ARROW_CONTRAST, MIN_TRAIL_CONTRAST, colour_difference, load_style, style_files
 from sim.trail import generate
 
 TRAIL = generate(5, 30.0)
@@ -43,6 +44,27 @@ def test_varied_gives_half_its_courses_a_random_look_whose_trail_still_shows():
         assert colour_difference(look.grass, look.unpaved) >= MIN_TRAIL_CONTRAST
     for look in looks:
         assert default.illumination[0] <= look.illumination <= default.illumination[1]
+
+
+def test_varied_gives_half_its_mazes_any_colours_with_arrows_that_still_show():
+    varied = load_style("varied")
+    looks = [varied.maze_look(seed) for seed in range(200)]
+    jittered = [look for look in looks if colour_difference(look.arrow, MazeLook().arrow) == 0]
+    assert 60 < len(jittered) < 140  # default's arrows kept, its other colours jittered: about half
+    drawn = [look for look in looks if look not in jittered]
+    assert {look.pattern for look in drawn} == {"bricks", "planks"}
+    assert all(colour_difference(look.arrow, look.wall) >= MIN_ARROW_CONTRAST for look in drawn)
+    assert len({look.wall for look in drawn}) == len(drawn)
+    # default draws as it did before varied drew anything for mazes: a bundled model's courses are its card's
+    default = load_style("default").maze_look(7)
+    assert default.wall == (168, 161, 190) and default.illumination == pytest.approx(0.901010256)
+
+
+def test_a_style_is_made_of_its_file_and_the_textures_it_names():
+    assert style_files("default") == []
+    photo = Path(__file__).parents[2] / "docs" / "styles" / "photo.toml"
+    assert [path.name for path in style_files(str(photo))] == ["photo.toml", "grass.png", "gravel.png", "brick.png"]
+    assert all(path.is_file() for path in style_files(str(photo)))
 
 
 def test_the_held_out_winter_style_file_loads_and_is_its_own_look():
