@@ -40,7 +40,7 @@ def drive_on_ray(
     """Every course's row, in the order given, each also passed to done() as it comes in. Each
     report, log and map is written where a local run writes it: out/seedN.json, .log and .png."""
     shipped = [_shipped(course) for course, _ in courses]
-    rows: list[dict[str, Any]] = [{}] * len(courses)
+    rows: list[dict[str, Any] | None] = [None] * len(courses)
     for outcome in ray_map(_drive_in_task, shipped, address, PACKAGES):
         course, out = courses[outcome.index]
         if outcome.lost:
@@ -48,7 +48,10 @@ def drive_on_ray(
         else:
             row = _landed(outcome.value, out, outcome.attempts)
         rows[outcome.index] = done(row)
-    return rows
+    driven = [row for row in rows if row is not None]
+    if len(driven) != len(courses):  # ray_map yields every task, lost or not: this is a defect
+        raise RuntimeError(f"Ray gave {len(driven)} of {len(courses)} courses")
+    return driven
 
 
 def _drive_in_task(course: Course, files: Files) -> dict[str, Any]:

@@ -5,6 +5,7 @@ dataset sim`: the same frames, file for file, with a driver model shipped to the
 import hashlib
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -45,7 +46,7 @@ def ray_head():
     finally:
         os.killpg(head.pid, signal.SIGKILL)  # `ray stop` would stop every Ray on the machine
         head.wait()
-        subprocess.run(["rm", "-rf", folder], check=False)
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _eval(tmp_path: Path, name: str, *extra: str) -> tuple[subprocess.CompletedProcess, dict]:
@@ -83,6 +84,7 @@ def test_ray_drives_the_same_courses_as_here_and_drives_again_a_course_whose_wor
         assert "ticks in" in (tmp_path / "ray" / f"seed{seed}.log").read_text()
 
     out = tmp_path / "killed"
+    before = set(Path(tempfile.gettempdir()).glob("navrun-seed4-*"))
     running = subprocess.Popen([NAVRUN, "eval", "--profile", "scooter", "--seeds", "4", "--sim-length", "12",
                                 "--ray", ray_head, "--out", str(out)], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)  # fmt: skip
@@ -93,6 +95,9 @@ def test_ray_drives_the_same_courses_as_here_and_drives_again_a_course_whose_wor
         stdout, stderr = running.communicate(timeout=300)
     finally:
         running.kill()
+        # The killed task's folder, which its worker died before removing (docs/sim.md says so)
+        for left in set(Path(tempfile.gettempdir()).glob("navrun-seed4-*")) - before:
+            shutil.rmtree(left, ignore_errors=True)
     assert running.returncode == 0, stdout + stderr
     killed = json.loads((out / "summary.json").read_text())
     assert killed["retries"] == 1 and killed["courses"][0]["attempts"] == 2
