@@ -20,7 +20,7 @@ import profiles
 import runtime
 import sim
 from export.sim_recording import CoursePlan, CourseRecording, Policy
-from sim.ray_tasks import in_order, ray_map
+from sim.ray_tasks import in_order, ray_map, write_files
 
 # What recording imports: export.sim_recording needs no torch (a contract in pyproject.toml).
 PACKAGES = (runtime, sim, profiles, firmware_bridge, export)
@@ -36,10 +36,7 @@ def record_on_ray(plan: CoursePlan, seeds: list[int], policy: Policy | None, add
             raise RuntimeError(f"course seed {seeds[outcome.index]}: its Ray worker died under each of "
                                f"{outcome.attempts} attempts; the last: {outcome.lost}")  # fmt: skip
         recording, files = outcome.value
-        for name, data in files.items():
-            path = plan.out / name
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_bytes(data)
+        write_files(plan.out, files)
         samples = [replace(sample, frame=plan.out / sample.frame) for sample in recording.samples]
         yield replace(recording, samples=samples, attempts=outcome.attempts)
 

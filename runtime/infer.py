@@ -23,9 +23,10 @@ class Decision:
     finite: bool
 
 
-def model_path(profile: Profile, override: str | None = None) -> Path:
-    path = Path(override or profile.model.path)
-    return path if path.is_absolute() or override else Path(profile.source).parent / path
+def model_path(profile: Profile) -> Path:
+    """The profile's model.path, a relative one taken from the profile's folder."""
+    path = Path(profile.model.path)
+    return path if path.is_absolute() else Path(profile.source).parent / path
 
 
 def _provider_options(name: str, config: ModelConfig) -> dict[str, str]:

@@ -74,10 +74,16 @@ def load_pipeline(profile: Profile, override: str | None = None) -> Pipeline:
     override: the model instead of the profile's, or for a pipeline NAME=FILE, one stage's."""
     stages = profile.model.stages
     if not stages:
-        if override is not None and not Path(override).is_file():
-            raise ModelError(f"--model {override}: no such file")
-        return Pipeline([("model", ModelRunner(model_path(profile, override), profile))])
+        path = model_path(profile) if override is None else existing_model(override)
+        return Pipeline([("model", ModelRunner(path, profile))])
     return pipeline_of(with_stage_replaced(stage_files(profile), override), profile)
+
+
+def existing_model(override: str) -> Path:
+    """--model's file, for a single model; ModelError in one line if there is none."""
+    if not Path(override).is_file():
+        raise ModelError(f"--model {override}: no such file")
+    return Path(override)
 
 
 def stage_files(profile: Profile) -> list[tuple[str, Path]]:
@@ -87,13 +93,19 @@ def stage_files(profile: Profile) -> list[tuple[str, Path]]:
             for stage in profile.model.stages]  # fmt: skip
 
 
+def split_model_argument(argument: str) -> tuple[str | None, str]:
+    """--model's stage name (None for a whole model) and its file: NAME=FILE, or FILE."""
+    name, equals, file = argument.partition("=")
+    return (name, file) if equals else (None, argument)
+
+
 def with_stage_replaced(files: list[tuple[str, Path]], override: str | None) -> list[tuple[str, Path]]:
     """A pipeline's named files with --model NAME=FILE's stage replaced (none replaced without one)."""
     if override is None:
         return files
     names = [name for name, _ in files]
-    name, equals, file = override.partition("=")
-    if not equals or name not in names:
+    name, file = split_model_argument(override)
+    if name not in names:
         raise ModelError(f"--model {override}: this pipeline's models are {', '.join(names)}; replace one with "
                          f"--model NAME=FILE, such as --model {names[-1]}=new.onnx")  # fmt: skip
     if not Path(file).is_file():

@@ -1,6 +1,6 @@
 """A top-down PNG of a course and the path driven on it, coloured by the class commanded."""
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import cv2
@@ -27,13 +27,18 @@ def class_colours(count: int) -> list[tuple[int, int, int]]:
     return [tuple(int(c) for c in colour) for colour in ramp]
 
 
-def commanded_class(profile: Profile, steer_deg: float, speed_mps: float, lateral_mps: float) -> int | None:
-    """The class a command drove, by the one rule for it (runtime/actuate.py); None for a hold
-    (no speed at all), unless the profile has classes that turn on the spot, as goal's rotate."""
+def class_of_commands(profile: Profile) -> Callable[[float, float, float], int | None]:
+    """The class a command (steering, speed, sideways speed) drove, by the one rule for it
+    (runtime/actuate.py); None for a hold (no speed at all), unless the profile has classes that
+    turn on the spot, as goal's rotate, and the command turns."""
     turns_on_the_spot = any(f == 0 and s == 0 for f, s in zip(*profile.steering.speed_shares, strict=True))
-    if speed_mps == 0 and lateral_mps == 0 and not (turns_on_the_spot and steer_deg != 0):
-        return None
-    return nearest_class(profile.steering, profile.actuation, steer_deg, speed_mps, lateral_mps)
+
+    def class_of(steer_deg: float, speed_mps: float, lateral_mps: float) -> int | None:
+        if speed_mps == 0 and lateral_mps == 0 and not (turns_on_the_spot and steer_deg != 0):
+            return None
+        return nearest_class(profile.steering, profile.actuation, steer_deg, speed_mps, lateral_mps)
+
+    return class_of
 
 
 def draw_course_map(
@@ -70,9 +75,10 @@ def draw_course_map(
         for x, y, radius in scene.obstacles:
             cv2.circle(image, tuple(px(np.array([x, y]))[0]), max(2, int(radius * scale)), OBSTACLE, -1, cv2.LINE_AA)
     colours = class_colours(len(names))
+    class_of = class_of_commands(profile)
     xy = px(np.array([point[:2] for point in path])) if path else np.zeros((0, 2), np.int32)
     for i in range(1, len(path)):
-        drove = commanded_class(profile, *path[i][2:5])
+        drove = class_of(*path[i][2:5])
         colour = HELD if drove is None else colours[drove]
         cv2.line(image, tuple(xy[i - 1]), tuple(xy[i]), colour, 3, cv2.LINE_AA)
     start = px(scene.track.points[0])[0]

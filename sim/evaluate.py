@@ -21,7 +21,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from profiles import Profile, load_profile
-from runtime.pipeline import load_pipeline
+from runtime.pipeline import load_pipeline, split_model_argument
 from sim.course_run import Course, drive_course
 from sim.eval_figure import draw_summary_figure
 from sim.intervals import bootstrap_mean_interval, wilson_interval
@@ -124,7 +124,7 @@ def _contenders(args: argparse.Namespace) -> list[Contender]:
                 raise ValueError(f"--compare {side}: a model needs --profile, the profile it drives")
             profile = load_profile(args.profile)
             load_pipeline(profile, side)
-            sides.append(Contender(args.profile, profile, side, Path(side.partition("=")[2] or side).stem))
+            sides.append(Contender(args.profile, profile, side, Path(split_model_argument(side)[1]).stem))
         else:
             profile = load_profile(side)
             sides.append(Contender(side, profile, None, profile.name))

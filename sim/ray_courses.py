@@ -25,9 +25,9 @@ import runtime
 import sim
 from profiles import load_profile, profile_path
 from runtime.infer import model_path
-from runtime.pipeline import stage_files
+from runtime.pipeline import split_model_argument, stage_files
 from sim.course_run import Course, drive_course
-from sim.ray_tasks import ray_map
+from sim.ray_tasks import ray_map, write_files
 from sim.style import style_files
 
 PACKAGES = (runtime, sim, profiles, firmware_bridge)  # what `navrun --sim` imports, and no more
@@ -39,7 +39,9 @@ def drive_on_ray(
 ) -> list[dict[str, Any]]:
     """Every course's row, in the order given, each also passed to done() as it comes in. Each
     report, log and map is written where a local run writes it: out/seedN.json, .log and .png."""
-    shipped = [_shipped(course) for course, _ in courses]
+    # A contender's files are read once, and shared by its courses, which differ only by seed.
+    shipping = {template: _shipped(template) for template in {replace(course, seed=0) for course, _ in courses}}
+    shipped = [_with_seed(shipping[replace(course, seed=0)], course.seed) for course, _ in courses]
     rows: list[dict[str, Any] | None] = [None] * len(courses)
     for outcome in ray_map(_drive_in_task, shipped, address, PACKAGES):
         course, out = courses[outcome.index]
@@ -54,15 +56,17 @@ def drive_on_ray(
     return driven
 
 
+def _with_seed(shipped: tuple[Course, Files], seed: int) -> tuple[Course, Files]:
+    course, files = shipped
+    return replace(course, seed=seed), files
+
+
 def _drive_in_task(course: Course, files: Files) -> dict[str, Any]:
     """On a worker: the course's files written into a folder of its own, the course driven there
     by this worker's copy of the packages, and what it left returned by value."""
     folder = Path(tempfile.mkdtemp(prefix=f"navrun-seed{course.seed}-"))
     try:
-        for name, data in files.items():
-            path = folder / name
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_bytes(data)
+        write_files(folder, files)
         local = _relocated(course, folder)
         # The course's own processes import the packages Ray shipped, not whatever is installed here.
         shipped_roots = {str(Path(package.__file__).resolve().parent.parent) for package in PACKAGES}
@@ -119,7 +123,7 @@ def _shipped(course: Course) -> tuple[Course, Files]:
             files[f"{PROFILE_DIR}/{_inside(needed, path.parent, course.profile)}"] = needed.read_bytes()
     model_arg = course.model
     if course.model:
-        name, file = _split_model(course.model)
+        name, file = split_model_argument(course.model)
         shipped_model = f"{MODEL_DIR}/{Path(file).name}"
         files[shipped_model] = Path(file).read_bytes()
         model_arg = shipped_model if name is None else f"{name}={shipped_model}"
@@ -161,12 +165,6 @@ def _relocated(course: Course, folder: Path) -> Course:
 
     model = None
     if course.model is not None:
-        name, file = _split_model(course.model)
+        name, file = split_model_argument(course.model)
         model = inside(file) if name is None else f"{name}={inside(file)}"
     return replace(course, profile=inside(course.profile), model=model, style=inside(course.style))
-
-
-def _split_model(argument: str) -> tuple[str | None, str]:
-    """--model's stage name (None for a whole model) and file, split as runtime/pipeline.py splits it."""
-    name, equals, file = argument.partition("=")
-    return (name, file) if equals else (None, argument)

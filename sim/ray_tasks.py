@@ -12,6 +12,7 @@ is not a lost worker: it is raised here.
 
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -34,7 +35,9 @@ def ray_map(
     function: Callable[..., Any], arguments: Sequence[tuple[Any, ...]], address: str, packages: Sequence[ModuleType]
 ) -> Iterator[Outcome]:
     """function(*each) as Ray tasks on the cluster at address ("": the one this machine belongs
-    to, else a Ray started here), yielding each outcome as it comes in."""
+    to, else a Ray started here), yielding each outcome as it comes in. An argument that several
+    tasks share (the same object: a model's bytes, a recording plan) goes into Ray's object
+    store once, not once per task."""
     try:
         import ray  # here, not above: importing Ray takes a second that no other command should pay
     except ImportError:
@@ -43,8 +46,17 @@ def ray_map(
              logging_level="warning")  # fmt: skip
     try:
         remote = ray.remote(max_retries=0)(function)
+        stored: dict[int, Any] = {}  # id() of an argument (alive in arguments throughout) -> its reference
+
+        def by_reference(value: Any) -> Any:
+            if id(value) not in stored:
+                stored[id(value)] = ray.put(value)
+            return stored[id(value)]
+
+        # A task's arguments that are references reach it as their values.
+        referenced = [tuple(by_reference(value) for value in each) for each in arguments]
         attempts = [1] * len(arguments)
-        pending = {remote.remote(*each): index for index, each in enumerate(arguments)}
+        pending = {remote.remote(*each): index for index, each in enumerate(referenced)}
         while pending:
             [ref], _ = ray.wait(list(pending), num_returns=1)
             index = pending.pop(ref)
@@ -54,13 +66,21 @@ def ray_map(
                     ray.exceptions.ObjectLostError) as exc:  # fmt: skip
                 if attempts[index] < MAX_ATTEMPTS:
                     attempts[index] += 1
-                    pending[remote.remote(*arguments[index])] = index
+                    pending[remote.remote(*referenced[index])] = index
                     continue
                 yield Outcome(index, None, attempts[index], f"{type(exc).__name__}: {exc}")
                 continue
             yield Outcome(index, value, attempts[index])
     finally:
         ray.shutdown()
+
+
+def write_files(folder: Path, files: dict[str, bytes]) -> None:
+    """Files that came by value, each at its relative path under folder."""
+    for name, data in files.items():
+        path = folder / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
 
 
 def in_order(outcomes: Iterator[Outcome], count: int) -> Iterator[Outcome]:

@@ -99,28 +99,34 @@ class Style:
         return replace(self.depth, ceiling_m=self._rng(seed).uniform(*self.ceiling_m))
 
 
+SV = tuple[tuple[float, float], tuple[float, float]]  # saturation and value ranges, 0 to 1
+
+
+def _random_colour(rng: random.Random, sv: SV) -> BGR:
+    """Any hue, its saturation and value drawn from sv's ranges."""
+    r, g, b = colorsys.hsv_to_rgb(rng.random(), rng.uniform(*sv[0]), rng.uniform(*sv[1]))
+    return (round(b * 255), round(g * 255), round(r * 255))
+
+
+def _random_colour_apart(rng: random.Random, sv: SV, other: BGR, at_least: float) -> BGR:
+    """A random colour drawn again until it differs from other by at_least in CIE76, so it shows."""
+    colour = _random_colour(rng, sv)
+    while colour_difference(colour, other) < at_least:
+        colour = _random_colour(rng, sv)
+    return colour
+
+
 def _random_look(rng: random.Random, look: Look, illumination: float) -> Look:
     """Every colour of the fisheye world drawn at random, and its texture's contrast."""
-
-    def colour(sv: tuple[tuple[float, float], tuple[float, float]]) -> BGR:
-        r, g, b = colorsys.hsv_to_rgb(rng.random(), rng.uniform(*sv[0]), rng.uniform(*sv[1]))
-        return (round(b * 255), round(g * 255), round(r * 255))
-
-    def trail_colour(grass: BGR) -> BGR:
-        trail = colour(TRAIL_SV)
-        while colour_difference(trail, grass) < MIN_TRAIL_CONTRAST:
-            trail = colour(TRAIL_SV)
-        return trail
-
-    grass = colour(GROUND_SV)
+    grass = _random_colour(rng, GROUND_SV)
     return replace(
         look,
         grass=grass,
-        paved=trail_colour(grass),
-        unpaved=trail_colour(grass),
-        sky_zenith=colour(SKY_SV),
-        sky_horizon=colour(SKY_SV),
-        objects=tuple(colour(OBJECT_SV) for _ in look.objects),
+        paved=_random_colour_apart(rng, TRAIL_SV, grass, MIN_TRAIL_CONTRAST),
+        unpaved=_random_colour_apart(rng, TRAIL_SV, grass, MIN_TRAIL_CONTRAST),
+        sky_zenith=_random_colour(rng, SKY_SV),
+        sky_horizon=_random_colour(rng, SKY_SV),
+        objects=tuple(_random_colour(rng, OBJECT_SV) for _ in look.objects),
         texture_contrast=rng.uniform(*TEXTURE_CONTRAST),
         illumination=illumination,
     )
@@ -129,24 +135,17 @@ def _random_look(rng: random.Random, look: Look, illumination: float) -> Look:
 def _random_maze_look(rng: random.Random, look: MazeLook, illumination: float) -> MazeLook:
     """Every surface of the maze any hue, its walls bricks or planks; the arrows any colour that
     stands out from the wall by MIN_ARROW_CONTRAST, so a turn stays marked."""
-
-    def colour(sv: tuple[tuple[float, float], tuple[float, float]]) -> BGR:
-        r, g, b = colorsys.hsv_to_rgb(rng.random(), rng.uniform(*sv[0]), rng.uniform(*sv[1]))
-        return (round(b * 255), round(g * 255), round(r * 255))
-
-    wall = colour(WALL_SV)
+    wall = _random_colour(rng, WALL_SV)
     shade = rng.choice([rng.uniform(0.45, 0.75), rng.uniform(1.25, 1.6)])  # joints darker or lighter
     joint: BGR = tuple(min(255, round(c * shade)) for c in wall)  # type: ignore[assignment]
-    arrow = colour(OBJECT_SV)
-    while colour_difference(arrow, wall) < MIN_ARROW_CONTRAST:
-        arrow = colour(OBJECT_SV)
+    arrow = _random_colour_apart(rng, OBJECT_SV, wall, MIN_ARROW_CONTRAST)
     return replace(
         look,
         wall=wall,
         joint=joint,
         pattern=rng.choice(["bricks", "planks"]),
-        floor=colour(GROUND_SV),
-        ceiling=colour(SKY_SV),
+        floor=_random_colour(rng, GROUND_SV),
+        ceiling=_random_colour(rng, SKY_SV),
         arrow=arrow,
         illumination=illumination,
     )

@@ -20,7 +20,7 @@ from runtime.build import Models, aim, decider_for
 from runtime.decider import Inference
 from runtime.drive import check_writable_folder
 from runtime.errors import ModelError
-from runtime.pipeline import Pipeline, pipeline_of, with_stage_replaced
+from runtime.pipeline import Pipeline, existing_model, pipeline_of, with_stage_replaced
 from runtime.recording.reader import Recording
 from runtime.recording.schema import GOAL_ATTACHMENT
 from runtime.report import sha256_of, write_report
@@ -110,11 +110,9 @@ def _pipeline(recording: Recording, override: str | None) -> Pipeline:
     pipeline, NAME=FILE: that stage's instead, the others as they drove)."""
     profile = recording.profile
     if override is not None and len(recording.models) <= 1:
-        if not Path(override).is_file():
-            raise ModelError(f"--model {override}: no such file")
         # A drive by hand before the profile had a model recorded none: the new one takes its place.
         name = recording.models[0].name if recording.models else "model"
-        return pipeline_of([(name, Path(override))], profile)
+        return pipeline_of([(name, existing_model(override))], profile)
     if not recording.models:
         raise ModelError(f"{recording.path} was driven by hand with no model; pass --model to see what one would do")
     files = with_stage_replaced([(m.name, m.path) for m in recording.models], override)
